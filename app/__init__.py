@@ -1,0 +1,1 @@
+"""HIPSTRESS web application, REST API and command-line interface."""

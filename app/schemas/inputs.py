@@ -1,0 +1,108 @@
+"""One input schema per kind of analysis, in the clinician's units (mm, degrees, kg).
+
+The ranges come from :data:`hipmodel.validation.PARAMETERS`, so the form, the REST API,
+the CLI and the models all refuse the same values with the same message, which names
+the field, its unit and the allowed range.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+
+from hipmodel.validation import PARAMETERS
+
+__all__ = ["NecrosisInput", "HipInputs", "ForceInputs", "clinical_field"]
+
+
+def _ranged(name: str):  # type: ignore[no-untyped-def]
+    p = PARAMETERS[name]
+
+    def check(v: float) -> float:
+        if not (p.minimum <= v <= p.maximum):
+            raise ValueError(p.message(v))
+        return v
+
+    return check
+
+
+def clinical_field(name: str, *, optional: bool = False) -> Any:
+    """Annotated float type of the parameter ``name`` with its range and unit."""
+    p = PARAMETERS[name]
+    field = Field(
+        default=None if optional else ...,
+        description=f"{p.label} [{p.unit}], {p.minimum:g} to {p.maximum:g}",
+        allow_inf_nan=False,
+        json_schema_extra={"minimum": p.minimum, "maximum": p.maximum, "unit": p.unit},
+    )
+    typ = Annotated[float, AfterValidator(_ranged(name))]
+    return typ, field
+
+
+def _f(name: str) -> Any:
+    typ, field = clinical_field(name)
+    return Annotated[typ, field]
+
+
+def _opt(name: str) -> Any:
+    typ, field = clinical_field(name, optional=True)
+    return Annotated[typ | None, field]
+
+
+class NecrosisInput(BaseModel):
+    """Necrotic cap of the femoral head: centre (polar angle from the vertical, azimuth
+    with 0° medial, 90° anterior, 180° lateral) and angular radius."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    theta_deg: _f("necrosis_theta_deg")  # type: ignore[valid-type]
+    phi_deg: _f("necrosis_phi_deg")  # type: ignore[valid-type]
+    size_deg: _f("necrosis_size_deg")  # type: ignore[valid-type]
+
+
+class HipInputs(BaseModel):
+    """Radiograph measurements of one hip (reduction model + contact stress)."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {
+                    "l_mm": 199.1,
+                    "c_mm": 60.9,
+                    "h_mm": 143.1,
+                    "z_mm": 60.6,
+                    "x_mm": 17.4,
+                    "r_mm": 22.5,
+                    "ce_deg": 32.0,
+                    "weight_kg": 70.0,
+                    "necrosis": {"theta_deg": 4.0, "phi_deg": 180.0, "size_deg": 28.0},
+                }
+            ]
+        },
+    )
+
+    l_mm: _f("l_mm")  # type: ignore[valid-type]
+    c_mm: _f("c_mm")  # type: ignore[valid-type]
+    h_mm: _f("h_mm")  # type: ignore[valid-type]
+    z_mm: _f("z_mm")  # type: ignore[valid-type]
+    x_mm: _f("x_mm")  # type: ignore[valid-type]
+    r_mm: _f("r_mm")  # type: ignore[valid-type]
+    ce_deg: _f("ce_deg")  # type: ignore[valid-type]
+    weight_kg: _opt("weight_kg") = None  # type: ignore[valid-type]
+    necrosis: NecrosisInput | None = None
+
+
+class ForceInputs(BaseModel):
+    """A known (published or measured) frontal-plane resultant force, for the stress
+    model alone."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    force_bw: _f("force_bw")  # type: ignore[valid-type]
+    theta_r_deg: _f("theta_r_deg")  # type: ignore[valid-type]
+    r_mm: _f("r_mm")  # type: ignore[valid-type]
+    ce_deg: _f("ce_deg")  # type: ignore[valid-type]
+    weight_kg: _opt("weight_kg") = None  # type: ignore[valid-type]
+    necrosis: NecrosisInput | None = None

@@ -1,0 +1,1 @@
+"""Application services: validate, call hipmodel, build results, store."""

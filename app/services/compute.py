@@ -1,0 +1,125 @@
+"""The analysis computation shared by the form, the REST API and the CLI.
+
+Converts the clinician's units to SI once, calls :mod:`hipmodel`, and builds the result
+object of the stable JSON contract (keys ``force.*``, ``stress.*``, ``necrosis_stress``,
+``classification``, ``model_version``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from app.schemas.inputs import ForceInputs, HipInputs, NecrosisInput
+from hipmodel import MODEL_VERSION, HipAnalysis, NecroticCap, analyse_force, analyse_hip
+from hipmodel.force import GROUPS
+from hipmodel.muscles import MUSCLE_SETS
+from hipmodel.stress import StressResult
+
+__all__ = ["compute", "compute_force", "results_dict", "stress_dict"]
+
+_MM = 1e-3
+_GROUP_NAMES = {"a": "anterior", "b": "middle", "g": "posterior"}
+
+
+def _f(v: Any) -> float:
+    return float(np.asarray(v))
+
+
+def _cap(n: NecrosisInput | None) -> NecroticCap | None:
+    if n is None:
+        return None
+    return NecroticCap(math.radians(n.theta_deg), math.radians(n.phi_deg),
+                       math.radians(n.size_deg))
+
+
+def stress_dict(s: StressResult, radius_m: float, weight_n: float | None) -> dict[str, Any]:
+    """Stress block of the contract: normalised (m⁻², m⁻³) and, with a weight, MPa."""
+    out: dict[str, Any] = {
+        "pole_theta_deg": math.degrees(_f(s.pole_theta)),
+        "pole_phi_deg": math.degrees(_f(s.pole_phi)),
+        "theta_a_deg": math.degrees(_f(s.theta_a)),
+        "p0_bw": _f(s.p0),
+        "pmax_bw": _f(s.p_max),
+        "gradient_index_bw": _f(s.gradient_index),
+        "functional_angle_deg": math.degrees(_f(s.functional_angle)),
+        "pole_in_weight_bearing_area": bool(s.pole_in_weight_bearing_area),
+        "pole_vector": [float(c) for c in np.asarray(s.pole)],
+    }
+    if weight_n is not None:
+        out["p0_mpa"] = out["p0_bw"] * weight_n / 1e6
+        out["pmax_mpa"] = out["pmax_bw"] * weight_n / 1e6
+        out["gradient_index_mpa_per_m"] = out["gradient_index_bw"] * weight_n / 1e6
+    return out
+
+
+def results_dict(a: HipAnalysis) -> dict[str, Any]:
+    """Result object of the JSON contract for one analysed hip."""
+    R = np.asarray(a.R, dtype=float)
+    force: dict[str, Any] = {
+        "R_bw": float(np.linalg.norm(R)),
+        "theta_R_deg": math.degrees(a.theta_R),
+        "R_components_bw": [float(c) for c in R],
+        "source": "reduction_model" if a.force is not None else "given",
+    }
+    if a.force is not None:
+        force["group_tensions_bw_per_m2"] = {
+            _GROUP_NAMES[g]: _f(a.force.tensions[i]) for i, g in enumerate(GROUPS)
+        }
+        force["muscle_forces_bw"] = {
+            name: _f(a.force.muscle_forces[i])
+            for i, name in enumerate(MUSCLE_SETS["9"].names)
+        }
+    nec: dict[str, Any] | None = None
+    if a.necrosis is not None:
+        if a.necrosis.valid and a.necrosis.stress is not None:
+            nec = {"valid": True, "pole_in_cap": a.necrosis.pole_in_cap}
+            nec.update(stress_dict(a.necrosis.stress, a.radius, a.body_weight))
+        else:
+            nec = {"valid": False, "reason": a.necrosis.reason, "message": a.necrosis.message}
+    return {
+        "force": force,
+        "stress": stress_dict(a.stress, a.radius, a.body_weight),
+        "necrosis_stress": nec,
+        "classification": {
+            "overall": a.classification.overall,
+            "criteria": [
+                {"name": c.name, "value": c.value, "unit": c.unit, "category": c.category,
+                 "rule": c.rule}
+                for c in a.classification.criteria
+            ],
+        },
+        "body_weight_n": a.body_weight,
+        "model_version": MODEL_VERSION,
+    }
+
+
+def analyse(inputs: HipInputs) -> HipAnalysis:
+    """Run the models for validated radiograph inputs (raises ModelDomainError)."""
+    return analyse_hip(
+        inputs.l_mm * _MM, inputs.c_mm * _MM, inputs.h_mm * _MM, inputs.z_mm * _MM,
+        inputs.x_mm * _MM, inputs.r_mm * _MM, math.radians(inputs.ce_deg),
+        body_mass=inputs.weight_kg, cap=_cap(inputs.necrosis),
+    )
+
+
+def compute(inputs: HipInputs) -> dict[str, Any]:
+    """Results of the JSON contract for radiograph inputs.
+
+    Raises
+    ------
+    hipmodel.ModelDomainError
+        When the hip lies outside the reduction or stress model's validity.
+    """
+    return results_dict(analyse(inputs))
+
+
+def compute_force(inputs: ForceInputs) -> dict[str, Any]:
+    """Results of the JSON contract for a given force (stress model only)."""
+    a = analyse_force(
+        inputs.force_bw, math.radians(inputs.theta_r_deg), inputs.r_mm * _MM,
+        math.radians(inputs.ce_deg), body_mass=inputs.weight_kg, cap=_cap(inputs.necrosis),
+    )
+    return results_dict(a)

@@ -1,0 +1,209 @@
+"""One hip, from radiograph to reading: the reduction model, the contact stress, the
+necrosis model and the clinical classification chained together (hip-models.md §2-5).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from hipmodel.force import ForceResult, resultant_force
+from hipmodel.indices import GRAVITY, Classification, classify
+from hipmodel.necrosis import NecrosisResult, necrosis_stress
+from hipmodel.stress import StressResult, contact_stress, frontal_force
+from hipmodel.validation import check_range
+
+__all__ = ["NecroticCap", "HipAnalysis", "BatchResult", "analyse_hip", "analyse_force",
+           "analyse_batch"]
+
+
+@dataclass(frozen=True)
+class NecroticCap:
+    """Necrotic, non-weight-bearing cap of the femoral head (§4).
+
+    Attributes
+    ----------
+    theta : float
+        Polar angle of the cap centre from the vertical ϑN [rad].
+    phi : float
+        Azimuth of the cap centre φN, 0 medial, π/2 anterior, π lateral [rad].
+    radius : float
+        Angular radius ϑ0 [rad].
+    """
+
+    theta: float
+    phi: float
+    radius: float
+
+
+@dataclass(frozen=True)
+class HipAnalysis:
+    """Everything the product reports about one hip.
+
+    Attributes
+    ----------
+    R : ndarray, shape (3,)
+        Resultant force R/W_B, model frame [1] (with its small y part when it comes from
+        the reduction model; the stress uses the frontal-plane force |R|, ϑR).
+    theta_R : float
+        Inclination of R from the vertical, positive laterally [rad].
+    force : ForceResult or None
+        Reduction-model details (None when the force was given).
+    stress : StressResult
+        Intact contact stress, normalised (p/W_B [m⁻²], G_p/W_B [m⁻³]).
+    necrosis : NecrosisResult or None
+        Stress with the necrotic cap, when a cap was given.
+    classification : Classification
+        Clinical reading (peak-stress criterion only with a body weight).
+    body_weight : float or None
+        Body weight W_B [N].
+    radius : float
+        Femoral head radius [m].
+    theta_ce : float
+        Centre-edge angle [rad].
+    """
+
+    R: np.ndarray
+    theta_R: float
+    force: ForceResult | None
+    stress: StressResult
+    necrosis: NecrosisResult | None
+    classification: Classification
+    body_weight: float | None
+    radius: float
+    theta_ce: float
+
+
+def _finish(R, theta_R, force, r, theta_ce, body_mass, cap, R_model=None):  # type: ignore[no-untyped-def]
+    check_range("r_mm", r)
+    check_range("ce_deg", theta_ce)
+    weight = None
+    if body_mass is not None:
+        check_range("weight_kg", body_mass)
+        weight = float(body_mass) * GRAVITY
+    stress = contact_stress(R, theta_ce, r)
+    nec = None
+    if cap is not None:
+        nec = necrosis_stress(R, theta_ce, r, cap.theta, cap.phi, cap.radius)
+    p_max_pa = float(stress.p_max) * weight if weight is not None else None
+    reading = classify(float(np.degrees(theta_ce)), float(stress.gradient_index), p_max_pa)
+    R_out = R if R_model is None else R_model
+    return HipAnalysis(R_out, float(theta_R), force, stress, nec, reading, weight, float(r),
+                       float(theta_ce))
+
+
+def analyse_hip(
+    l: float,
+    C: float,
+    H: float,
+    z: float,
+    x: float,
+    r: float,
+    theta_ce: float,
+    *,
+    body_mass: float | None = None,
+    cap: NecroticCap | None = None,
+) -> HipAnalysis:
+    """Analyse one hip from its radiograph parameters.
+
+    Parameters
+    ----------
+    l, C, H, z, x : float
+        Interhip distance, pelvic width, pelvic height, trochanter z and x [m]
+        (see :func:`hipmodel.force.resultant_force`).
+    r : float
+        Femoral head radius [m].
+    theta_ce : float
+        Centre-edge angle [rad].
+    body_mass : float, optional
+        Body mass [kg]; gives stresses in Pa and the peak-stress criterion.
+    cap : NecroticCap, optional
+        Necrotic cap of the femoral head.
+
+    Returns
+    -------
+    HipAnalysis
+
+    Raises
+    ------
+    InputRangeError, ModelDomainError
+
+    Examples
+    --------
+    Hip A of Daniel 2004, Tab. 5.5:
+
+    >>> a = analyse_hip(0.1991, 0.0609, 0.1431, 0.0606, 0.0174, 0.0225, np.radians(32))
+    >>> round(float(a.force.magnitude), 2)
+    2.77
+    """
+    force = resultant_force(l, C, H, z, x)
+    # HIPSTRESS applies the cosine model in the frontal plane: |R| inclined by ϑR. The
+    # small posterior part R_y (≈3 % of |R|) is not carried over, as in the published
+    # method; this is what reproduces Θ of Tab. 5.5 within 0.1°.
+    R_frontal = frontal_force(force.magnitude, force.theta_R)
+    return _finish(R_frontal, force.theta_R, force, r, theta_ce, body_mass, cap, force.R)
+
+
+def analyse_force(
+    R: float,
+    theta_R: float,
+    r: float,
+    theta_ce: float,
+    *,
+    body_mass: float | None = None,
+    cap: NecroticCap | None = None,
+) -> HipAnalysis:
+    """Stress and reading from a known (published or measured) frontal-plane force.
+
+    Parameters
+    ----------
+    R : float
+        |R|/W_B [1].
+    theta_R : float
+        Inclination from the vertical, positive laterally [rad].
+    r, theta_ce, body_mass, cap
+        As for :func:`analyse_hip`.
+
+    Returns
+    -------
+    HipAnalysis
+    """
+    check_range("force_bw", R)
+    check_range("theta_r_deg", theta_R)
+    return _finish(frontal_force(R, theta_R), theta_R, None, r, theta_ce, body_mass, cap)
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Force and intact stress of many hips at once (NaN where not valid).
+
+    Attributes
+    ----------
+    force : ForceResult
+    stress : StressResult
+    valid : ndarray of bool
+        Both models valid for the hip.
+    """
+
+    force: ForceResult
+    stress: StressResult
+    valid: np.ndarray
+
+
+def analyse_batch(
+    l: ArrayLike, C: ArrayLike, H: ArrayLike, z: ArrayLike, x: ArrayLike, r: ArrayLike,
+    theta_ce: ArrayLike,
+) -> BatchResult:
+    """Vectorised force and stress for arrays of hips (population studies).
+
+    Parameters are as for :func:`analyse_hip`, as broadcastable arrays. Hips outside
+    a model's validity are NaN and ``valid`` is False for them; inputs outside their
+    physiological range raise, as everywhere.
+    """
+    force = resultant_force(l, C, H, z, x, strict=False)
+    R = np.where(force.valid[..., None], force.R, np.array([1.0, 0.0, 0.0]))
+    stress = contact_stress(R, theta_ce, r, strict=False)
+    valid = force.valid & stress.valid
+    return BatchResult(force, stress, valid)

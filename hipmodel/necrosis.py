@@ -1,0 +1,359 @@
+"""Contact stress with avascular necrosis: a collapsed, non-weight-bearing cap.
+
+Within the necrotic cap of the femoral head the stress is zero, so the load is carried
+by the intact weight-bearing area less the cap (hip-models.md §4):
+``R = p0 r² [∫_A max(0, n·P) n dΩ − ∫_cap (n·P) n dΩ]``. Both integrals are closed
+form; the pole direction P solves two direction equations and p0 follows from the
+magnitude. :func:`necrosis_stress_numerical` solves the same problem by direct
+quadrature over a sphere grid and serves as an independent check.
+
+Angles of the cap are given in the anatomical frame of the necrosis model: polar angle
+ϑN from the vertical and azimuth φN with 0° medial, 90° anterior, 180° lateral.
+
+References
+----------
+.. [1] Daniel M, Iglič A, Kralj-Iglič V (2006). Hip contact stress during normal and
+   staircase walking: the influence of acetabular anteversion angle and lateral
+   coverage of the acetabulum. J Appl Biomech.
+.. [2] Daniel M (2004). Mathematical simulation of the hip joint loading. Dissertation,
+   CTU Prague, §4.4 (necrosis of the femoral head), Tab. 5.5.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hipmodel.geometry import (
+    acetabular_frame,
+    anatomical_to_model,
+    sphere_grid,
+    unit_from_angles,
+)
+from hipmodel.stress import StressResult, contact_stress, hemisphere_load, pole_angles
+from hipmodel.validation import ModelDomainError, check_range
+
+__all__ = [
+    "NecrosisResult",
+    "cap_load",
+    "necrosis_stress",
+    "necrosis_stress_numerical",
+    "cap_direction",
+]
+
+FloatArray = NDArray[np.float64]
+_EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class NecrosisResult:
+    """Contact stress with a necrotic cap.
+
+    Attributes
+    ----------
+    stress : StressResult or None
+        Pole, p0, peak and indices as for the intact hip (None when not valid).
+    valid : bool
+        False when the case is outside the closed form's validity.
+    reason : str or None
+        Code of the violated condition: ``"cap_beyond_lateral_rim"``,
+        ``"cap_crosses_medial_border"`` or ``"no_solution"``.
+    message : str or None
+        Human explanation.
+    pole_in_cap : bool
+        Whether the stress pole lies inside the necrotic cap (the peak is then on the
+        cap border).
+    """
+
+    stress: StressResult | None
+    valid: bool
+    reason: str | None = None
+    message: str | None = None
+    pole_in_cap: bool = False
+
+
+def cap_direction(theta_n: float, phi_n: float, theta_ce: float) -> FloatArray:
+    """Centre of the cap as a unit vector in the acetabular frame of ϑCE."""
+    u_model = anatomical_to_model(unit_from_angles(theta_n, phi_n))
+    return acetabular_frame(theta_ce) @ u_model
+
+
+def cap_load(cap_centre: ArrayLike, cap_radius: float) -> FloatArray:
+    """Closed-form matrix of the cap integral, ``∫_cap n nᵀ dΩ`` (§4).
+
+    Parameters
+    ----------
+    cap_centre : array_like, shape (3,)
+        Unit vector of the cap centre (any frame).
+    cap_radius : float
+        Angular radius ϑ0 [rad].
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        M such that ``∫_cap (n·P) n dΩ = M P`` for any P with ``n·P > 0`` on the cap.
+
+    Notes
+    -----
+    In the frame with the cap centre as pole the matrix is diagonal,
+    ``π (cos³ϑ0/3 − cos ϑ0 + 2/3)`` twice and ``(2/3) π (1 − cos³ϑ0)`` (the
+    R'_N components of §4 divided by p0 r²); here it is written frame-free as
+    ``α (I − c cᵀ) + β c cᵀ``.
+    """
+    c = np.asarray(cap_centre, dtype=float)
+    k = np.cos(cap_radius)
+    alpha = np.pi * (k**3 / 3.0 - k + 2.0 / 3.0)
+    beta = (2.0 / 3.0) * np.pi * (1.0 - k**3)
+    cc = np.outer(c, c)
+    return alpha * (np.eye(3) - cc) + beta * cc
+
+
+def _tangent_basis(d):  # type: ignore[no-untyped-def]
+    helper = np.array([1.0, 0.0, 0.0]) if abs(d[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    t1 = np.cross(d, helper)
+    t1 /= np.linalg.norm(t1)
+    return t1, np.cross(d, t1)
+
+
+def _solve_direction(load_fn, d, start, tol=1e-13, max_iter=60):  # type: ignore[no-untyped-def]
+    """Find the unit pole P (acetabular frame) with ``load_fn(P) ∥ d`` by a damped
+    Newton iteration on the two tangential components of ``load_fn(P)/|load_fn(P)|``."""
+    t1, t2 = _tangent_basis(d)
+
+    def residual(angles):  # type: ignore[no-untyped-def]
+        P = unit_from_angles(angles[0], angles[1])
+        F = load_fn(P)
+        f = F / np.linalg.norm(F)
+        return np.array([f @ t1, f @ t2])
+
+    th = np.arccos(np.clip(start[2], -1, 1))
+    ang = np.array([th, np.arctan2(start[1], start[0])])
+    res = residual(ang)
+    for _ in range(max_iter):
+        if np.max(np.abs(res)) < tol:
+            break
+        h = 1e-7
+        J = np.empty((2, 2))
+        for k in range(2):
+            e = np.zeros(2)
+            e[k] = h
+            J[:, k] = (residual(ang + e) - residual(ang - e)) / (2 * h)
+        try:
+            step = np.linalg.solve(J, -res)
+        except np.linalg.LinAlgError:
+            return None
+        lam = 1.0
+        while lam > 1e-4:  # backtracking keeps Newton from overshooting
+            trial = ang + lam * step
+            r_trial = residual(trial)
+            if np.linalg.norm(r_trial) < np.linalg.norm(res):
+                break
+            lam *= 0.5
+        ang, res = trial, r_trial
+    if np.max(np.abs(res)) > 1e-9:
+        return None
+    return unit_from_angles(ang[0], ang[1])
+
+
+def _angle(u, v):  # type: ignore[no-untyped-def]
+    return float(np.arccos(np.clip(np.dot(u, v), -1.0, 1.0)))
+
+
+def _finish(R_mag, r, P_a, F, frame, cap_c, cap_radius, p_max):  # type: ignore[no-untyped-def]
+    p0 = R_mag / (r**2 * np.linalg.norm(F))
+    theta_a = _angle(P_a, np.array([0.0, 0.0, 1.0]))
+    pole = frame.T @ P_a
+    theta, phi = pole_angles(pole)
+    gp = -(p0 / r) * np.cos(theta_a)
+    return StressResult(
+        pole=pole,
+        pole_theta=np.asarray(theta),
+        pole_phi=np.asarray(phi),
+        theta_a=np.asarray(theta_a),
+        p0=np.asarray(p0),
+        p_max=np.asarray(p_max(p0, theta_a)),
+        gradient_index=np.asarray(gp),
+        functional_angle=np.asarray(np.pi - theta_a),
+        pole_in_weight_bearing_area=np.asarray(theta_a <= np.pi / 2),
+        valid=np.asarray(True),
+    )
+
+
+def _check(theta_ce, r, theta_n, phi_n, cap_radius):  # type: ignore[no-untyped-def]
+    check_range("ce_deg", theta_ce)
+    check_range("r_mm", r)
+    check_range("necrosis_theta_deg", theta_n)
+    check_range("necrosis_phi_deg", phi_n)
+    check_range("necrosis_size_deg", cap_radius)
+
+
+def _invalid(reason: str, message: str, strict: bool) -> NecrosisResult:
+    if strict:
+        raise ModelDomainError(reason, message)
+    return NecrosisResult(None, False, reason, message)
+
+
+def necrosis_stress(
+    R: ArrayLike,
+    theta_ce: float,
+    r: float,
+    theta_n: float,
+    phi_n: float,
+    cap_radius: float,
+    *,
+    strict: bool = False,
+) -> NecrosisResult:
+    """Contact stress of a hip with a necrotic cap, closed form (§4).
+
+    Parameters
+    ----------
+    R : array_like, shape (3,)
+        Resultant force on the femoral head, model frame [N, or W_B].
+    theta_ce : float
+        Centre-edge angle ϑCE [rad].
+    r : float
+        Femoral head radius [m].
+    theta_n : float
+        Polar angle of the cap centre from the vertical ϑN [rad].
+    phi_n : float
+        Azimuth of the cap centre φN, 0 medial, π/2 anterior, π lateral [rad].
+    cap_radius : float
+        Angular radius of the cap ϑ0 [rad].
+    strict : bool, optional
+        Raise :class:`~hipmodel.validation.ModelDomainError` for a case outside the
+        validity instead of returning ``valid=False``.
+
+    Returns
+    -------
+    NecrosisResult
+
+    Notes
+    -----
+    The closed form holds while the whole cap lies in the loaded area: inside the
+    acetabular hemisphere (for a lateral cap ``ϑN + ϑ0 ≤ ϑCE``) and within π/2 of the
+    pole. The peak is at the pole when the pole is loaded, on the cap border,
+    ``p0 cos(ϑ0 − ∠(P, cap))``, when the pole lies in the cap, and on the rim,
+    ``p0 cos(Θ_a − π/2)``, when the pole lies beyond it.
+
+    Examples
+    --------
+    Hip A of Daniel 2004 (Tab. 5.5), ϑN = 4°, φN = 180°, ϑ0 = 28°:
+
+    >>> from hipmodel.stress import frontal_force
+    >>> R = frontal_force(2.78, np.radians(7.29))
+    >>> res = necrosis_stress(R, np.radians(32), 0.0225, np.radians(4), np.pi, np.radians(28))
+    >>> round(float(res.stress.p_max)), round(float(np.degrees(res.stress.pole_theta)), 1)
+    (7815, 30.0)
+    """
+    _check(theta_ce, r, theta_n, phi_n, cap_radius)
+    R = np.asarray(R, dtype=float)
+    frame = acetabular_frame(theta_ce)
+    c = cap_direction(theta_n, phi_n, theta_ce)
+    if _angle(c, np.array([0.0, 0.0, 1.0])) + cap_radius > np.pi / 2 + _EPS:
+        return _invalid(
+            "cap_beyond_lateral_rim",
+            "outside the necrosis model's validity: the necrotic cap reaches beyond the "
+            "acetabular rim (for a lateral cap ϑN + ϑ0 > ϑCE)",
+            strict,
+        )
+    intact = contact_stress(R, theta_ce, r, strict=strict)
+    if not bool(intact.valid):
+        return _invalid("force_outside_acetabulum", "the intact hip is already invalid", strict)
+    M = cap_load(c, cap_radius)
+    R_mag = float(np.linalg.norm(R))
+    d = frame @ (-R / R_mag)
+
+    def load(P):  # type: ignore[no-untyped-def]
+        return hemisphere_load(P) - M @ P
+
+    P_a = _solve_direction(load, d, frame @ intact.pole)
+    if P_a is None:
+        return _invalid("no_solution", "no stress pole balances this load with the cap", strict)
+    if _angle(c, P_a) + cap_radius > np.pi / 2 + _EPS:
+        return _invalid(
+            "cap_crosses_medial_border",
+            "outside the necrosis model's validity: the necrotic cap crosses the border of "
+            "the loaded area (part of it lies more than 90° from the stress pole)",
+            strict,
+        )
+    in_cap = _angle(c, P_a) < cap_radius
+
+    def peak(p0, theta_a):  # type: ignore[no-untyped-def]
+        if in_cap:
+            return p0 * np.cos(cap_radius - _angle(c, P_a))
+        if theta_a > np.pi / 2:
+            return p0 * np.cos(theta_a - np.pi / 2)
+        return p0
+
+    s = _finish(R_mag, r, P_a, load(P_a), frame, c, cap_radius, peak)
+    return NecrosisResult(s, True, pole_in_cap=in_cap)
+
+
+def necrosis_stress_numerical(
+    R: ArrayLike,
+    theta_ce: float,
+    r: float,
+    theta_n: float,
+    phi_n: float,
+    cap_radius: float,
+    *,
+    n_theta: int = 720,
+    n_phi: int = 1440,
+) -> StressResult:
+    """Independent check of :func:`necrosis_stress` by direct quadrature (§4, §9).
+
+    The load ``∫ max(0, n·P) n dΩ`` over the acetabular hemisphere minus the cap is
+    summed on a midpoint grid aligned with the acetabular axis (so the rim is a grid
+    line), the pole is found by the same direction equations, and the peak is taken as
+    the largest stress on the grid, on the rim and on the cap border sampled finely —
+    not from the peak rule of the closed form. With ``cap_radius = 0`` it checks the
+    intact model.
+
+    Parameters
+    ----------
+    R, theta_ce, r, theta_n, phi_n, cap_radius
+        As for :func:`necrosis_stress` (units [N or W_B], [rad], [m]).
+    n_theta, n_phi : int, optional
+        Grid cells in polar angle (0…π/2) and azimuth.
+
+    Returns
+    -------
+    StressResult
+    """
+    R = np.asarray(R, dtype=float)
+    frame = acetabular_frame(theta_ce)
+    c = cap_direction(theta_n, phi_n, theta_ce)
+    pts, w = sphere_grid(n_theta, n_phi, np.pi / 2)
+    keep = pts @ c <= np.cos(cap_radius) if cap_radius > 0 else np.ones(len(w), bool)
+    pts, w = pts[keep], w[keep]
+    wn = pts * w[:, None]
+
+    def load(P):  # type: ignore[no-untyped-def]
+        return np.maximum(0.0, pts @ P) @ wn
+
+    R_mag = float(np.linalg.norm(R))
+    d = frame @ (-R / R_mag)
+    start = frame @ contact_stress(R, theta_ce, r).pole
+    P_a = _solve_direction(load, d, start, tol=1e-12)
+    if P_a is None:
+        raise ModelDomainError("no_solution", "quadrature found no stress pole")
+    # Candidate points for the peak: grid, pole, rim circle and cap border.
+    s = np.linspace(0, 2 * np.pi, 20000, endpoint=False)
+    rim = np.stack([np.cos(s), np.sin(s), np.zeros_like(s)], -1)
+    cands = [pts, P_a[None, :], rim]
+    if cap_radius > 0:
+        t1, t2 = _tangent_basis(c)
+        border = (
+            np.cos(cap_radius) * c[None, :]
+            + np.sin(cap_radius) * (np.cos(s)[:, None] * t1 + np.sin(s)[:, None] * t2)
+        )
+        cands.append(border)
+    allc = np.concatenate(cands)
+    allowed = (allc[:, 2] >= -1e-12) & (
+        (allc @ c <= np.cos(cap_radius) + 1e-12) if cap_radius > 0 else True
+    )
+    cosmax = float(np.max(np.where(allowed, allc @ P_a, -np.inf)))
+
+    return _finish(R_mag, r, P_a, load(P_a), frame, c, cap_radius, lambda p0, _: p0 * cosmax)
