@@ -38,6 +38,7 @@ __all__ = [
     "contact_stress_frontal",
     "frontal_force",
     "pelvic_to_acetabular",
+    "measured_force_stress",
     "stress_field",
     "hemisphere_load",
     "pole_angles",
@@ -104,6 +105,9 @@ def pole_angle(theta_ra: ArrayLike, *, tol: float = 1e-13, max_iter: int = 50) -
     t = np.where(ok, tr, 0.25)
     lo, hi = t.copy(), t + np.pi / 2
     x = np.interp(t, _TABLE_X, _TABLE_Y)
+    # Each hip stops updating once converged, so a hip's result does not depend on the
+    # other hips of the batch (scalar and batched paths agree exactly).
+    active = np.ones_like(t, dtype=bool)
     for _ in range(max_iter):
         g = _g(x, t)
         neg = g < 0
@@ -115,8 +119,9 @@ def pole_angle(theta_ra: ArrayLike, *, tol: float = 1e-13, max_iter: int = 50) -
         bad = ~((xn > lo) & (xn < hi))
         xn = np.where(bad, 0.5 * (lo + hi), xn)
         step = np.abs(xn - x)
-        x = xn
-        if np.all(step < tol):
+        x = np.where(active, xn, x)
+        active &= step >= tol
+        if not np.any(active):
             break
     # ϑ_Ra = 0 is the symmetric case: the pole is on the axis.
     x = np.where(t == 0.0, 0.0, x)
@@ -177,7 +182,9 @@ def acetabular_stress(
     d = np.pi - ta + np.sin(ta) * np.cos(ta)
     p0 = 3.0 * R * np.cos(ta - theta_ra) / (2.0 * r**2 * d)
     pmax = np.where(ta <= np.pi / 2, p0, p0 * np.cos(ta - np.pi / 2))
-    return AcetabularStress(ta, np.asarray(phi_ra, dtype=float) + 0.0 * ta, p0, pmax)
+    return AcetabularStress(
+        ta, np.asarray(np.asarray(phi_ra, dtype=float) + 0.0 * ta), np.asarray(p0), np.asarray(pmax)
+    )
 
 
 @dataclass(frozen=True)
@@ -373,16 +380,54 @@ def pelvic_to_acetabular(F: ArrayLike, beta: float, gamma: float) -> FloatArray:
         First rotation, about x [rad]; 49.4° for a normal hip, 10° for a dysplastic
         one in the published scripts.
     gamma : float
-        Second rotation, about the (new) z axis [rad]; 70.3° in the published scripts.
+        Second rotation, about z [rad]; 70.3° in the published scripts.
 
     Returns
     -------
     ndarray, shape (..., 3)
-        Components in the acetabular frame (z along the axis of symmetry), obtained as
-        ``Rz(γ) · Rx(β) · F``.
+        Components in the acetabular frame of §3.1, the third along the axis of
+        symmetry.
+
+    Notes
+    -----
+    The specification names the two rotations but not which axis of the rotated frame
+    is the axis of symmetry. We take ``w = Rz(γ) Rx(β) F`` and the rotated x axis as
+    the axis (components returned cyclically as ``(w_y, w_z, w_x)``, still
+    right-handed): it is the only reading in which the published dysplastic angle
+    (β = 10°) loads the rim more than the normal one, as the published maxima say
+    (walking downstairs 2006 vs 8448 m⁻²).
     """
     M = _rot_z(gamma) @ _rot_x(beta)
-    return np.asarray(F, dtype=float) @ M.T
+    w = np.asarray(F, dtype=float) @ M.T
+    return w[..., [1, 2, 0]]
+
+
+def measured_force_stress(
+    F: ArrayLike, beta: float, gamma: float, r: ArrayLike
+) -> AcetabularStress:
+    """Contact stress for a force measured in the pelvic frame (§3.4).
+
+    Parameters
+    ----------
+    F : array_like, shape (..., 3)
+        Force acting on the femoral head in the pelvic frame (x medial, y anterior,
+        z superior) [N, or W_B].
+    beta, gamma : float
+        Orientation of the acetabulum, see :func:`pelvic_to_acetabular` [rad].
+    r : array_like
+        Radius of the articular sphere [m].
+
+    Returns
+    -------
+    AcetabularStress
+        NaN where the load points at or beyond the rim.
+    """
+    load = pelvic_to_acetabular(-np.asarray(F, dtype=float), beta, gamma)
+    mag = np.linalg.norm(load, axis=-1)
+    theta_ra = np.arccos(np.clip(load[..., 2] / mag, -1.0, 1.0))
+    phi_ra = np.arctan2(load[..., 1], load[..., 0])
+    theta_ra = np.where(theta_ra < np.pi / 2, theta_ra, np.nan)
+    return acetabular_stress(mag, theta_ra, phi_ra, r)
 
 
 def hemisphere_load(pole_a: ArrayLike) -> FloatArray:

@@ -1,0 +1,124 @@
+"""Necrosis model (hip-models.md §4): closed form against the published values and
+against direct quadrature over the sphere."""
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from hipmodel import NecroticCap, analyse_hip
+from hipmodel.geometry import acetabular_frame, sphere_grid
+from hipmodel.necrosis import cap_direction, cap_load, necrosis_stress, necrosis_stress_numerical
+from hipmodel.stress import contact_stress, frontal_force, stress_field
+from hipmodel.validation import InputRangeError, ModelDomainError
+from tests.hipmodel.conftest import cases
+
+MM, DEG = 1e-3, np.pi / 180
+
+
+def _args(case):
+    R = frontal_force(case["force_bw"], case["theta_r_deg"] * DEG)
+    return (R, case["ce_deg"] * DEG, case["r_mm"] * MM, case["theta_n_deg"] * DEG,
+            case["phi_n_deg"] * DEG, case["size_deg"] * DEG)
+
+
+@pytest.fixture(scope="module", params=cases("necrosis"))
+def solved(request):
+    case = request.param
+    return case, necrosis_stress(*_args(case)), necrosis_stress_numerical(*_args(case))
+
+
+def test_closed_form_reproduces_published(solved):
+    # Daniel 2004 Tab. 5.5, hip A with necrosis: 7814 m⁻², Θ = 29.97°.
+    case, res, _ = solved
+    assert res.valid
+    assert_allclose(res.stress.p_max, case["pmax_bw"], rtol=0.005)
+    assert abs(np.degrees(res.stress.pole_theta) - case["pole_theta_deg"]) < 0.1
+
+
+def test_closed_form_agrees_with_quadrature_oracle(solved):
+    case, res, num = solved
+    assert_allclose(res.stress.p_max, num.p_max, rtol=0.005)
+    assert abs(np.degrees(res.stress.pole_theta - num.pole_theta)) < 0.1
+    assert_allclose(res.stress.pole, num.pole, atol=2e-3)
+
+
+def test_oracle_reproduces_published_numerical_values(solved):
+    # The spec's direct numerical integration: 7808 m⁻², 29.96°.
+    case, _, num = solved
+    assert_allclose(num.p_max, case["numerical_pmax_bw"], rtol=0.005)
+    assert abs(np.degrees(num.pole_theta) - case["numerical_pole_theta_deg"]) < 0.1
+
+
+def test_full_chain_with_necrosis():
+    a = analyse_hip(0.1991, 0.0609, 0.1431, 0.0606, 0.0174, 0.0225, 32 * DEG,
+                    cap=NecroticCap(4 * DEG, np.pi, 28 * DEG))
+    assert a.necrosis is not None and a.necrosis.valid
+    assert_allclose(a.necrosis.stress.p_max, 7814, rtol=0.005)
+    assert abs(np.degrees(a.necrosis.stress.pole_theta) - 29.97) < 0.1
+    # The necrotic cap takes load off the pole region: the peak roughly doubles.
+    assert a.necrosis.stress.p_max > 2 * a.stress.p_max
+
+
+@pytest.mark.parametrize(("theta_n", "phi_n", "size"),
+                         [(4, 180, 28), (10, 90, 15), (15, 0, 20), (5, 250, 10)])
+def test_stress_field_with_cap_integrates_back_to_R(theta_n, phi_n, size):
+    R = frontal_force(2.78, 7.29 * DEG)
+    ce, r = 32 * DEG, 0.0225
+    res = necrosis_stress(R, ce, r, theta_n * DEG, phi_n * DEG, size * DEG)
+    assert res.valid, res.message
+    pts, w = sphere_grid(1000, 2000)
+    frame = acetabular_frame(ce)
+    cap_c = frame.T @ cap_direction(theta_n * DEG, phi_n * DEG, ce)
+    p = stress_field(pts, res.stress.pole, res.stress.p0, frame[2], cap_centre=cap_c,
+                     cap_radius=size * DEG)
+    back = -(p * w) @ pts * r**2
+    assert_allclose(np.linalg.norm(back), np.linalg.norm(R), rtol=1e-3)
+    ang = np.degrees(np.arccos(back @ R / np.linalg.norm(back) / np.linalg.norm(R)))
+    assert ang < 0.05
+
+
+def test_cap_matrix_matches_quadrature():
+    c = np.array([0.3, -0.2, 0.9])
+    c /= np.linalg.norm(c)
+    pts, w = sphere_grid(800, 1600)
+    inside = pts @ c > np.cos(0.4)
+    num = (pts[inside] * w[inside, None]).T @ pts[inside]
+    assert_allclose(cap_load(c, 0.4), num, atol=5e-5)
+
+
+def test_zero_cap_oracle_equals_intact():
+    R = frontal_force(2.78, 7.29 * DEG)
+    intact = contact_stress(R, 32 * DEG, 0.0225)
+    num = necrosis_stress_numerical(R, 32 * DEG, 0.0225, 0.0, 0.0, 0.0)
+    assert_allclose(num.p_max, intact.p_max, rtol=1e-3)
+    assert abs(np.degrees(num.pole_theta - intact.pole_theta)) < 0.02
+
+
+def test_cap_beyond_lateral_rim_is_reported_not_computed():
+    R = frontal_force(2.78, 7.29 * DEG)
+    res = necrosis_stress(R, 32 * DEG, 0.0225, 10 * DEG, np.pi, 28 * DEG)  # 10 + 28 > 32
+    assert not res.valid and res.stress is None
+    assert res.reason == "cap_beyond_lateral_rim"
+    assert "rim" in (res.message or "")
+    with pytest.raises(ModelDomainError, match="beyond the acetabular rim"):
+        necrosis_stress(R, 32 * DEG, 0.0225, 10 * DEG, np.pi, 28 * DEG, strict=True)
+
+
+def test_cap_crossing_medial_border_is_reported_not_computed():
+    # A large medial cap reaches more than 90° from the (lateral) pole.
+    R = frontal_force(2.78, 7.29 * DEG)
+    res = necrosis_stress(R, 32 * DEG, 0.0225, 60 * DEG, 0.0, 40 * DEG)
+    assert not res.valid and res.reason == "cap_crosses_medial_border"
+
+
+def test_pole_outside_cap_peak_is_p0():
+    R = frontal_force(2.78, 7.29 * DEG)
+    res = necrosis_stress(R, 32 * DEG, 0.0225, 20 * DEG, 0.0, 10 * DEG)  # small medial cap
+    assert res.valid and not res.pole_in_cap
+    assert res.stress.p_max == res.stress.p0
+
+
+def test_necrosis_inputs_are_range_checked():
+    R = frontal_force(2.78, 7.29 * DEG)
+    with pytest.raises(InputRangeError, match=r"necrosis_size_deg .*1 and 60 deg; 75 deg"):
+        necrosis_stress(R, 32 * DEG, 0.0225, 4 * DEG, np.pi, 75 * DEG)
