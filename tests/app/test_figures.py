@@ -1,0 +1,354 @@
+"""Figures of an analysis (app/figures.py): the frontal section SVG and the stress maps.
+
+Reference case: hip A of Daniel 2004, Tab. 5.5 (hip-models.md §9), body mass 70 kg. The
+expected numbers come from :func:`app.services.compute.compute`, never hard-coded, and
+the colours of the maps are checked against the stress field itself.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import re
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from typing import Any
+
+import numpy as np
+import pytest
+from matplotlib import colormaps
+from matplotlib.colors import to_rgb
+from matplotlib.image import imread
+
+from app import figures
+from app.schemas.inputs import HipInputs
+from app.services.compute import compute
+from hipmodel.geometry import acetabular_frame, anatomical_to_model, unit_from_angles
+from hipmodel.stress import stress_field
+
+SVG = "{http://www.w3.org/2000/svg}"
+HIP_A = {
+    "l_mm": 199.1, "c_mm": 60.9, "h_mm": 143.1, "z_mm": 60.6, "x_mm": 17.4,
+    "r_mm": 22.5, "ce_deg": 32.0, "weight_kg": 70.0,
+    "necrosis": {"theta_deg": 4.0, "phi_deg": 180.0, "size_deg": 28.0},
+}
+
+
+def _record(**changes: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+    inputs = HipInputs(**{**HIP_A, **changes}).model_dump()
+    return inputs, compute(HipInputs(**inputs))
+
+
+@pytest.fixture(scope="module")
+def hip_a() -> tuple[dict[str, Any], dict[str, Any]]:
+    return _record()
+
+
+@pytest.fixture(scope="module")
+def hip_a_no_weight() -> tuple[dict[str, Any], dict[str, Any]]:
+    return _record(weight_kg=None, necrosis=None)
+
+
+def _by_class(root: ET.Element, cls: str) -> list[ET.Element]:
+    return [e for e in root.iter() if cls in (e.get("class") or "").split()]
+
+
+def _text_of(e: ET.Element) -> str:
+    return "".join(e.itertext())
+
+
+def _centre(root: ET.Element) -> tuple[float, float, float]:
+    (circle,) = _by_class(root, "articular-circle")
+    return float(circle.get("cx")), float(circle.get("cy")), float(circle.get("r"))
+
+
+def _frontal_angle(cx: float, cy: float, x: float, y: float) -> float:
+    """Angle from the upward vertical [deg], positive lateral (screen left)."""
+    return math.degrees(math.atan2(cx - x, cy - y))
+
+
+# ----------------------------------------------------------------- frontal section SVG
+
+
+def test_section_is_an_embeddable_svg_element(hip_a):
+    inputs, results = hip_a
+    svg = figures.frontal_section_svg(inputs, results)
+    assert svg.startswith("<svg ") and not svg.startswith("<?xml")
+    root = ET.fromstring(svg)
+    assert root.tag == f"{SVG}svg"
+    assert root.get("role") == "img"
+    assert re.fullmatch(r"0 0 \d+ \d+", root.get("viewBox"))
+    assert float(root.get("width")) > 0 and float(root.get("height")) > 0
+    title = root.find(f"{SVG}title")
+    assert title is not None and "Frontal section" in title.text
+    assert f"{results['stress']['pmax_bw']:.0f}" in title.text
+    assert root.get("aria-labelledby").split()[0] == title.get("id")
+    for label in ("lateral", "medial", "superior"):
+        assert any(_text_of(t) == label for t in root.iter(f"{SVG}text"))
+
+
+def test_force_arrow_leans_laterally_at_theta_r(hip_a):
+    inputs, results = hip_a
+    root = ET.fromstring(figures.frontal_section_svg(inputs, results))
+    cx, cy, _ = _centre(root)
+    (arrow,) = _by_class(root, "force-arrow")
+    path = arrow.find(f"{SVG}path")
+    assert arrow.find(f"{SVG}polygon") is not None  # arrow head
+    x0, y0, x1, y1 = map(float, re.findall(r"-?\d+(?:\.\d+)?", path.get("d")))
+    assert (x0, y0) == pytest.approx((cx, cy))  # through the centre of the head
+    assert y1 > cy and x1 < cx  # down and lateral (lateral is on the left)
+    downward = math.degrees(math.atan2(cx - x1, y1 - cy))
+    assert downward == pytest.approx(results["force"]["theta_R_deg"], abs=0.2)
+    labels = [_text_of(e) for e in _by_class(root, "force-label")]
+    assert labels == [f"R/W_B = {results['force']['R_bw']:.2f}"]
+
+
+def test_stress_pole_marker_sits_on_the_surface_at_theta(hip_a):
+    inputs, results = hip_a
+    root = ET.fromstring(figures.frontal_section_svg(inputs, results))
+    cx, cy, r = _centre(root)
+    (pole,) = _by_class(root, "stress-pole")
+    marker = pole.find(f"{SVG}circle")
+    x, y = float(marker.get("cx")), float(marker.get("cy"))
+    assert math.hypot(x - cx, y - cy) == pytest.approx(r, abs=0.05)
+    theta = results["stress"]["pole_theta_deg"]
+    assert _frontal_angle(cx, cy, x, y) == pytest.approx(theta, abs=0.1)
+    assert any(f"Θ = {theta:.1f}°" in _text_of(e) for e in _by_class(root, "pole-label"))
+
+
+def test_peak_label_and_profile_match_the_result(hip_a):
+    inputs, results = hip_a
+    root = ET.fromstring(figures.frontal_section_svg(inputs, results))
+    (peak,) = _by_class(root, "peak-label")
+    text = _text_of(peak)
+    assert f"{results['stress']['pmax_bw']:.0f} m⁻²" in text
+    assert "3582" in text  # hip A, cf. 3595 m⁻² published (Daniel 2004, Tab. 5.5)
+    assert f"{results['stress']['pmax_mpa']:.2f} MPa" in text
+    # the deepest point of the radial profile is at the pole (intact hip, pole inside)
+    cx, cy, r = _centre(root)
+    (profile,) = _by_class(root, "stress-profile")
+    pts = np.array([[float(c) for c in p.split(",")] for p in profile.get("points").split()])
+    dist = np.hypot(pts[:, 0] - cx, pts[:, 1] - cy)
+    k = int(np.argmin(dist))
+    theta = results["stress"]["pole_theta_deg"]
+    assert _frontal_angle(cx, cy, *pts[k]) == pytest.approx(theta, abs=0.5)
+    # depth ∝ p; by default one scale for the intact and the necrotic drawing of a record
+    scale = max(results["stress"]["pmax_bw"], results["necrosis_stress"]["pmax_bw"])
+    assert r - dist[k] == pytest.approx(0.52 * r * results["stress"]["pmax_bw"] / scale,
+                                        rel=0.01)
+    own = ET.fromstring(figures.frontal_section_svg(
+        inputs, results, stress_scale_bw=results["stress"]["pmax_bw"]))
+    (profile,) = _by_class(own, "stress-profile")
+    pts2 = np.array([[float(c) for c in p.split(",")] for p in profile.get("points").split()])
+    assert r - np.hypot(pts2[:, 0] - cx, pts2[:, 1] - cy).min() == pytest.approx(0.52 * r,
+                                                                                 rel=0.01)
+    # nothing loaded laterally of the rim (ϑCE) or 90° or more from the pole
+    angles = np.array([_frontal_angle(cx, cy, *q) for q in pts])
+    assert angles.max() <= inputs["ce_deg"] + 0.5
+    assert angles.min() >= theta - 90.5
+
+
+def test_necrosis_drawing_shows_the_cap_and_its_own_peak(hip_a):
+    inputs, results = hip_a
+    intact = figures.frontal_section_svg(inputs, results)
+    nec_svg = figures.frontal_section_svg(inputs, results, with_necrosis=True)
+    assert nec_svg != intact
+    root = ET.fromstring(nec_svg)
+    nec = results["necrosis_stress"]
+    assert nec["valid"]
+    (peak,) = _by_class(root, "peak-label")
+    assert f"{nec['pmax_bw']:.0f} m⁻²" in _text_of(peak)
+    assert 7700 < nec["pmax_bw"] < 7850  # 7814 published, 7808 by integration (§9)
+    assert len(_by_class(root, "necrotic-cap")) == 1
+    assert not _by_class(ET.fromstring(intact), "necrotic-cap")
+    ids = {e.get("id") for e in root.iter() if e.get("id")}
+    ids_intact = {e.get("id") for e in ET.fromstring(intact).iter() if e.get("id")}
+    assert not ids & ids_intact  # both can sit in one HTML page
+    # the stress is zero inside the cap: no profile point lies within its frontal trace
+    cx, cy, _ = _centre(root)
+    lo = -(inputs["necrosis"]["size_deg"] - inputs["necrosis"]["theta_deg"])
+    hi = inputs["necrosis"]["theta_deg"] + inputs["necrosis"]["size_deg"]
+    for profile in _by_class(root, "stress-profile"):
+        for p in profile.get("points").split():
+            x, y = map(float, p.split(","))
+            if math.hypot(x - cx, y - cy) < 0.99 * _centre(root)[2]:
+                assert not (lo + 0.5 < _frontal_angle(cx, cy, x, y) < hi - 0.5)
+
+
+def test_invalid_necrosis_draws_the_intact_hip_with_a_note():
+    # ϑN + ϑ0 = 50° > ϑCE = 32°: the cap reaches beyond the lateral rim (§4)
+    inputs, results = _record(necrosis={"theta_deg": 20.0, "phi_deg": 180.0,
+                                        "size_deg": 30.0})
+    assert results["necrosis_stress"]["valid"] is False
+    root = ET.fromstring(figures.frontal_section_svg(inputs, results, with_necrosis=True))
+    (peak,) = _by_class(root, "peak-label")
+    assert f"{results['stress']['pmax_bw']:.0f} m⁻²" in _text_of(peak)
+    (note,) = _by_class(root, "note")
+    assert "outside the model's validity" in " ".join(t.text for t in note)
+    desc = root.find(f"{SVG}desc").text
+    assert results["necrosis_stress"]["message"] in desc
+    assert not _by_class(root, "necrotic-cap")
+
+
+def test_section_without_weight_has_no_mpa(hip_a_no_weight):
+    inputs, results = hip_a_no_weight
+    svg = figures.frontal_section_svg(inputs, results, with_necrosis=True)
+    root = ET.fromstring(svg)
+    assert "MPa" not in svg
+    assert "no necrosis" in _text_of(_by_class(root, "note")[0])
+
+
+def test_section_renders_in_a_weasyprint_pdf(hip_a):
+    weasyprint = pytest.importorskip("weasyprint")
+    from pypdf import PdfReader
+
+    inputs, results = hip_a
+    html = ("<html><body><h1>Report</h1>"
+            + figures.frontal_section_svg(inputs, results)
+            + figures.frontal_section_svg(inputs, results, with_necrosis=True)
+            + f'<img src="{figures.png_data_uri(figures.stress_map_png(inputs, results))}">'
+            + "</body></html>")
+    pdf = weasyprint.HTML(string=html, base_url=".").write_pdf()
+    text = "".join(page.extract_text() for page in PdfReader(io.BytesIO(pdf)).pages)
+    assert f"{results['stress']['pmax_bw']:.0f}" in text
+    assert f"{results['necrosis_stress']['pmax_bw']:.0f}" in text
+    reader = PdfReader(io.BytesIO(pdf))
+    assert any("/XObject" in (p.get("/Resources") or {}) for p in reader.pages)
+
+
+# ------------------------------------------------------------------------ stress maps
+
+
+def _render(inputs, results, **kw):
+    fig = figures.stress_map_figure(inputs, results, **kw)
+    img = imread(io.BytesIO(figures.figure_bytes(fig, "png")))[..., :3]
+    return fig, img
+
+
+def _pixel(fig, img, h: float, v: float) -> np.ndarray:
+    x, y = fig.axes[0].transData.transform((h, v))
+    return img[int(img.shape[0] - y), int(x)]
+
+
+def _model_point(view: str, h: float, v: float) -> np.ndarray:
+    d = math.sqrt(1 - h * h - v * v)
+    return np.array([-d, v, h]) if view == "top" else np.array([-v, -d, h])
+
+
+def test_stress_map_png_is_a_real_png(hip_a):
+    inputs, results = hip_a
+    png = figures.stress_map_png(inputs, results, dpi=100)
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    img = imread(io.BytesIO(png))
+    assert img.shape[:2] == (440, 520)
+    assert len(png) < 300_000
+    fig, same = _render(inputs, results, dpi=100)
+    np.testing.assert_array_equal(img[..., :3], same)
+
+
+def test_top_view_pole_has_the_top_colour_and_unloaded_area_is_grey(hip_a):
+    inputs, results = hip_a
+    fig, img = _render(inputs, results, view="top")
+    top = np.array(colormaps[figures.COLORMAP](1.0)[:3])
+    grey = np.array(to_rgb(figures.ZERO_STRESS_COLOUR))
+    pole = np.array(results["stress"]["pole_vector"])
+    h, v, visible = figures.project_to_view(pole, "top")
+    assert visible
+    np.testing.assert_allclose(_pixel(fig, img, float(h), float(v)), top, atol=0.02)
+    # laterally beyond the rim: the field is zero there (oracle: hipmodel.stress_field)
+    axis = acetabular_frame(math.radians(inputs["ce_deg"]))[2]
+    outside = _model_point("top", -0.85, 0.0)
+    assert stress_field(outside[None], pole, results["stress"]["p0_bw"], axis)[0] == 0.0
+    np.testing.assert_allclose(_pixel(fig, img, -0.85, 0.0), grey, atol=0.01)
+    # a loaded point has the colour of its stress on the scale 0 … p_max
+    for h, v in [(0.3, 0.3), (0.55, -0.2), (-0.2, 0.6)]:
+        p = stress_field(_model_point("top", h, v)[None], pole, results["stress"]["p0_bw"],
+                         axis)[0]
+        assert p > 0
+        expected = colormaps[figures.COLORMAP](p / results["stress"]["pmax_bw"])[:3]
+        np.testing.assert_allclose(_pixel(fig, img, h, v), expected, atol=0.03)
+    # the grey region is a real part of the picture, not a stray pixel
+    grey_fraction = np.mean(np.all(np.abs(img - grey) < 0.01, axis=-1))
+    assert grey_fraction > 0.05
+
+
+def test_frontal_view_and_fixed_scale(hip_a_no_weight):
+    inputs, results = hip_a_no_weight
+    pole = np.array(results["stress"]["pole_vector"])
+    axis = acetabular_frame(math.radians(inputs["ce_deg"]))[2]
+    p0 = results["stress"]["p0_bw"]
+    pmax = results["stress"]["pmax_bw"]
+    h, v, visible = figures.project_to_view(pole, "frontal")
+    assert visible  # the pole is in the frontal plane: on the outline of this view
+    hh, vv = 0.9 * float(h), 0.9 * float(v)
+    p = stress_field(_model_point("frontal", hh, vv)[None], pole, p0, axis)[0]
+    fig, img = _render(inputs, results, view="frontal")
+    np.testing.assert_allclose(_pixel(fig, img, hh, vv),
+                               colormaps[figures.COLORMAP](p / pmax)[:3], atol=0.03)
+    # inferior half is not loaded
+    np.testing.assert_allclose(_pixel(fig, img, 0.0, -0.6),
+                               to_rgb(figures.ZERO_STRESS_COLOUR), atol=0.01)
+    # colour bar in m⁻² without a weight; a fixed scale moves the pole colour down
+    assert "m$^{-2}$" in fig.axes[1].get_ylabel()
+    fig2, img2 = _render(inputs, results, view="frontal", vmax=2 * pmax)
+    np.testing.assert_allclose(_pixel(fig2, img2, hh, vv),
+                               colormaps[figures.COLORMAP](p / (2 * pmax))[:3], atol=0.03)
+
+
+def test_necrotic_cap_is_hatched_in_its_own_colour(hip_a):
+    inputs, results = hip_a
+    fig, img = _render(inputs, results, view="top", with_necrosis=True)
+    n = inputs["necrosis"]
+    centre = anatomical_to_model(unit_from_angles(math.radians(n["theta_deg"]),
+                                                  math.radians(n["phi_deg"])))
+    h, v, _ = figures.project_to_view(centre, "top")
+    x, y = fig.axes[0].transData.transform((float(h), float(v)))
+    row, col = int(img.shape[0] - y), int(x)
+    window = img[row - 10:row + 10, col - 10:col + 10].reshape(-1, 3)
+    cap = np.array(to_rgb(figures.CAP_COLOUR))
+    is_cap = np.all(np.abs(window - cap) < 0.03, axis=-1)
+    assert is_cap.mean() > 0.4  # the rest are the hatch lines
+    assert (window.sum(axis=-1) < 0.6).mean() > 0.05
+    # the colour scale tops at the necrotic peak, which appears on the map
+    top = np.array(colormaps[figures.COLORMAP](1.0)[:3])
+    assert np.any(np.all(np.abs(img - top) < 0.04, axis=-1))
+    assert "5.34" in fig.texts[1].get_text()  # p_max = 7781 m⁻² × 686.7 N
+    intact_fig, intact = _render(inputs, results, view="top")
+    assert not np.array_equal(intact, img)
+
+
+def test_stress_map_svg_and_bad_view(hip_a):
+    inputs, results = hip_a
+    svg = figures.stress_map_svg(inputs, results, view="frontal")
+    assert ET.fromstring(svg.split("?>", 1)[-1].strip()).tag == f"{SVG}svg"
+    with pytest.raises(ValueError, match="view must be 'top' or 'frontal'"):
+        figures.stress_map_png(inputs, results, view="side")
+
+
+def test_importing_figures_leaves_pyplot_alone():
+    code = "import sys, app.figures; sys.exit('matplotlib.pyplot' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
+
+
+# -------------------------------------------------------------------------- sweeps
+
+
+def test_ce_sweep_peak_falls_with_coverage():
+    fig = figures.ce_sweep_figure()
+    ax_p, ax_theta = fig.axes[:2]
+    ce, pmax = ax_p.lines[0].get_data()
+    ok = np.isfinite(pmax)
+    assert not ok[0]  # ϑCE + ϑR ≤ 0: no solution, left out
+    assert np.all(np.diff(np.asarray(pmax)[ok]) < 0)
+    theta = np.asarray(ax_theta.lines[0].get_data()[1])
+    assert np.all(np.diff(theta[ok]) < 0)  # the pole moves medially with more coverage
+
+
+def test_gradient_sweep_changes_sign_where_the_pole_crosses_the_rim():
+    fig = figures.gradient_sweep_figure()
+    ce, gp = (np.asarray(a, dtype=float) for a in fig.axes[0].lines[0].get_data())
+    theta = np.asarray(figures.ce_sweep_figure().axes[1].lines[0].get_data()[1])
+    ok = np.isfinite(gp)
+    assert np.all(np.sign(gp[ok]) == np.sign(theta[ok] - ce[ok]))
+    assert gp[ok][0] > 0 > gp[ok][-1]
