@@ -124,7 +124,8 @@ def _run(args: argparse.Namespace) -> int:
     except InputRangeError as exc:
         return _fail(args, "invalid_input", exc.field, str(exc))
     except OptimisationError as exc:
-        return _fail(args, "solver_failed", exc.criterion or None, str(exc))
+        # reason: "infeasible", "solver_failed" or "check_failed"; field: the criterion.
+        return _fail(args, exc.reason, exc.criterion or None, str(exc))
     if args.json:
         data = [result_json(r) for r in results]
         out: Any = data[0] if len(data) == 1 else data
