@@ -1,0 +1,193 @@
+"""The interactive 3D stress viewer, on the application's own origin and login.
+
+- ``GET /viewer/analyses/{id}`` serves viser's bundled client page (the iframe of the
+  result page) to a logged-in user who may see that analysis.
+- ``WS /viewer/analyses/{id}`` (the same path: the client connects to its own URL) is
+  the relay. It authenticates the connection (session cookie or API key), checks the
+  Origin and the right to see the analysis *before* accepting, accepts the client's
+  ``viser-v1.1.1`` subprotocol, then forwards frames both ways to the private viser
+  server with a one-time ticket bound to that analysis. Refused connections get an
+  HTTP 403 at the handshake and never a scene message.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+from urllib.parse import urlsplit
+
+import msgspec
+import websockets
+from fastapi import APIRouter, WebSocket
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import HTMLResponse
+from starlette.websockets import WebSocketDisconnect
+
+from app.api.deps import PageUser, SessionDep, user_from_connection
+from app.core.db import get_database
+from app.services.analyses import get_analysis_for_user
+from app.services.errors import NotFound
+from app.viewer.service import SUBPROTOCOL, SceneRequest, service_for
+
+__all__ = ["router", "client_html"]
+
+log = logging.getLogger(__name__)
+
+router = APIRouter(prefix="/viewer", tags=["viewer"], include_in_schema=False)
+
+#: Client → server message types never forwarded: the share button would open a public
+#: tunnel to the private server.
+_BLOCKED_TYPES = frozenset({"ShareUrlRequest", "ShareUrlDisconnect"})
+_MAX_FRAME = 64 * 1024 * 1024  # renders for "save image" are a few MB
+
+# Close codes (RFC 6455 / viser's client).
+_POLICY = 1008
+_VERSION_MISMATCH = 1002  # the viser client shows "version mismatch" for this one
+_UNAVAILABLE = 1011
+
+
+@lru_cache(maxsize=1)
+def client_html() -> bytes:
+    """viser's bundled single-file client (``viser/client/build/index.html``)."""
+    import viser
+
+    return (Path(viser.__file__).parent / "client" / "build" / "index.html").read_bytes()
+
+
+def _has_scene(results: Any) -> bool:
+    return isinstance(results, dict) and isinstance(results.get("stress"), dict)
+
+
+@router.get("/analyses/{analysis_id}", response_class=HTMLResponse, name="viewer_page")
+def viewer_page(analysis_id: int, user: PageUser, session: SessionDep) -> HTMLResponse:
+    """The viewer page of one analysis (viser's client, talking to the relay below)."""
+    analysis = get_analysis_for_user(session, analysis_id, user)
+    if not _has_scene(analysis.results):
+        raise NotFound("this analysis has no contact stress to show")
+    body = client_html()
+    return HTMLResponse(
+        body,
+        headers={
+            "Cache-Control": "private, no-store",
+            # The result page embeds this page in an iframe of the same origin.
+            "X-Frame-Options": "SAMEORIGIN",
+            "Content-Security-Policy": "frame-ancestors 'self'",
+            "Referrer-Policy": "same-origin",
+        },
+    )
+
+
+def _authorise(conn: WebSocket, analysis_id: int) -> SceneRequest | None:
+    """The scene this connection may see, or None (unknown user, no access, no stress)."""
+    with get_database(conn).session() as session:
+        user = user_from_connection(conn, session)
+        if user is None:
+            return None
+        try:
+            analysis = get_analysis_for_user(session, analysis_id, user)
+        except NotFound:
+            return None
+        if not _has_scene(analysis.results):
+            return None
+        return SceneRequest(
+            analysis_id=analysis.id,
+            inputs=dict(analysis.inputs),
+            results=dict(analysis.results),
+            title=f"Analysis {analysis.id}",
+        )
+
+
+def _same_origin(conn: WebSocket) -> bool:
+    """Browsers send Origin on websockets; refuse cross-site pages (CSWSH)."""
+    origin = conn.headers.get("origin")
+    if origin is None:  # non-browser clients (API keys, tests)
+        return True
+    return urlsplit(origin).netloc.lower() == conn.headers.get("host", "").lower()
+
+
+def _blocked(data: bytes) -> bool:
+    try:
+        message = msgspec.msgpack.decode(data)
+    except msgspec.DecodeError:
+        return True
+    return not isinstance(message, dict) or message.get("type") in _BLOCKED_TYPES
+
+
+@router.websocket("/analyses/{analysis_id}")
+async def viewer_socket(websocket: WebSocket, analysis_id: int) -> None:
+    """Relay between the browser's viser client and the private viser server."""
+    offered: list[str] = list(websocket.scope.get("subprotocols") or [])
+    if not _same_origin(websocket):
+        await websocket.close(code=_POLICY)
+        return
+    request = await run_in_threadpool(_authorise, websocket, analysis_id)
+    if request is None:
+        await websocket.close(code=_POLICY)
+        return
+    if SUBPROTOCOL not in offered:
+        other = next((p for p in offered if p.startswith("viser-v")), None)
+        if other is None:
+            await websocket.close(code=_POLICY)
+            return
+        # Tell an outdated cached client why, as viser's own server does.
+        await websocket.accept(subprotocol=other)
+        await websocket.close(
+            code=_VERSION_MISMATCH,
+            reason=f"Version mismatch. Client: {other[7:]}, Server: {SUBPROTOCOL[7:]}",
+        )
+        return
+
+    service = service_for(websocket.app)
+    ticket = await run_in_threadpool(service.issue_ticket, request)
+    try:
+        upstream = await websockets.connect(
+            service.upstream_url(ticket),
+            subprotocols=[websockets.Subprotocol(SUBPROTOCOL)],
+            max_size=_MAX_FRAME,
+            compression=None,
+            open_timeout=10,
+        )
+    except (OSError, websockets.InvalidHandshake, TimeoutError):
+        log.exception("viewer upstream unavailable")
+        await websocket.close(code=_UNAVAILABLE)
+        return
+
+    await websocket.accept(subprotocol=SUBPROTOCOL)
+
+    async def downstream() -> None:
+        async for frame in upstream:
+            if isinstance(frame, bytes):
+                await websocket.send_bytes(frame)
+            else:
+                await websocket.send_text(frame)
+
+    async def upstream_pump() -> None:
+        while True:
+            message = await websocket.receive()
+            if message["type"] == "websocket.disconnect":
+                return
+            data = message.get("bytes")
+            if data is None:
+                continue  # the viser client only sends binary frames
+            if not _blocked(data):
+                await upstream.send(data)
+
+    tasks = [asyncio.create_task(downstream()), asyncio.create_task(upstream_pump())]
+    try:
+        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for task in tasks:
+            task.cancel()
+        for task in tasks:
+            with contextlib.suppress(
+                asyncio.CancelledError, websockets.ConnectionClosed, WebSocketDisconnect,
+                RuntimeError,
+            ):
+                await task
+        await upstream.close()
+        with contextlib.suppress(RuntimeError, WebSocketDisconnect):
+            await websocket.close(code=1001)

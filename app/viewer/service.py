@@ -1,0 +1,499 @@
+"""Serving stress scenes with viser, privately, one scene per browser connection.
+
+One :class:`viser.ViserServer` runs on 127.0.0.1 (an OS-chosen port) in its own thread.
+It is never exposed: browsers reach it only through the websocket relay of
+:mod:`app.api.routes.viewer`, which checks the login and the right to see the analysis
+first. The relay then asks :meth:`ViewerService.issue_ticket` for a one-time ticket bound
+to that analysis and opens its upstream connection on ``/hipstress/<ticket>``. When
+viser reports the new client, the service reads the ticket back from the connection's
+request path, consumes it and builds that client's own scene and controls
+(``client.scene`` / ``client.gui``), so two browsers never share an analysis and a
+connection without a valid ticket gets an empty scene.
+
+Scene descriptions (mesh, colours, geometry, and the glTF bytes of the coloured sphere)
+are cached per (analysis id, :class:`~app.viewer.scene.SceneOptions`); stored analyses
+are immutable, so the id identifies the content.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import io
+import logging
+import math
+import secrets
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from app.viewer.scene import (
+    RESOLUTIONS,
+    SceneOptions,
+    State,
+    StressScene,
+    build_stress_scene,
+    has_necrosis,
+    stress_unit,
+)
+
+__all__ = [
+    "SUBPROTOCOL",
+    "SceneRequest",
+    "ViewerService",
+    "service_for",
+    "viewer_service",
+]
+
+log = logging.getLogger(__name__)
+
+#: Websocket subprotocol of the bundled viser client (the version is pinned).
+SUBPROTOCOL = "viser-v1.1.1"
+_TICKET_PATH = "/hipstress/"
+
+# Labels of the GUI controls (the tests look for them).
+_STATE_LABELS = {"intact": "intact", "necrosis": "with necrosis"}
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneRequest:
+    """What one authorised browser connection may see.
+
+    Attributes
+    ----------
+    analysis_id : int
+        Id of the stored analysis (cache key).
+    inputs, results : mapping
+        The stored inputs and results of that analysis.
+    title : str
+        Heading of the control panel (no patient data).
+    """
+
+    analysis_id: int
+    inputs: Mapping[str, Any]
+    results: Mapping[str, Any]
+    title: str = ""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class _Built:
+    scene: StressScene
+    glb: bytes
+    build_s: float
+
+
+class _SceneCache:
+    """Thread-safe LRU of built scenes keyed by (analysis id, options)."""
+
+    def __init__(self, size: int) -> None:
+        self._size = size
+        self._items: OrderedDict[tuple[int, SceneOptions], _Built] = OrderedDict()
+        self._lock = threading.Lock()
+        self.hits = 0
+        self.misses = 0
+
+    def get(self, request: SceneRequest, options: SceneOptions) -> _Built:
+        key = (request.analysis_id, options)
+        with self._lock:
+            built = self._items.get(key)
+            if built is not None:
+                self._items.move_to_end(key)
+                self.hits += 1
+                return built
+        t0 = time.perf_counter()
+        scene = build_stress_scene(request.inputs, request.results, options)
+        glb = scene.glb()
+        built = _Built(scene, glb, time.perf_counter() - t0)
+        with self._lock:
+            self.misses += 1
+            self._items[key] = built
+            while len(self._items) > self._size:
+                self._items.popitem(last=False)
+        return built
+
+    def clear(self) -> None:
+        with self._lock:
+            self._items.clear()
+
+
+class ViewerService:
+    """The private viser server, its tickets and the scene cache.
+
+    Parameters
+    ----------
+    host : str, optional
+        Interface of the private server; keep it on loopback.
+    ticket_ttl_s : float, optional
+        Lifetime of an unused ticket [s].
+    cache_size : int, optional
+        Number of built scenes kept.
+    """
+
+    def __init__(
+        self, *, host: str = "127.0.0.1", ticket_ttl_s: float = 30.0, cache_size: int = 64
+    ) -> None:
+        self.host = host
+        self.ticket_ttl_s = ticket_ttl_s
+        self.cache = _SceneCache(cache_size)
+        self._server: Any = None
+        self._tickets: dict[str, tuple[float, SceneRequest]] = {}
+        self._lock = threading.Lock()
+        self._views: dict[int, _ClientView] = {}
+
+    # -- life cycle -------------------------------------------------------------------
+    @property
+    def running(self) -> bool:
+        """Whether the private viser server is up."""
+        return self._server is not None
+
+    def start(self) -> None:
+        """Start the private viser server (idempotent, thread-safe)."""
+        with self._lock:
+            if self._server is not None:
+                return
+            import viser
+
+            if f"viser-v{viser.__version__}" != SUBPROTOCOL:
+                raise RuntimeError(
+                    f"viser {viser.__version__} is installed but the relay speaks "
+                    f"{SUBPROTOCOL}; install the pinned version"
+                )
+            # viser prints a banner with its (private) address; keep it out of our logs.
+            with contextlib.redirect_stdout(io.StringIO()):
+                server = viser.ViserServer(host=self.host, port=0, verbose=False)
+            # The share button would open a public tunnel to this private server;
+            # hide it and make the request a no-op (the relay also drops the message).
+            server.gui.configure_theme(show_share_button=False, show_logo=False)
+            server.request_share_url = _no_share  # type: ignore[method-assign]
+            server.on_client_connect(self._on_connect)
+            server.on_client_disconnect(self._on_disconnect)
+            self._server = server
+            log.info("viewer server started", extra={"port": server.get_port()})
+
+    def stop(self) -> None:
+        """Stop the private server and forget tickets, views and cached scenes."""
+        with self._lock:
+            server, self._server = self._server, None
+            self._tickets.clear()
+            self._views.clear()
+        if server is not None:
+            with contextlib.redirect_stdout(io.StringIO()):
+                server.stop()
+        self.cache.clear()
+
+    @property
+    def port(self) -> int:
+        """Port of the private server (starts it if needed)."""
+        self.start()
+        return int(self._server.get_port())
+
+    # -- tickets ----------------------------------------------------------------------
+    def issue_ticket(self, request: SceneRequest) -> str:
+        """A one-time ticket that lets the next upstream connection see ``request``."""
+        self.start()
+        ticket = secrets.token_urlsafe(32)
+        now = time.monotonic()
+        with self._lock:
+            for t, (issued, _) in list(self._tickets.items()):
+                if now - issued > self.ticket_ttl_s:
+                    del self._tickets[t]
+            self._tickets[ticket] = (now, request)
+        return ticket
+
+    def upstream_url(self, ticket: str) -> str:
+        """Websocket URL of the private server for one ticket."""
+        return f"ws://{self.host}:{self.port}{_TICKET_PATH}{ticket}"
+
+    def _redeem(self, ticket: str | None) -> SceneRequest | None:
+        if not ticket:
+            return None
+        with self._lock:
+            entry = self._tickets.pop(ticket, None)
+        if entry is None or time.monotonic() - entry[0] > self.ticket_ttl_s:
+            return None
+        return entry[1]
+
+    def _ticket_of(self, client: Any) -> str | None:
+        # viser 1.1.1 exposes no public accessor for a client's request path; read it
+        # from the websocket connection it keeps per client. Any failure (another viser
+        # version) means no ticket, hence an empty scene: the safe side.
+        try:
+            conn = self._server._websock_server._live_connections[client.client_id]
+            path = str(conn.request.path)
+        except (AttributeError, KeyError, TypeError):
+            return None
+        if not path.startswith(_TICKET_PATH):
+            return None
+        return path[len(_TICKET_PATH):].split("?", 1)[0] or None
+
+    # -- clients ----------------------------------------------------------------------
+    def _on_connect(self, client: Any) -> None:
+        request = self._redeem(self._ticket_of(client))
+        if request is None:
+            client.gui.add_markdown("No scene: open the viewer from an analysis page.")
+            return
+        view = _ClientView(self, client, request)
+        with self._lock:
+            self._views[client.client_id] = view
+        view.setup()
+
+    def _on_disconnect(self, client: Any) -> None:
+        with self._lock:
+            self._views.pop(client.client_id, None)
+
+    def active_views(self) -> int:
+        """Number of connected browsers with a scene."""
+        with self._lock:
+            return len(self._views)
+
+
+def _no_share(verbose: bool = True) -> None:
+    return None
+
+
+def _nice_ceiling(x: float) -> float:
+    """Round up to 1, 2 or 5 × a power of ten."""
+    if x <= 0:
+        return 1.0
+    e = math.floor(math.log10(x))
+    for m in (1.0, 2.0, 5.0, 10.0):
+        if m * 10**e >= x:
+            return m * 10**e
+    return 10.0 ** (e + 1)
+
+
+class _ClientView:
+    """Scene nodes and controls of one browser connection."""
+
+    def __init__(self, service: ViewerService, client: Any, request: SceneRequest) -> None:
+        self.service = service
+        self.client = client
+        self.request = request
+        self.necrosis = has_necrosis(request.inputs, request.results)
+        self.unit, factor = stress_unit(request.results)
+        peaks = [float(request.results["stress"]["pmax_bw"]) * factor]
+        if self.necrosis:
+            peaks.append(float(request.results["necrosis_stress"]["pmax_bw"]) * factor)
+        self.fixed_default = _nice_ceiling(max(peaks))
+        self.options = SceneOptions()
+        self._lock = threading.Lock()
+        self.labels: list[Any] = []
+        self.gui: dict[str, Any] = {}
+
+    # GUI ---------------------------------------------------------------------------
+    def setup(self) -> None:
+        gui = self.client.gui
+        gui.configure_theme(
+            show_share_button=False, show_logo=False, control_width="medium",
+            brand_color=(33, 102, 172),
+        )
+        title = self.request.title or f"Analysis {self.request.analysis_id}"
+        gui.add_markdown(f"**{title}** — contact stress on the articular sphere")
+        g = self.gui
+        if self.necrosis:
+            g["state"] = gui.add_dropdown(
+                "Show", tuple(_STATE_LABELS.values()), initial_value="intact",
+                hint="intact head, or with the necrotic cap unloaded")
+        lo, hi = RESOLUTIONS
+        g["resolution"] = gui.add_slider(
+            "Mesh resolution", min=lo, max=hi, step=6, initial_value=self.options.resolution,
+            hint="rings per hemisphere")
+        g["scale_mode"] = gui.add_dropdown(
+            "Colour scale", ("auto", "fixed"), initial_value="auto",
+            hint="auto: 0 … p_max of this hip; fixed: the same range for every patient")
+        step = 0.1 if self.unit == "MPa" else 100.0
+        g["scale_min"] = gui.add_number(
+            f"Scale min [{self.unit}]", 0.0, min=0.0, step=step, disabled=True)
+        g["scale_max"] = gui.add_number(
+            f"Scale max [{self.unit}]", self.fixed_default, min=step, step=step,
+            disabled=True)
+        g["labels"] = gui.add_checkbox("Labels", True)
+        g["force"] = gui.add_checkbox("Force arrow R", True)
+        g["axes"] = gui.add_checkbox("Axes", True)
+        g["acetabulum"] = gui.add_checkbox("Acetabulum (translucent)", False)
+        g["save"] = gui.add_button("Save image (PNG)", hint="download the current view")
+        g["legend"] = gui.add_html("")
+        g["status"] = gui.add_markdown("")
+
+        for key in ("state", "resolution", "scale_mode", "scale_min", "scale_max"):
+            if key in g:
+                g[key].on_update(lambda _event: self.rebuild())
+        g["labels"].on_update(lambda _e: self._set_visible("labels"))
+        g["force"].on_update(lambda _e: self._set_visible("force"))
+        g["axes"].on_update(lambda _e: self._set_visible("axes"))
+        g["acetabulum"].on_update(lambda _e: self._set_visible("acetabulum"))
+        g["save"].on_click(lambda _e: self.save_image())
+        self.rebuild()
+
+    def _options_from_gui(self) -> SceneOptions:
+        g = self.gui
+        state: State = "intact"
+        if "state" in g and g["state"].value == _STATE_LABELS["necrosis"]:
+            state = "necrosis"
+        fixed = g["scale_mode"].value == "fixed"
+        g["scale_min"].disabled = not fixed
+        g["scale_max"].disabled = not fixed
+        scale = None
+        if fixed:
+            lo, hi = float(g["scale_min"].value), float(g["scale_max"].value)
+            if hi > lo:
+                scale = (lo, hi)
+        return SceneOptions(resolution=int(g["resolution"].value), state=state, scale=scale)
+
+    # Scene -------------------------------------------------------------------------
+    def rebuild(self) -> None:
+        with self._lock:
+            try:
+                options = self._options_from_gui()
+                built = self.service.cache.get(self.request, options)
+            except ValueError as exc:
+                self.gui["status"].content = f"Cannot show this view: {exc}"
+                return
+            self.options = options
+            self._draw(built.scene, built.glb)
+            self.gui["legend"].content = built.scene.legend_html
+            self.gui["status"].content = (
+                f"{len(built.scene.vertices)} vertices, {len(built.scene.faces)} triangles"
+            )
+
+    def _draw(self, s: StressScene, glb: bytes) -> None:
+        sc = self.client.scene
+        g = self.gui
+        show_labels = bool(g["labels"].value)
+        show_force = bool(g["force"].value)
+        show_axes = bool(g["axes"].value)
+        labels: list[Any] = []
+        with self.client.atomic():
+            # The coloured sphere: the glTF of add_mesh_trimesh, cached.
+            sc.add_glb("/hip/sphere", glb_data=glb, cast_shadow=False, receive_shadow=False)
+            sc.add_line_segments("/hip/rim", s.rim, (25, 25, 25), thickness=0.018)
+            if s.cap_outline is not None:
+                sc.add_line_segments(
+                    "/hip/cap_outline", s.cap_outline, (150, 20, 20), thickness=0.012)
+            sc.add_mesh_simple(
+                "/hip/acetabulum", *_hemisphere(s), color=(200, 200, 210), opacity=0.25,
+                side="double", cast_shadow=False, receive_shadow=False,
+                visible=bool(g["acetabulum"].value))
+            sc.add_icosphere(
+                "/hip/pole", radius=0.045, color=(230, 30, 30), position=s.pole * 1.0,
+                subdivisions=3, cast_shadow=False, receive_shadow=False)
+            labels.append(sc.add_label(
+                "/hip/pole_label", s.pole_label, position=s.pole * 1.12,
+                anchor="bottom-center", visible=show_labels))
+            sc.add_arrows(
+                "/hip/force", s.force, (240, 120, 20), shaft_radius=0.03,
+                head_radius=0.08, head_length=0.2, visible=show_force)
+            labels.append(sc.add_label(
+                "/hip/force_label", s.force_label, position=s.force[0, 0],
+                anchor="bottom-center", visible=show_labels and show_force))
+            for a in s.axes:
+                sc.add_arrows(
+                    f"/axes/{a.name}", a.points, a.colour, shaft_radius=0.012,
+                    head_radius=0.04, head_length=0.1, visible=show_axes)
+                labels.append(sc.add_label(
+                    f"/axes/{a.name}_label", a.label, position=a.points[0, 1],
+                    anchor="center-left", visible=show_labels and show_axes))
+            sc.add_line_segments(
+                "/axes/acetabular_axis", s.acetabular_axis, (90, 90, 90), thickness=0.012,
+                visible=show_axes)
+            labels.append(sc.add_label(
+                "/axes/acetabular_axis_label", "acetabular axis",
+                position=s.acetabular_axis[0, 1], anchor="center-left",
+                visible=show_labels and show_axes))
+        self.labels = labels
+        self.scene = s
+
+    def _set_visible(self, what: str) -> None:
+        g = self.gui
+        sc = self.client.scene
+        show_labels = bool(g["labels"].value)
+        show_force = bool(g["force"].value)
+        show_axes = bool(g["axes"].value)
+        with self._lock, self.client.atomic():
+            for name, visible in (
+                ("/hip/force", show_force),
+                ("/axes/lateral", show_axes),
+                ("/axes/anterior", show_axes),
+                ("/axes/superior", show_axes),
+                ("/axes/acetabular_axis", show_axes),
+                ("/hip/acetabulum", bool(g["acetabulum"].value)),
+                ("/hip/pole_label", show_labels),
+                ("/hip/force_label", show_labels and show_force),
+                ("/axes/lateral_label", show_labels and show_axes),
+                ("/axes/anterior_label", show_labels and show_axes),
+                ("/axes/superior_label", show_labels and show_axes),
+                ("/axes/acetabular_axis_label", show_labels and show_axes),
+            ):
+                handle = sc.get_handle_by_name(name)
+                if handle is not None:
+                    handle.visible = visible
+
+    def save_image(self) -> None:
+        """Render the client's current view and send it back as a PNG download."""
+        from PIL import Image
+
+        cam = self.client.camera
+        width = int(min(max(cam.image_width, 64), 2400))
+        height = int(min(max(cam.image_height, 64), 2400))
+        try:
+            image = self.client.get_render(
+                height=height, width=width, transport_format="png", timeout=30.0)
+        except (TimeoutError, RuntimeError) as exc:
+            self.gui["status"].content = f"Image not saved: {exc}"
+            return
+        buf = io.BytesIO()
+        Image.fromarray(np.asarray(image, dtype=np.uint8)).save(buf, format="PNG")
+        name = f"hipstress-analysis-{self.request.analysis_id}-{self.options.state}.png"
+        self.client.send_file_download(name, buf.getvalue(), save_immediately=True)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Hemi:
+    vertices: np.ndarray
+    faces: np.ndarray
+
+
+_HEMI_CACHE: dict[tuple[float, ...], _Hemi] = {}
+
+
+def _hemisphere(s: StressScene) -> tuple[np.ndarray, np.ndarray]:
+    """Translucent acetabular shell (radius 1.04 r) about the scene's acetabular axis."""
+    from hipmodel.geometry import unit_from_angles
+
+    axis = s.acetabular_axis[0, 0].astype(float)
+    axis /= np.linalg.norm(axis)
+    key = tuple(np.round(axis, 6))
+    hemi = _HEMI_CACHE.get(key)
+    if hemi is None:
+        n = 24
+        helper = np.array([0.0, 1.0, 0.0])
+        e1 = np.cross(helper, axis)
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(axis, e1)
+        th = np.linspace(0, np.pi / 2, n + 1)
+        ph = np.arange(4 * n) * (np.pi / (2 * n))
+        tt, pp = np.meshgrid(th, ph, indexing="ij")
+        local = unit_from_angles(tt, pp).reshape(-1, 3)
+        verts = 1.04 * (local @ np.stack([e1, e2, axis]))
+        grid = np.arange((n + 1) * 4 * n).reshape(n + 1, 4 * n)
+        a, b = grid[:-1], grid[1:]
+        a1, b1 = np.roll(a, -1, 1), np.roll(b, -1, 1)
+        faces = np.concatenate([
+            np.stack([a, b, b1], -1).reshape(-1, 3), np.stack([a, b1, a1], -1).reshape(-1, 3)])
+        hemi = _Hemi(verts.astype(np.float32), faces.astype(np.uint32))
+        _HEMI_CACHE[key] = hemi
+    return hemi.vertices, hemi.faces
+
+
+#: Fallback service for applications run without their lifespan (started lazily).
+viewer_service = ViewerService()
+
+
+def service_for(app: Any) -> ViewerService:
+    """The viewer service of ``app`` (``app.state.viewer``), else the fallback one."""
+    service = getattr(getattr(app, "state", None), "viewer", None)
+    return service if isinstance(service, ViewerService) else viewer_service

@@ -1,0 +1,217 @@
+"""The viewer relay over real HTTP/websockets: uvicorn, form login, viser's protocol."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import struct
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import websockets
+
+from tests.app.viewer_support import (
+    VISER_SUBPROTOCOL,
+    LiveApp,
+    camera_message,
+    cookie_header,
+    decode_frame,
+    login,
+    run_app,
+)
+
+pytest.importorskip("msgpack")
+pytest.importorskip("zstandard")
+
+EXPECTED_NODES = {
+    ("GlbMessage", "/hip/sphere"),
+    ("ArrowMessage", "/hip/force"),
+    ("IcosphereMessage", "/hip/pole"),
+    ("LabelMessage", "/hip/pole_label"),
+    ("LineSegmentsMessage", "/hip/rim"),
+    ("ArrowMessage", "/axes/superior"),
+}
+EXPECTED_CONTROLS = {"Show", "Mesh resolution", "Colour scale", "Labels", "Force arrow R",
+                     "Axes", "Save image (PNG)"}
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveApp]:
+    yield from run_app(tmp_path_factory.mktemp("viewer-ws"))
+
+
+async def _collect(url: str, headers: dict[str, str], *, until: set[tuple[str, str]],
+                   seconds: float = 20.0) -> list[dict[str, Any]]:
+    """Connect as viser's client does, send the camera, gather messages."""
+    messages: list[dict[str, Any]] = []
+    async with websockets.connect(
+        url, subprotocols=[websockets.Subprotocol(VISER_SUBPROTOCOL)],
+        additional_headers=headers, max_size=64 * 1024 * 1024,
+    ) as ws:
+        assert ws.subprotocol == VISER_SUBPROTOCOL
+        await ws.send(camera_message())
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + seconds
+        while loop.time() < deadline:
+            try:
+                frame = await asyncio.wait_for(ws.recv(), timeout=1.0)
+            except TimeoutError:
+                continue
+            assert isinstance(frame, bytes)
+            messages.extend(decode_frame(frame))
+            seen = {(m["type"], m.get("name")) for m in messages}
+            if until <= seen and _gui_labels(messages) >= EXPECTED_CONTROLS:
+                # one more quiet second so the legend/status updates arrive too
+                with_more = True
+                while with_more:
+                    try:
+                        frame = await asyncio.wait_for(ws.recv(), timeout=1.0)
+                        messages.extend(decode_frame(frame))
+                    except TimeoutError:
+                        with_more = False
+                break
+    return messages
+
+
+def _gui_labels(messages: list[dict[str, Any]]) -> set[str]:
+    return {m["props"]["label"] for m in messages
+            if m["type"].startswith("Gui") and isinstance(m.get("props"), dict)
+            and isinstance(m["props"].get("label"), str)}
+
+
+def _glb_colours(glb: bytes) -> tuple[dict[str, Any], np.ndarray]:
+    """JSON of a binary glTF and the RGBA uint8 COLOR_0 of its first primitive."""
+    magic, _version, _length = struct.unpack_from("<4sII", glb, 0)
+    assert magic == b"glTF"
+    json_len, json_type = struct.unpack_from("<I4s", glb, 12)
+    assert json_type == b"JSON"
+    doc = json.loads(glb[20:20 + json_len])
+    bin_start = 20 + json_len
+    bin_len, bin_type = struct.unpack_from("<I4s", glb, bin_start)
+    assert bin_type == b"BIN\x00"
+    binary = glb[bin_start + 8: bin_start + 8 + bin_len]
+    attrs = doc["meshes"][0]["primitives"][0]["attributes"]
+    acc = doc["accessors"][attrs["COLOR_0"]]
+    view = doc["bufferViews"][acc["bufferView"]]
+    assert acc["componentType"] == 5121 and acc["type"] == "VEC4"  # uint8 RGBA
+    start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+    colours = np.frombuffer(binary, np.uint8, count=acc["count"] * 4, offset=start)
+    return doc, colours.reshape(-1, 4)
+
+
+def test_clinician_receives_the_stress_scene(live: LiveApp) -> None:
+    http = login(live.base_url, "clin")
+    page = http.get(f"/viewer/analyses/{live.analysis_id}")
+    assert page.status_code == 200 and "Viser" in page.text
+
+    url = f"{live.ws_url}/viewer/analyses/{live.analysis_id}"
+    messages = asyncio.run(_collect(url, {"Cookie": cookie_header(http)},
+                                    until=EXPECTED_NODES))
+    seen = {(m["type"], m.get("name")) for m in messages}
+    assert EXPECTED_NODES <= seen
+    assert EXPECTED_CONTROLS <= _gui_labels(messages)
+
+    # The sphere carries per-vertex colours: the colour map's top (viridis yellow) at
+    # the pole, grey where there is no contact.
+    glb_msg = next(m for m in messages if m["type"] == "GlbMessage")
+    glb = glb_msg["props"]["glb_data"]
+    glb = glb["bytes"] if isinstance(glb, dict) else glb
+    doc, colours = _glb_colours(bytes(glb))
+    assert "NORMAL" in doc["meshes"][0]["primitives"][0]["attributes"]
+    unique = {tuple(c) for c in colours}
+    assert (253, 231, 37, 255) in unique  # viridis(1.0)
+    assert (165, 165, 165, 255) in unique  # no contact stress
+    assert len(unique) > 100  # a graded map, not a single colour
+
+    label = next(m for m in messages if m.get("name") == "/hip/pole_label")
+    assert "p_max = 2.46 MPa" in label["props"]["text"]
+    # The legend names the unit.
+    html = [m["props"].get("content", "") for m in messages
+            if m["type"] == "GuiHtmlMessage"]
+    updates = [json.dumps(m.get("updates", {}), ensure_ascii=False) for m in messages
+               if m["type"] == "GuiUpdateMessage"]
+    assert any("[MPa]" in h for h in html + updates)
+
+
+@pytest.mark.parametrize("who", ["researcher", "anonymous", "cross-site"])
+def test_refused_connections_get_nothing(live: LiveApp, who: str) -> None:
+    headers: dict[str, str] = {}
+    if who == "researcher":  # may not see patients' analyses
+        headers["Cookie"] = cookie_header(login(live.base_url, "res"))
+    if who == "cross-site":  # a logged-in browser on another site's page
+        headers["Cookie"] = cookie_header(login(live.base_url, "clin"))
+        headers["Origin"] = "http://evil.example"
+    url = f"{live.ws_url}/viewer/analyses/{live.analysis_id}"
+
+    async def attempt() -> None:
+        async with websockets.connect(
+            url, subprotocols=[websockets.Subprotocol(VISER_SUBPROTOCOL)],
+            additional_headers=headers,
+        ) as ws:
+            await ws.send(camera_message())
+            await ws.recv()
+
+    with pytest.raises(websockets.InvalidStatus) as info:
+        asyncio.run(attempt())
+    assert info.value.response.status_code == 403
+
+
+def test_page_needs_login_and_access(live: LiveApp) -> None:
+    import httpx
+
+    anon = httpx.get(f"{live.base_url}/viewer/analyses/{live.analysis_id}",
+                     follow_redirects=False)
+    assert anon.status_code in (302, 303) and "/login" in anon.headers["location"]
+    res = login(live.base_url, "res")
+    assert res.get(f"/viewer/analyses/{live.analysis_id}").status_code == 404
+    assert res.get(f"/viewer/analyses/{live.own_analysis_id}").status_code == 200
+    assert res.get("/viewer/analyses/999999").status_code == 404
+
+
+def test_wrong_viser_version_is_told_why(live: LiveApp) -> None:
+    http = login(live.base_url, "clin")
+    url = f"{live.ws_url}/viewer/analyses/{live.analysis_id}"
+
+    async def attempt() -> websockets.ConnectionClosed:
+        async with websockets.connect(
+            url, subprotocols=[websockets.Subprotocol("viser-v0.0.1")],
+            additional_headers={"Cookie": cookie_header(http)},
+        ) as ws:
+            try:
+                await ws.recv()
+            except websockets.ConnectionClosed as exc:
+                return exc
+        raise AssertionError("connection was not closed")
+
+    closed = asyncio.run(attempt())
+    assert closed.rcvd is not None and closed.rcvd.code == 1002
+    assert "Version mismatch" in closed.rcvd.reason
+
+
+def test_share_requests_are_not_forwarded() -> None:
+    import msgpack
+
+    from app.api.routes.viewer import _blocked
+
+    assert _blocked(msgpack.packb({"type": "ShareUrlRequest"}))
+    assert _blocked(b"\xc1 not msgpack")
+    assert not _blocked(camera_message())
+
+
+def test_service_gives_nothing_without_a_ticket(tmp_path: Path) -> None:
+    """A local process talking to the private server directly gets no scene."""
+    from app.viewer.service import ViewerService
+
+    service = ViewerService()
+    service.start()
+    try:
+        url = f"ws://127.0.0.1:{service.port}/hipstress/forged-ticket"
+        messages = asyncio.run(_collect(url, {}, until=EXPECTED_NODES, seconds=3.0))
+        names = {m.get("name") for m in messages}
+        assert "/hip/sphere" not in names and "/hip/pole" not in names
+        assert service.active_views() == 0
+    finally:
+        service.stop()
