@@ -117,7 +117,7 @@ def _run(args: argparse.Namespace) -> int:
                          f"{args.body_weight_n:g} was given")
         models = ["9", "27"] if model == "all" else [model]
         criteria = list(CRITERIA) if args.all else [args.criterion]
-        results = []
+        results: list[OptimisationResult] = []
         for m in models:
             problem = equilibrium_problem(m, geometry=geometry, body_weight=args.body_weight_n)
             results.extend(optimise(problem, c) for c in criteria)
