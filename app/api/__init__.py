@@ -1,0 +1,1 @@
+"""REST API ``/api/v1`` and the dependencies shared with the HTML pages."""

@@ -1,0 +1,121 @@
+"""Typed FastAPI dependencies: database session and the authenticated user.
+
+- :data:`SessionDep` — one SQLAlchemy session per request.
+- :data:`CurrentUser` — the caller of an API route: an API key (``X-API-Key: <key>`` or
+  ``Authorization: Bearer <key>``) or the browser's session cookie; 401 otherwise.
+- :data:`PageUser` — the user of an HTML page: the session cookie, else a redirect to
+  ``/login``.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import Depends, Request, Security
+from fastapi.requests import HTTPConnection
+from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
+from sqlalchemy.orm import Session
+
+from app.core.db import get_session
+from app.models import User
+from app.services.users import user_for_api_key
+
+__all__ = [
+    "SessionDep",
+    "CurrentUser",
+    "PageUser",
+    "OptionalPageUser",
+    "NotAuthenticated",
+    "LoginRequired",
+    "user_from_connection",
+    "SESSION_USER_KEY",
+]
+
+#: Key of the user id in the signed session cookie.
+SESSION_USER_KEY = "uid"
+
+SessionDep = Annotated[Session, Depends(get_session)]
+
+_api_key_header = APIKeyHeader(name="X-API-Key", auto_error=False,
+                               description="API key created by an administrator")
+_bearer = HTTPBearer(auto_error=False, description="API key sent as a Bearer token")
+
+
+class NotAuthenticated(Exception):
+    """No valid credentials on an API route (→ 401 with ``WWW-Authenticate``)."""
+
+
+class LoginRequired(Exception):
+    """No valid browser session on a page (→ redirect to ``/login?next=...``)."""
+
+    def __init__(self, next_url: str) -> None:
+        super().__init__(next_url)
+        self.next_url = next_url
+
+
+def _session_user(conn: HTTPConnection, session: Session) -> User | None:
+    if "session" not in conn.scope:
+        return None
+    uid = conn.session.get(SESSION_USER_KEY)
+    if not isinstance(uid, int):
+        return None
+    user = session.get(User, uid)
+    if user is None or not user.is_active or user.is_service:
+        return None
+    return user
+
+
+def user_from_connection(conn: HTTPConnection, session: Session) -> User | None:
+    """The user behind a request or websocket: API key header, Bearer token or session
+    cookie, in that order; ``None`` without valid credentials. Usable from websocket
+    routes, where the security classes below are not."""
+    key = conn.headers.get("x-api-key")
+    if not key:
+        auth = conn.headers.get("authorization", "")
+        if auth[:7].lower() == "bearer ":
+            key = auth[7:].strip()
+    if key:
+        return user_for_api_key(session, key)
+    return _session_user(conn, session)
+
+
+def _remember(conn: HTTPConnection, user: User) -> User:
+    # Read by the request log (id only) and by the page templates.
+    state = conn.scope.setdefault("state", {})
+    state["user_id"] = user.id
+    state["page_user"] = user
+    return user
+
+
+def get_current_user(
+    request: Request,
+    session: SessionDep,
+    api_key: Annotated[str | None, Security(_api_key_header)] = None,
+    bearer: Annotated[HTTPAuthorizationCredentials | None, Security(_bearer)] = None,
+) -> User:
+    """The authenticated caller of an API route (raises :class:`NotAuthenticated`)."""
+    key = api_key or (bearer.credentials if bearer is not None else None)
+    user = user_for_api_key(session, key) if key else _session_user(request, session)
+    if user is None:
+        raise NotAuthenticated()
+    return _remember(request, user)
+
+
+def get_page_user(request: Request, session: SessionDep) -> User:
+    """The logged-in user of a page (raises :class:`LoginRequired`)."""
+    user = _session_user(request, session)
+    if user is None:
+        target = request.url.path + (f"?{request.url.query}" if request.url.query else "")
+        raise LoginRequired(target)
+    return _remember(request, user)
+
+
+def get_optional_page_user(request: Request, session: SessionDep) -> User | None:
+    """The logged-in user of a page, or ``None``."""
+    user = _session_user(request, session)
+    return _remember(request, user) if user is not None else None
+
+
+CurrentUser = Annotated[User, Depends(get_current_user)]
+PageUser = Annotated[User, Depends(get_page_user)]
+OptionalPageUser = Annotated[User | None, Depends(get_optional_page_user)]

@@ -1,0 +1,107 @@
+"""Domain errors → HTTP responses, in one place for the API and the pages."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse, RedirectResponse, Response
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from app.api.deps import LoginRequired, NotAuthenticated
+from app.api.schemas import (
+    ErrorResponse,
+    ModelDomainErrorResponse,
+    ValidationErrorResponse,
+)
+from app.services.errors import DomainError
+from hipmodel.validation import ModelDomainError
+
+__all__ = ["install_exception_handlers", "responses"]
+
+_DESCRIPTIONS: dict[int, tuple[str, Any]] = {
+    401: ("Missing or invalid API key / session", ErrorResponse),
+    403: ("Your role does not allow this", ErrorResponse),
+    404: ("Not found, or not visible to you", ErrorResponse),
+    409: ("Conflicts with an existing record", ErrorResponse),
+    422: ("Invalid input (field, unit and allowed range), or the hip lies outside the "
+          "model's validity (reason and message)", ValidationErrorResponse),
+}
+
+
+def responses(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI ``responses`` entries for the given status codes."""
+    out: dict[int | str, dict[str, Any]] = {}
+    for c in codes:
+        desc, model = _DESCRIPTIONS[c]
+        out[c] = {"description": desc, "model": model}
+    if 422 in codes:
+        out[422]["content"] = {"application/json": {"schema": {"anyOf": [
+            {"$ref": "#/components/schemas/ValidationErrorResponse"},
+            {"$ref": "#/components/schemas/ModelDomainErrorResponse"},
+        ]}}}
+    return out
+
+
+def _is_api(request: Request) -> bool:
+    return request.url.path.startswith("/api/")
+
+
+def install_exception_handlers(app: FastAPI) -> None:
+    """Register the handlers on ``app``."""
+
+    @app.exception_handler(NotAuthenticated)
+    async def _unauth(request: Request, exc: NotAuthenticated) -> Response:
+        return JSONResponse({"detail": "Not authenticated: send X-API-Key or a Bearer key"},
+                            status_code=401, headers={"WWW-Authenticate": "Bearer"})
+
+    @app.exception_handler(LoginRequired)
+    async def _login(request: Request, exc: LoginRequired) -> Response:
+        from urllib.parse import quote
+
+        return RedirectResponse(f"/login?next={quote(exc.next_url, safe='/')}",
+                                status_code=303)
+
+    @app.exception_handler(ModelDomainError)
+    async def _domain_model(request: Request, exc: ModelDomainError) -> Response:
+        body = ModelDomainErrorResponse.model_validate(
+            {"detail": {"reason": exc.reason, "message": str(exc)}})
+        return JSONResponse(body.model_dump(), status_code=422)
+
+    @app.exception_handler(DomainError)
+    async def _domain(request: Request, exc: DomainError) -> Response:
+        if not _is_api(request):
+            from app.web.render import error_page
+
+            return error_page(request, exc.status_code, exc.message)
+        return JSONResponse({"detail": exc.message}, status_code=exc.status_code)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(request: Request, exc: RequestValidationError) -> Response:
+        errors = []
+        for e in exc.errors():
+            msg = str(e.get("msg", ""))
+            if msg.startswith("Value error, "):
+                msg = msg[len("Value error, "):]
+            item: dict[str, Any] = {"loc": [str(x) if not isinstance(x, int) else x
+                                            for x in e.get("loc", ())],
+                                    "msg": msg, "type": str(e.get("type", ""))}
+            inp = e.get("input")
+            if isinstance(inp, str | int | float | bool) or inp is None:
+                item["input"] = inp
+            errors.append(item)
+        if not _is_api(request):
+            from app.web.render import error_page
+
+            return error_page(request, 422, "; ".join(str(e["msg"]) for e in errors))
+        return JSONResponse({"detail": errors}, status_code=422)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException) -> Response:
+        if not _is_api(request) and exc.status_code in (404, 405):
+            from app.web.render import error_page
+
+            return error_page(request, exc.status_code, str(exc.detail))
+        return JSONResponse({"detail": exc.detail}, status_code=exc.status_code,
+                            headers=getattr(exc, "headers", None))

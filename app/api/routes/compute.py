@@ -1,0 +1,34 @@
+"""``POST /api/v1/compute``: inputs → results, nothing stored."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter
+
+from app.api.deps import CurrentUser
+from app.api.errors import responses
+from app.api.schemas import ComputeResponse
+from app.schemas.inputs import HipInputs
+from app.services.analyses import compute_only
+
+__all__ = ["router"]
+
+router = APIRouter(prefix="/api/v1", tags=["compute"])
+
+
+@router.post(
+    "/compute",
+    response_model=ComputeResponse,
+    responses=responses(401, 422),
+    summary="Compute force and contact stress without storing anything",
+)
+def compute_endpoint(inputs: HipInputs, user: CurrentUser) -> dict[str, Any]:
+    """Run the reduction model and the contact-stress model for one hip.
+
+    Returns the validated inputs and the results (``force.R_bw``, ``stress.pmax_bw`` ...,
+    the same keys as ``hipstress analyse --json``). 422 with ``detail: [{loc, msg}]`` names
+    a field out of its range (unit and allowed range in ``msg``); 422 with
+    ``detail: {reason, message}`` says that the hip lies outside the model's validity.
+    """
+    return {"inputs": inputs.model_dump(mode="json"), "results": compute_only(inputs)}

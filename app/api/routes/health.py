@@ -1,0 +1,28 @@
+"""Liveness ``/healthz`` and readiness ``/readyz`` probes (no authentication)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, Request
+from fastapi.responses import JSONResponse
+
+__all__ = ["router"]
+
+router = APIRouter(tags=["health"])
+
+
+@router.get("/healthz", summary="The process is alive")
+def healthz() -> dict[str, str]:
+    """Always ``{"status": "ok"}`` while the process serves requests."""
+    return {"status": "ok"}
+
+
+@router.get("/readyz", summary="The database is reachable and migrated",
+            responses={503: {"description": "not ready"}})
+def readyz(request: Request) -> Any:
+    """200 when the database answers and the schema is at the newest migration."""
+    db = request.app.state.db
+    ok = db.ping() and db._migrated
+    return JSONResponse({"status": "ready" if ok else "not ready", "database": ok},
+                        status_code=200 if ok else 503)

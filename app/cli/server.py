@@ -1,0 +1,175 @@
+"""``hipstress serve``, ``hipstress users ...`` and ``hipstress api-keys ...``.
+
+``serve`` migrates the database, creates the first administrator when there is no account
+(printing a one-time password unless ``HIPSTRESS_ADMIN_PASSWORD`` is set) and runs
+uvicorn on 127.0.0.1:8000.
+"""
+
+from __future__ import annotations
+
+import argparse
+import getpass
+import sys
+from typing import Any
+
+__all__ = ["register"]
+
+
+def register(sub: Any) -> None:
+    """Add the ``serve``, ``users`` and ``api-keys`` sub-commands."""
+    s = sub.add_parser("serve", help="run the web application and the REST API")
+    s.add_argument("--host", default="127.0.0.1", help="interface to bind (127.0.0.1)")
+    s.add_argument("--port", type=int, default=8000, help="TCP port (8000)")
+    s.add_argument("--workers", type=int, default=1, help="uvicorn worker processes (1)")
+    s.set_defaults(handler=_serve)
+
+    u = sub.add_parser("users", help="manage accounts")
+    usub = u.add_subparsers(dest="users_command", required=True, metavar="ACTION")
+    a = usub.add_parser("add", help="create an account and print its password")
+    a.add_argument("username")
+    a.add_argument("--role", choices=["admin", "clinician", "researcher"], default="clinician")
+    a.add_argument("--password-stdin", action="store_true",
+                   help="read the password from standard input instead of generating one")
+    a.set_defaults(handler=_users_add)
+    r = usub.add_parser("reset", help="set a new password (printed once)")
+    r.add_argument("username")
+    r.add_argument("--password-stdin", action="store_true")
+    r.set_defaults(handler=_users_reset)
+    ls = usub.add_parser("list", help="list accounts")
+    ls.set_defaults(handler=_users_list)
+
+    k = sub.add_parser("api-keys", help="manage API keys for hospital systems")
+    ksub = k.add_subparsers(dest="keys_command", required=True, metavar="ACTION")
+    c = ksub.add_parser("create", help="create a key and print it once")
+    c.add_argument("--name", required=True, help="name of the system using the key")
+    c.add_argument("--role", choices=["admin", "clinician", "researcher"], default="clinician")
+    c.set_defaults(handler=_keys_create)
+    rv = ksub.add_parser("revoke", help="revoke a key")
+    rv.add_argument("--name", required=True)
+    rv.set_defaults(handler=_keys_revoke)
+    kl = ksub.add_parser("list", help="list keys (never the keys themselves)")
+    kl.set_defaults(handler=_keys_list)
+
+
+def _database() -> Any:
+    from app.core.config import get_settings
+    from app.core.db import Database
+
+    db = Database(get_settings().database_url)
+    db.migrate()
+    return db
+
+
+def _password(args: argparse.Namespace) -> str | None:
+    if not args.password_stdin:
+        return None
+    if sys.stdin.isatty():
+        return getpass.getpass("password: ")
+    return sys.stdin.readline().rstrip("\n")
+
+
+def _fail(exc: Exception) -> int:
+    print(f"error: {exc}", file=sys.stderr)
+    return 2
+
+
+def _serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from app.core.config import get_settings
+    from app.core.logging import configure_logging
+    from app.services.users import ensure_admin
+
+    settings = get_settings()
+    configure_logging(settings.log_level, json_lines=settings.log_json)
+    db = _database()
+    with db.session() as session:
+        pw = ensure_admin(session, settings.admin_password)
+    db.dispose()
+    if pw is not None:
+        print("Created the administrator account 'admin' with the one-time password:\n"
+              f"    {pw}\nChange it after logging in (hipstress users reset admin).",
+              flush=True)
+    print(f"HIPSTRESS serving on http://{args.host}:{args.port}/", flush=True)
+    uvicorn.run("app.main:app", host=args.host, port=args.port, workers=args.workers,
+                access_log=False, log_config=None, proxy_headers=False)
+    return 0
+
+
+def _users_add(args: argparse.Namespace) -> int:
+    from app.services.errors import DomainError
+    from app.services.users import create_user
+
+    with _database().session() as session:
+        try:
+            user, pw = create_user(session, username=args.username, role=args.role,
+                                   password=_password(args))
+        except DomainError as exc:
+            return _fail(exc)
+    print(f"created {user.role} {user.username!r}")
+    if not args.password_stdin:
+        print(f"password: {pw}")
+    return 0
+
+
+def _users_reset(args: argparse.Namespace) -> int:
+    from app.services.errors import DomainError
+    from app.services.users import reset_password
+
+    with _database().session() as session:
+        try:
+            pw = reset_password(session, username=args.username, password=_password(args))
+        except DomainError as exc:
+            return _fail(exc)
+    print(f"password of {args.username!r} reset")
+    if not args.password_stdin:
+        print(f"password: {pw}")
+    return 0
+
+
+def _users_list(args: argparse.Namespace) -> int:
+    from app.services.users import list_users
+
+    with _database().session() as session:
+        for u in list_users(session):
+            kind = "service" if u.is_service else "person"
+            state = "active" if u.is_active else "disabled"
+            print(f"{u.username}\t{u.role}\t{kind}\t{state}")
+    return 0
+
+
+def _keys_create(args: argparse.Namespace) -> int:
+    from app.services.errors import DomainError
+    from app.services.users import create_api_key
+
+    with _database().session() as session:
+        try:
+            k = create_api_key(session, name=args.name, role=args.role)
+        except DomainError as exc:
+            return _fail(exc)
+    print(f"API key {k.name!r} ({k.role}); it is shown only once:", file=sys.stderr)
+    print(k.key)
+    return 0
+
+
+def _keys_revoke(args: argparse.Namespace) -> int:
+    from app.services.errors import DomainError
+    from app.services.users import revoke_api_key
+
+    with _database().session() as session:
+        try:
+            revoke_api_key(session, name=args.name)
+        except DomainError as exc:
+            return _fail(exc)
+    print(f"API key {args.name!r} revoked")
+    return 0
+
+
+def _keys_list(args: argparse.Namespace) -> int:
+    from app.services.users import list_api_keys
+
+    with _database().session() as session:
+        for k in list_api_keys(session):
+            state = f"revoked {k.revoked_at:%Y-%m-%d}" if k.revoked_at else "active"
+            print(f"{k.name}\t{k.prefix}…\t{k.user.role}\t{state}")
+    return 0

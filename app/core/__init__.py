@@ -1,0 +1,1 @@
+"""Configuration, database, security and logging shared by the whole application."""

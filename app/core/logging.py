@@ -1,0 +1,99 @@
+"""Structured (JSON lines) logging without patient data.
+
+Requests are logged with the route *template* (``/api/v1/patients/{patient_id}``), never
+the raw path or query string, which may hold an MRN or a name; bodies are never logged.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+import time
+import uuid
+from datetime import UTC, datetime
+from typing import Any
+
+__all__ = ["configure_logging", "JsonFormatter", "RequestLogMiddleware"]
+
+_STD = set(vars(logging.makeLogRecord({})).keys()) | {"message", "asctime", "color_message"}
+
+
+class JsonFormatter(logging.Formatter):
+    """One JSON object per line: ``ts``, ``level``, ``logger``, ``msg`` and extras."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        out: dict[str, Any] = {
+            "ts": datetime.fromtimestamp(record.created, UTC).isoformat(timespec="milliseconds"),
+            "level": record.levelname.lower(),
+            "logger": record.name,
+            "msg": record.getMessage(),
+        }
+        for k, v in vars(record).items():
+            if k not in _STD and not k.startswith("_"):
+                out[k] = v
+        if record.exc_info:
+            out["exc"] = self.formatException(record.exc_info)
+        return json.dumps(out, default=str, ensure_ascii=False)
+
+
+def configure_logging(level: str = "INFO", *, json_lines: bool = True) -> None:
+    """Send every log record to stderr, as JSON lines (or plain text for humans)."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(JsonFormatter() if json_lines else logging.Formatter(
+        "%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    root = logging.getLogger()
+    root.handlers[:] = [handler]
+    root.setLevel(level.upper())
+    for name in ("uvicorn", "uvicorn.error"):
+        lg = logging.getLogger(name)
+        lg.handlers[:] = []
+        lg.propagate = True
+    logging.getLogger("alembic").setLevel(logging.WARNING)
+    # uvicorn's access log prints the full path with the query string: replaced below.
+    logging.getLogger("uvicorn.access").disabled = True
+
+
+_log = logging.getLogger("hipstress.request")
+
+
+class RequestLogMiddleware:
+    """Pure ASGI middleware: one ``request`` log line per HTTP request, with method, route
+    template, status, duration [ms], user id and a request id (also sent back as
+    ``X-Request-ID``)."""
+
+    def __init__(self, app: Any) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        start = time.perf_counter()
+        rid = uuid.uuid4().hex[:16]
+        status = 500
+
+        async def send_wrapper(message: Any) -> None:
+            nonlocal status
+            if message["type"] == "http.response.start":
+                status = message["status"]
+                message.setdefault("headers", []).append((b"x-request-id", rid.encode()))
+            await send(message)
+
+        try:
+            await self.app(scope, receive, send_wrapper)
+        finally:
+            route = scope.get("route")
+            template = getattr(route, "path", None) or "<unmatched>"
+            state = scope.get("state") or {}
+            _log.info(
+                "request",
+                extra={
+                    "request_id": rid,
+                    "method": scope.get("method"),
+                    "route": template,
+                    "status": status,
+                    "duration_ms": round((time.perf_counter() - start) * 1e3, 2),
+                    "user_id": state.get("user_id"),
+                },
+            )

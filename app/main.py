@@ -1,0 +1,123 @@
+"""The FastAPI application: pages, REST API ``/api/v1``, health probes, static files.
+
+``create_app()`` builds an application from :class:`~app.core.config.Settings`; the
+module-level ``app`` (``uvicorn app.main:app``) uses the environment. The database schema
+is migrated at start-up (lifespan) and, for ASGI test clients that skip the lifespan, on
+first use.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from typing import Any
+
+from fastapi import FastAPI
+from fastapi.staticfiles import StaticFiles
+from starlette.concurrency import run_in_threadpool
+from starlette.middleware.sessions import SessionMiddleware
+
+from app.api.errors import install_exception_handlers
+from app.api.routes import analyses, compute, health, patients
+from app.core.config import Settings, get_settings
+from app.core.db import Database
+from app.core.logging import RequestLogMiddleware
+from app.web.pages import router as pages_router
+from app.web.render import make_templates
+
+__all__ = ["create_app", "app"]
+
+_log = logging.getLogger("hipstress.app")
+
+TAGS = [
+    {"name": "compute", "description": "Force and contact stress, nothing stored."},
+    {"name": "patients", "description": "Patient records and their analyses."},
+    {"name": "analyses", "description": "Stored, immutable analyses and their reports."},
+    {"name": "health", "description": "Liveness and readiness probes."},
+]
+
+
+def _viewer_hooks(app: FastAPI) -> list[Any]:
+    """Lifespan hooks of the 3D viewer (``app.viewer.lifespan_hooks(app)``), if any."""
+    try:
+        import app.viewer as viewer
+    except ModuleNotFoundError as exc:
+        if exc.name != "app.viewer":
+            raise
+        return []
+    hooks = getattr(viewer, "lifespan_hooks", None)
+    return list(hooks(app)) if callable(hooks) else []
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """Build the application (no database connection is opened until start-up)."""
+    settings = settings or get_settings()
+    db = Database(settings.database_url)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        await run_in_threadpool(db.migrate)
+        _log.info("started", extra={"database": db.engine.dialect.name})
+        hooks = _viewer_hooks(app)
+        # Each hook is an async context manager factory (start on enter, stop on exit).
+        entered = []
+        try:
+            for hook in hooks:
+                cm = hook()
+                await cm.__aenter__()
+                entered.append(cm)
+            yield
+        finally:
+            for cm in reversed(entered):
+                await cm.__aexit__(None, None, None)
+            db.dispose()
+            _log.info("stopped")
+
+    app = FastAPI(
+        title="HIPSTRESS",
+        version="0.1.0",
+        summary="Hip joint force and contact stress from an AP radiograph",
+        description=(
+            "REST API for hospital systems. Authenticate with an API key created by an "
+            "administrator (`hipstress api-keys create --name NAME`), sent as `X-API-Key` "
+            "or `Authorization: Bearer`. Inputs are in the clinician's units (mm, degrees, "
+            "kg); results use the keys of `hipstress analyse --json`."
+        ),
+        openapi_tags=TAGS,
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.db = db
+    app.state.templates = make_templates(str(settings.templates_dir))
+
+    app.add_middleware(
+        SessionMiddleware,
+        secret_key=settings.resolved_secret_key(),
+        session_cookie="hipstress_session",
+        max_age=settings.session_max_age_s,
+        same_site="lax",
+        https_only=settings.cookie_secure,
+    )
+    app.add_middleware(RequestLogMiddleware)
+    install_exception_handlers(app)
+
+    app.include_router(health.router)
+    app.include_router(compute.router)
+    app.include_router(patients.router)
+    app.include_router(analyses.router)
+    # --- 3D viewer (app/api/routes/viewer.py, owned by the viewer work) ---------------
+    try:
+        from app.api.routes.viewer import router as viewer_router
+    except ModuleNotFoundError as exc:
+        if exc.name != "app.api.routes.viewer":
+            raise
+    else:
+        app.include_router(viewer_router)
+    # ----------------------------------------------------------------------------------
+    app.include_router(pages_router)
+    app.mount("/static", StaticFiles(directory=str(settings.static_dir)), name="static")
+    return app
+
+
+app = create_app()

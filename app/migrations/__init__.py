@@ -1,0 +1,1 @@
+"""Alembic migration environment (shipped with the package, applied at start-up)."""

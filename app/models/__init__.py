@@ -1,0 +1,20 @@
+"""SQLAlchemy 2 ORM models; the schema itself is owned by :mod:`app.migrations`."""
+
+from app.models.analysis import Analysis
+from app.models.audit import AuditEvent
+from app.models.base import Base, utcnow
+from app.models.patient import SEXES, SIDES, Patient
+from app.models.user import ROLES, ApiKey, User
+
+__all__ = [
+    "Analysis",
+    "ApiKey",
+    "AuditEvent",
+    "Base",
+    "Patient",
+    "ROLES",
+    "SEXES",
+    "SIDES",
+    "User",
+    "utcnow",
+]

@@ -1,0 +1,40 @@
+"""Analyses: immutable records of one computation (inputs, results, model version)."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import JSON, ForeignKey, String
+from sqlalchemy.orm import Mapped, mapped_column, relationship
+
+from app.models.base import Base, UTCDateTime, utcnow
+from app.models.user import User
+
+__all__ = ["Analysis"]
+
+
+class Analysis(Base):
+    """One stored analysis; never updated. A "change" is a new row whose
+    ``previous_id`` points to the analysis it replaces.
+
+    ``inputs`` holds the :class:`app.schemas.inputs.HipInputs` fields in the clinician's
+    units (``l_mm`` ... ``ce_deg``, ``weight_kg``, ``necrosis``); ``results`` the result
+    object of :func:`app.services.compute.compute`.
+    """
+
+    __tablename__ = "analyses"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    patient_id: Mapped[int | None] = mapped_column(
+        ForeignKey("patients.id"), index=True, default=None)
+    kind: Mapped[str] = mapped_column(String(16), default="hip")
+    inputs: Mapped[dict[str, Any]] = mapped_column(JSON)
+    results: Mapped[dict[str, Any]] = mapped_column(JSON)
+    model_version: Mapped[str] = mapped_column(String(64))
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    created_by: Mapped[int] = mapped_column(ForeignKey("users.id"))
+    previous_id: Mapped[int | None] = mapped_column(
+        ForeignKey("analyses.id"), index=True, default=None)
+
+    author: Mapped[User] = relationship(foreign_keys=[created_by], lazy="joined")

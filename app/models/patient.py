@@ -1,0 +1,39 @@
+"""Patients: every personal field is optional except the unique identifier (MRN)."""
+
+from __future__ import annotations
+
+from datetime import date, datetime
+
+from sqlalchemy import Date, ForeignKey, String, Text
+from sqlalchemy.orm import Mapped, mapped_column
+
+from app.models.base import Base, UTCDateTime, utcnow
+
+__all__ = ["Patient", "SEXES", "SIDES"]
+
+SEXES = ("female", "male", "other", "unknown")
+SIDES = ("left", "right")
+
+
+class Patient(Base):
+    """A patient record; ``deleted_at`` marks a soft delete (seen by administrators)."""
+
+    __tablename__ = "patients"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    identifier: Mapped[str] = mapped_column(String(64), unique=True)
+    name: Mapped[str | None] = mapped_column(String(200), default=None)
+    sex: Mapped[str | None] = mapped_column(String(16), default=None)
+    birth_date: Mapped[date | None] = mapped_column(Date, default=None)
+    side: Mapped[str | None] = mapped_column(String(8), default=None)
+    notes: Mapped[str | None] = mapped_column(Text, default=None)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    created_by: Mapped[int | None] = mapped_column(ForeignKey("users.id"), default=None)
+    updated_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow, onupdate=utcnow)
+    deleted_at: Mapped[datetime | None] = mapped_column(UTCDateTime, default=None)
+    deleted_by: Mapped[int | None] = mapped_column(ForeignKey("users.id"), default=None)
+
+    @property
+    def is_deleted(self) -> bool:
+        """Whether the record was (soft) deleted."""
+        return self.deleted_at is not None

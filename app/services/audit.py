@@ -1,0 +1,37 @@
+"""Audit trail: one row per action on a record, in the same transaction as the action."""
+
+from __future__ import annotations
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from app.models import AuditEvent, User
+
+__all__ = ["record", "recent"]
+
+
+def record(session: Session, *, user: User | None, action: str, entity: str | None = None,
+           entity_id: int | None = None, channel: str = "web",
+           actor: str | None = None) -> None:
+    """Add an audit event (committed with the caller's transaction).
+
+    Parameters
+    ----------
+    action : str
+        Dotted verb, e.g. ``"patient.create"``, ``"analysis.read"``, ``"user.login"``.
+    entity, entity_id
+        Kind and id of the record acted on; never names or other personal data.
+    channel : str
+        ``"web"``, ``"api"`` or ``"cli"``.
+    """
+    session.add(AuditEvent(
+        user_id=user.id if user is not None else None,
+        actor=actor or (user.username if user is not None else "system"),
+        action=action, entity=entity, entity_id=entity_id, channel=channel,
+    ))
+
+
+def recent(session: Session, *, limit: int = 200, offset: int = 0) -> list[AuditEvent]:
+    """The newest audit events first."""
+    stmt = select(AuditEvent).order_by(AuditEvent.id.desc()).limit(limit).offset(offset)
+    return list(session.scalars(stmt))

@@ -1,0 +1,274 @@
+"""Presentation of a stored analysis: result rows, figures, printable report, PDF and the
+JSON/CSV files that other programs read.
+
+Everything here is derived from the stored record; figures and PDFs are cached per
+analysis id, which is safe because analyses never change.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import io
+import json
+import logging
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from jinja2 import Environment
+from sqlalchemy.orm import Session
+
+from app.models import Analysis, Patient, User
+
+__all__ = [
+    "ResultRow",
+    "result_rows",
+    "input_rows",
+    "figures_for",
+    "report_context",
+    "report_html",
+    "report_pdf",
+    "export_json",
+    "export_csv",
+    "flatten",
+]
+
+_log = logging.getLogger("hipstress.reports")
+
+
+@dataclass(frozen=True)
+class ResultRow:
+    """One line of the result table."""
+
+    key: str
+    symbol: str
+    label: str
+    value: str
+    unit: str
+
+
+def _fmt(v: Any, digits: int) -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    return f"{float(v):.{digits}f}".replace("-", "−")
+
+
+def result_rows(results: dict[str, Any], key: str = "stress") -> list[ResultRow]:
+    """The headline quantities of a result (``key`` = ``"stress"`` or
+    ``"necrosis_stress"`` for the stress block)."""
+    f = results["force"]
+    s = results.get(key) or {}
+    rows = [
+        ResultRow("R_bw", "R/W_B", "hip joint resultant force", _fmt(f["R_bw"], 2), ""),
+        ResultRow("theta_R_deg", "ϑR", "inclination of R from the vertical",
+                  _fmt(f["theta_R_deg"], 1), "°"),
+        ResultRow("pole_theta_deg", "Θ", "position of the stress pole (from the vertical)",
+                  _fmt(s.get("pole_theta_deg"), 1), "°"),
+        ResultRow("pmax_bw", "p_max/W_B", "peak contact stress, normalised",
+                  _fmt(s.get("pmax_bw"), 0), "m⁻²"),
+    ]
+    if s.get("pmax_mpa") is not None:
+        rows.append(ResultRow("pmax_mpa", "p_max", "peak contact stress",
+                              _fmt(s["pmax_mpa"], 2), "MPa"))
+    rows.append(ResultRow("gradient_index_bw", "G_p/W_B", "stress-gradient index",
+                          _fmt(s.get("gradient_index_bw"), 0), "m⁻³"))
+    if s.get("gradient_index_mpa_per_m") is not None:
+        rows.append(ResultRow("gradient_index_mpa_per_m", "G_p", "stress-gradient index",
+                              _fmt(s["gradient_index_mpa_per_m"], 1), "MPa/m"))
+    rows.append(ResultRow("functional_angle_deg", "ϑ_F", "functional angle",
+                          _fmt(s.get("functional_angle_deg"), 1), "°"))
+    return rows
+
+
+_INPUT_LABELS = [
+    ("c_mm", "C", "pelvic width", "mm"),
+    ("h_mm", "H", "pelvic height", "mm"),
+    ("z_mm", "z", "greater trochanter, horizontal", "mm"),
+    ("x_mm", "x", "greater trochanter, vertical", "mm"),
+    ("l_mm", "l", "interhip distance", "mm"),
+    ("r_mm", "r", "femoral head radius", "mm"),
+    ("ce_deg", "ϑCE", "centre-edge angle", "°"),
+    ("weight_kg", "m", "body mass", "kg"),
+]
+
+
+def input_rows(inputs: dict[str, Any]) -> list[ResultRow]:
+    """The inputs as table rows (necrosis included when given)."""
+    rows = [ResultRow(k, sym, lab, _fmt(inputs.get(k), 1), unit)
+            for k, sym, lab, unit in _INPUT_LABELS if inputs.get(k) is not None]
+    n = inputs.get("necrosis")
+    if n:
+        rows += [
+            ResultRow("necrosis_theta_deg", "ϑN", "necrosis centre, polar angle",
+                      _fmt(n["theta_deg"], 1), "°"),
+            ResultRow("necrosis_phi_deg", "φN", "necrosis centre, azimuth",
+                      _fmt(n["phi_deg"], 1), "°"),
+            ResultRow("necrosis_size_deg", "ϑ0", "necrosis angular radius",
+                      _fmt(n["size_deg"], 1), "°"),
+        ]
+    return rows
+
+
+class _LRU:
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self.data: OrderedDict[Any, Any] = OrderedDict()
+        self.lock = threading.Lock()
+
+    def get(self, key: Any) -> Any:
+        with self.lock:
+            if key in self.data:
+                self.data.move_to_end(key)
+                return self.data[key]
+            return None
+
+    def put(self, key: Any, value: Any) -> None:
+        with self.lock:
+            self.data[key] = value
+            self.data.move_to_end(key)
+            while len(self.data) > self.size:
+                self.data.popitem(last=False)
+
+
+_figure_cache = _LRU(128)
+_pdf_cache = _LRU(64)
+
+
+def _figures_module() -> Any:
+    try:
+        import app.figures as figures  # written by the figures work; optional until then
+    except ModuleNotFoundError as exc:
+        if exc.name != "app.figures":
+            raise
+        return None
+    return figures
+
+
+def figures_for(a: Analysis, *, pngs: bool = False) -> dict[str, Any]:
+    """Frontal-plane drawings (inline SVG; intact and, with necrosis, necrotic) and, with
+    ``pngs``, the top and frontal stress maps as ``data:`` URIs. Missing pieces are
+    ``None`` (the page says so) rather than an error."""
+    key = (a.id, a.model_version, pngs)
+    cached = _figure_cache.get(key) if a.id is not None else None
+    if cached is not None:
+        return dict(cached)
+    out: dict[str, Any] = {"svg": None, "svg_necrosis": None, "png_top": None,
+                           "png_frontal": None}
+    figs = _figures_module()
+    if figs is None:
+        return out
+    nec = a.results.get("necrosis_stress") or {}
+    with_nec = bool(nec.get("valid"))
+    try:
+        out["svg"] = figs.frontal_section_svg(a.inputs, a.results, with_necrosis=False)
+        if with_nec:
+            out["svg_necrosis"] = figs.frontal_section_svg(a.inputs, a.results,
+                                                           with_necrosis=True)
+        if pngs:
+            for view in ("top", "frontal"):
+                png = figs.stress_map_png(a.inputs, a.results, view=view,
+                                          with_necrosis=with_nec)
+                out[f"png_{view}"] = "data:image/png;base64," + base64.b64encode(
+                    png).decode()
+    except Exception:  # a broken figure must not hide the numbers
+        _log.exception("figure rendering failed", extra={"analysis_id": a.id})
+    _figure_cache.put(key, dict(out))
+    return out
+
+
+def report_context(session: Session, a: Analysis, user: User, *,
+                   pngs: bool = True) -> dict[str, Any]:
+    """Template context of the report (and the result page)."""
+    patient = session.get(Patient, a.patient_id) if a.patient_id is not None else None
+    nec = a.results.get("necrosis_stress")
+    return {
+        "analysis": a,
+        "patient": patient if user.may_see_patients else None,
+        "inputs": input_rows(a.inputs),
+        "rows": result_rows(a.results),
+        "rows_necrosis": (result_rows(a.results, "necrosis_stress")
+                          if nec and nec.get("valid") else None),
+        "necrosis": nec,
+        "classification": a.results.get("classification"),
+        "figures": figures_for(a, pngs=pngs),
+        "author": a.author.username if a.author else "",
+    }
+
+
+def report_html(env: Environment, context: dict[str, Any], *, for_pdf: bool = False) -> str:
+    """The printable A4 report as HTML."""
+    return env.get_template("report.html").render(**context, for_pdf=for_pdf)
+
+
+def report_pdf(env: Environment, session: Session, a: Analysis, user: User, *,
+               base_dir: Path) -> bytes:
+    """The report as a PDF (WeasyPrint), cached per analysis.
+
+    ``base_dir`` is the directory holding ``static/``: WeasyPrint reads the stylesheet
+    from disk instead of requesting it from this server.
+    """
+    key = (a.id, user.may_see_patients)
+    cached = _pdf_cache.get(key)
+    if cached is not None:
+        return bytes(cached)
+    from weasyprint import CSS, HTML
+
+    html = report_html(env, report_context(session, a, user), for_pdf=True)
+    css = CSS(filename=str(base_dir / "static" / "css" / "report.css"))
+    pdf = HTML(string=html, base_url=str(base_dir)).write_pdf(stylesheets=[css])
+    assert pdf is not None
+    _pdf_cache.put(key, pdf)
+    return bytes(pdf)
+
+
+def export_json(public: dict[str, Any]) -> str:
+    """The stored analysis as pretty-printed JSON (UTF-8)."""
+    return json.dumps(public, indent=2, ensure_ascii=False) + "\n"
+
+
+def flatten(obj: Any, prefix: str = "") -> list[tuple[str, Any]]:
+    """Nested dicts/lists → ``[("results.force.R_bw", 2.77), ...]`` (dotted keys)."""
+    out: list[tuple[str, Any]] = []
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            out += flatten(v, f"{prefix}.{k}" if prefix else str(k))
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            out += flatten(v, f"{prefix}.{i}")
+    else:
+        out.append((prefix, obj))
+    return out
+
+
+_UNITS = {
+    "_mm": "mm", "_deg": "deg", "_kg": "kg", "R_bw": "1", "R_components_bw": "1",
+    "p0_bw": "m^-2", "pmax_bw": "m^-2", "gradient_index_bw": "m^-3", "_mpa": "MPa",
+    "_mpa_per_m": "MPa/m", "_bw_per_m2": "m^-2", "muscle_forces_bw": "1", "_n": "N",
+}
+
+
+def _unit(key: str) -> str:
+    parts = [p for p in key.split(".") if not p.isdigit()]
+    for part in reversed(parts[-2:]):  # the leaf, then its parent (muscle / group names)
+        for suffix, unit in _UNITS.items():
+            if part.endswith(suffix):
+                return unit
+    return ""
+
+
+def export_csv(public: dict[str, Any]) -> str:
+    """The stored analysis as CSV with columns ``quantity,value,unit`` (one row per
+    input and result value, dotted names as in the JSON)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["quantity", "value", "unit"])
+    for k, v in flatten(public):
+        if isinstance(v, float):
+            v = repr(v)
+        w.writerow([k, "" if v is None else v, _unit(k)])
+    return buf.getvalue()

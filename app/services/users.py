@@ -1,0 +1,206 @@
+"""Accounts and API keys: creation, authentication, reset, revocation."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from app.core.security import (
+    api_key_prefix,
+    hash_api_key,
+    hash_password,
+    new_api_key,
+    new_password,
+    verify_password,
+)
+from app.models import ROLES, ApiKey, User, utcnow
+from app.services import audit
+from app.services.errors import Conflict, InvalidInput, NotFound
+
+__all__ = [
+    "create_user",
+    "authenticate",
+    "reset_password",
+    "list_users",
+    "get_user",
+    "ensure_admin",
+    "create_api_key",
+    "revoke_api_key",
+    "list_api_keys",
+    "user_for_api_key",
+    "NewApiKey",
+]
+
+_DUMMY_HASH = hash_password("timing-equaliser")
+
+
+def _check_role(role: str) -> None:
+    if role not in ROLES:
+        raise InvalidInput(f"role must be one of {', '.join(ROLES)}; {role!r} was given",
+                           field="role")
+
+
+def _check_username(username: str) -> str:
+    u = username.strip()
+    if not (1 <= len(u) <= 64) or any(c.isspace() for c in u):
+        raise InvalidInput("username must be 1 to 64 characters without spaces",
+                           field="username")
+    return u
+
+
+def create_user(session: Session, *, username: str, role: str, password: str | None = None,
+                actor: User | None = None, channel: str = "cli",
+                must_change_password: bool = False) -> tuple[User, str]:
+    """Create an account; returns it with its password (a generated one if not given).
+
+    Raises
+    ------
+    Conflict
+        When the username is taken.
+    """
+    username = _check_username(username)
+    _check_role(role)
+    if session.scalar(select(User).where(User.username == username)) is not None:
+        raise Conflict(f"user {username!r} already exists")
+    if password is not None and len(password) < 8:
+        raise InvalidInput("password must have at least 8 characters", field="password")
+    pw = password or new_password()
+    user = User(username=username, role=role, password_hash=hash_password(pw),
+                must_change_password=must_change_password)
+    session.add(user)
+    session.flush()
+    audit.record(session, user=actor, action="user.create", entity="user", entity_id=user.id,
+                 channel=channel)
+    session.commit()
+    return user, pw
+
+
+def get_user(session: Session, username: str) -> User:
+    """The account named ``username`` (raises :class:`NotFound`)."""
+    user = session.scalar(select(User).where(User.username == username))
+    if user is None:
+        raise NotFound(f"no user {username!r}")
+    return user
+
+
+def list_users(session: Session) -> list[User]:
+    """Every account, by username."""
+    return list(session.scalars(select(User).order_by(User.username)))
+
+
+def reset_password(session: Session, *, username: str, password: str | None = None,
+                   actor: User | None = None, channel: str = "cli") -> str:
+    """Give ``username`` a new password (generated if not given) and return it."""
+    user = get_user(session, username)
+    if password is not None and len(password) < 8:
+        raise InvalidInput("password must have at least 8 characters", field="password")
+    pw = password or new_password()
+    user.password_hash = hash_password(pw)
+    user.must_change_password = password is None
+    user.is_active = True
+    audit.record(session, user=actor, action="user.reset_password", entity="user",
+                 entity_id=user.id, channel=channel)
+    session.commit()
+    return pw
+
+
+def authenticate(session: Session, username: str, password: str) -> User | None:
+    """The active, non-service user with these credentials, else ``None``.
+
+    Records ``user.login`` or ``user.login_failed`` in the audit trail.
+    """
+    user = session.scalar(select(User).where(User.username == username.strip()))
+    if user is None or user.is_service or not user.is_active:
+        verify_password(_DUMMY_HASH, password)  # same time as a real check
+        audit.record(session, user=None, action="user.login_failed", actor="anonymous")
+        session.commit()
+        return None
+    if not verify_password(user.password_hash, password):
+        audit.record(session, user=user, action="user.login_failed", entity="user",
+                     entity_id=user.id)
+        session.commit()
+        return None
+    user.last_login_at = utcnow()
+    audit.record(session, user=user, action="user.login", entity="user", entity_id=user.id)
+    session.commit()
+    return user
+
+
+def ensure_admin(session: Session, password: str | None) -> str | None:
+    """On a database without any account, create the administrator ``admin``.
+
+    Returns the one-time password when one was generated (``password`` is None), so the
+    caller can print it once; ``None`` when users already exist or the password was given.
+    """
+    if session.scalar(select(func.count()).select_from(User).where(~User.is_service)):
+        return None
+    _, pw = create_user(session, username="admin", role="admin", password=password,
+                        channel="cli", must_change_password=password is None)
+    return None if password else pw
+
+
+@dataclass(frozen=True)
+class NewApiKey:
+    """A freshly created key; ``key`` is shown once and never stored."""
+
+    id: int
+    name: str
+    key: str
+    role: str
+
+
+def create_api_key(session: Session, *, name: str, role: str = "clinician",
+                   actor: User | None = None, channel: str = "cli") -> NewApiKey:
+    """Create an API key acting as a new service account ``api:<name>`` with ``role``."""
+    name = _check_username(name)
+    _check_role(role)
+    if session.scalar(select(ApiKey).where(ApiKey.name == name)) is not None:
+        raise Conflict(f"API key {name!r} already exists")
+    service_name = f"api:{name}"
+    user = session.scalar(select(User).where(User.username == service_name))
+    if user is None:
+        user = User(username=service_name, role=role, is_service=True)
+        session.add(user)
+    else:
+        user.role = role
+        user.is_active = True
+    key = new_api_key()
+    row = ApiKey(name=name, prefix=api_key_prefix(key), key_hash=hash_api_key(key), user=user,
+                 created_by=actor.id if actor else None)
+    session.add(row)
+    session.flush()
+    audit.record(session, user=actor, action="api_key.create", entity="api_key",
+                 entity_id=row.id, channel=channel)
+    session.commit()
+    return NewApiKey(id=row.id, name=name, key=key, role=role)
+
+
+def revoke_api_key(session: Session, *, name: str, actor: User | None = None,
+                   channel: str = "cli") -> None:
+    """Revoke the key ``name`` (its service account is deactivated)."""
+    row = session.scalar(select(ApiKey).where(ApiKey.name == name))
+    if row is None:
+        raise NotFound(f"no API key {name!r}")
+    if row.revoked_at is None:
+        row.revoked_at = utcnow()
+        row.user.is_active = False
+        audit.record(session, user=actor, action="api_key.revoke", entity="api_key",
+                     entity_id=row.id, channel=channel)
+        session.commit()
+
+
+def list_api_keys(session: Session) -> list[ApiKey]:
+    """Every key (revoked ones too), by name."""
+    return list(session.scalars(select(ApiKey).order_by(ApiKey.name)))
+
+
+def user_for_api_key(session: Session, key: str) -> User | None:
+    """The active service user of a valid, unrevoked key, else ``None``."""
+    if not key:
+        return None
+    row = session.scalar(select(ApiKey).where(ApiKey.key_hash == hash_api_key(key)))
+    if row is None or row.revoked_at is not None or not row.user.is_active:
+        return None
+    return row.user

@@ -1,0 +1,1 @@
+"""HTML pages (Jinja2 templates, our own CSS, no JavaScript framework)."""

@@ -1,0 +1,419 @@
+"""HTML pages: login, patients, the new-analysis form, results, report, exports, audit.
+
+Routes are thin: they parse the form, call the services and render a template. Every
+form post carries the session's CSRF token. Invalid input re-renders the form with a
+message beside each field (status 422), never an error page.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any
+from urllib.parse import urlencode
+
+from fastapi import APIRouter, Depends, Path, Query, Request
+from fastapi.responses import RedirectResponse, Response
+from pydantic import ValidationError
+from sqlalchemy import select
+
+from app.api.deps import SESSION_USER_KEY, OptionalPageUser, PageUser, SessionDep
+from app.models import Analysis, Patient
+from app.schemas.inputs import HipInputs
+from app.services import analyses as analyses_service
+from app.services import audit, reports
+from app.services import patients as patients_service
+from app.services.errors import DomainError, Forbidden
+from app.services.patients import PatientData
+from app.services.users import authenticate
+from app.web.render import check_csrf, render
+from hipmodel.validation import PARAMETERS, ModelDomainError
+
+__all__ = ["router", "HIP_FIELDS", "OPTIONAL_FIELDS", "parse_analysis_form"]
+
+router = APIRouter(include_in_schema=False)
+
+#: Required radiograph parameters, in the order of the old program's form.
+HIP_FIELDS = [
+    ("c_mm", "C", "Pelvic width"),
+    ("h_mm", "H", "Pelvic height"),
+    ("z_mm", "z", "Greater trochanter, horizontal"),
+    ("x_mm", "x", "Greater trochanter, vertical"),
+    ("l_mm", "l", "Interhip distance"),
+    ("r_mm", "r", "Femoral head radius"),
+    ("ce_deg", "ϑCE", "Centre-edge angle"),
+]
+#: Optional fields: body mass and the necrotic cap.
+OPTIONAL_FIELDS = [
+    ("weight_kg", "m", "Body mass"),
+    ("necrosis_theta_deg", "ϑN", "Necrosis centre, polar angle"),
+    ("necrosis_phi_deg", "φN", "Necrosis centre, azimuth (0 medial, 180 lateral)"),
+    ("necrosis_size_deg", "ϑ0", "Necrosis angular radius"),
+]
+_NECROSIS = ("necrosis_theta_deg", "necrosis_phi_deg", "necrosis_size_deg")
+_PATIENT_FIELDS = ("identifier", "name", "sex", "birth_date", "side")
+
+
+async def _form(request: Request) -> dict[str, str]:
+    form = await request.form()
+    return {k: v for k, v in form.items() if isinstance(v, str)}
+
+
+FormData = Annotated[dict[str, str], Depends(_form)]
+Id = Annotated[int, Path(ge=1, le=2**31 - 1)]
+
+
+def _safe_next(url: str | None) -> str:
+    if url and url.startswith("/") and not url.startswith("//") and "\\" not in url:
+        return url
+    return "/"
+
+
+def _redirect(url: str) -> RedirectResponse:
+    return RedirectResponse(url, status_code=303)
+
+
+def _field_info(name: str) -> dict[str, Any]:
+    p = PARAMETERS[name]
+    unit = "°" if p.unit == "deg" else p.unit
+    return {"name": name, "unit": unit, "min": p.minimum, "max": p.maximum,
+            "hint": f"{p.minimum:g} to {p.maximum:g} {unit}"}
+
+
+# --- login ---------------------------------------------------------------------------
+
+@router.get("/login")
+def login_page(request: Request, user: OptionalPageUser,
+               next: Annotated[str | None, Query(max_length=2000)] = None) -> Response:
+    if user is not None:
+        return _redirect(_safe_next(next))
+    return render(request, "login.html", {"next": _safe_next(next), "error": None})
+
+
+@router.post("/login")
+def login(request: Request, session: SessionDep, form: FormData) -> Response:
+    check_csrf(request, form.get("csrf_token"))
+    nxt = _safe_next(form.get("next"))
+    username = form.get("username", "")[:64]
+    user = authenticate(session, username, form.get("password", "")[:1000])
+    if user is None:
+        return render(request, "login.html", {"next": nxt, "username": username,
+                                              "error": "Unknown user or wrong password."},
+                      401)
+    request.session.clear()  # a fresh session (and CSRF token) after login
+    request.session[SESSION_USER_KEY] = user.id
+    return _redirect(nxt)
+
+
+@router.post("/logout")
+def logout(request: Request, user: PageUser, session: SessionDep, form: FormData) -> Response:
+    check_csrf(request, form.get("csrf_token"))
+    audit.record(session, user=user, action="user.logout", entity="user", entity_id=user.id)
+    session.commit()
+    request.session.clear()
+    return _redirect("/login")
+
+
+@router.get("/")
+def home(user: PageUser) -> Response:
+    return _redirect("/patients" if user.may_see_patients else "/analyses")
+
+
+# --- patients ------------------------------------------------------------------------
+
+@router.get("/patients")
+def patient_list(
+    request: Request, user: PageUser, session: SessionDep,
+    q: Annotated[str | None, Query(max_length=200)] = None,
+    page: Annotated[int, Query(ge=1, le=100000)] = 1,
+    deleted: Annotated[bool, Query()] = False,
+) -> Response:
+    if not user.may_see_patients:
+        raise Forbidden("your role does not give access to patient records")
+    per_page = 25
+    items, total = patients_service.search_patients(
+        session, user, query=q, limit=per_page, offset=(page - 1) * per_page,
+        include_deleted=deleted)
+    pages = max(1, math.ceil(total / per_page))
+    return render(request, "patients.html", {
+        "patients": items, "total": total, "q": q or "", "page": page, "pages": pages,
+        "deleted": deleted and user.is_admin,
+        "query_for": lambda p: "?" + urlencode(
+            {k: v for k, v in {"q": q or "", "page": p,
+                               "deleted": "true" if deleted else ""}.items() if v}),
+    })
+
+
+def _patient_form_values(form: dict[str, str]) -> dict[str, str]:
+    return {k: form.get(k, "").strip() for k in (*_PATIENT_FIELDS, "notes")}
+
+
+def _patient_errors(exc: ValidationError) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for e in exc.errors():
+        field = str(e["loc"][0]) if e["loc"] else "identifier"
+        msg = str(e["msg"]).removeprefix("Value error, ")
+        if field == "birth_date" and "date" in e["type"]:
+            msg = "birth date must be a date (YYYY-MM-DD)"
+        out.setdefault(field, msg)
+    return out
+
+
+def _patient_data(values: dict[str, str]) -> PatientData:
+    return PatientData.model_validate({k: (v or None) for k, v in values.items()})
+
+
+@router.get("/patients/new")
+def patient_new(request: Request, user: PageUser) -> Response:
+    patients_service.require_patient_access(user)
+    return render(request, "patient_new.html", {"values": {}, "errors": {}})
+
+
+@router.post("/patients/new")
+def patient_create(request: Request, user: PageUser, session: SessionDep,
+                   form: FormData) -> Response:
+    check_csrf(request, form.get("csrf_token"))
+    patients_service.require_patient_access(user)
+    values = _patient_form_values(form)
+    try:
+        p = patients_service.create_patient(session, _patient_data(values), user=user)
+    except ValidationError as exc:
+        return render(request, "patient_new.html",
+                      {"values": values, "errors": _patient_errors(exc)}, 422)
+    except DomainError as exc:
+        return render(request, "patient_new.html",
+                      {"values": values, "errors": {"identifier": exc.message}},
+                      exc.status_code)
+    return _redirect(f"/patients/{p.id}")
+
+
+@router.get("/patients/{patient_id}")
+def patient_page(request: Request, patient_id: Id, user: PageUser,
+                 session: SessionDep) -> Response:
+    p = patients_service.get_patient_for_user(session, patient_id, user)
+    items, _ = analyses_service.list_patient_analyses(session, p.id, user, limit=500)
+    replaced = {a.previous_id for a in items if a.previous_id is not None}
+    return render(request, "patient.html", {"patient": p, "analyses": items,
+                                            "replaced": replaced})
+
+
+@router.post("/patients/{patient_id}/delete")
+def patient_delete(request: Request, patient_id: Id, user: PageUser, session: SessionDep,
+                   form: FormData) -> Response:
+    check_csrf(request, form.get("csrf_token"))
+    patients_service.delete_patient(session, patient_id, user=user)
+    return _redirect(f"/patients/{patient_id}" if user.is_admin else "/patients")
+
+
+@router.post("/patients/{patient_id}/restore")
+def patient_restore(request: Request, patient_id: Id, user: PageUser, session: SessionDep,
+                    form: FormData) -> Response:
+    check_csrf(request, form.get("csrf_token"))
+    patients_service.restore_patient(session, patient_id, user=user)
+    return _redirect(f"/patients/{patient_id}")
+
+
+# --- analyses ------------------------------------------------------------------------
+
+def parse_analysis_form(form: dict[str, str]) -> tuple[HipInputs | None, dict[str, str]]:
+    """Form strings → validated inputs, or per-field messages (field, unit, range).
+
+    Accepts a decimal comma (``60,9``). Necrosis needs all three of its fields or none.
+    """
+    errors: dict[str, str] = {}
+    data: dict[str, Any] = {}
+    for name, _sym, label in HIP_FIELDS + OPTIONAL_FIELDS:
+        raw = form.get(name, "").strip().replace(",", ".")
+        info = _field_info(name)
+        if not raw:
+            if name in dict((n, 1) for n, _, _ in HIP_FIELDS):
+                errors[name] = f"{label} is required ({info['hint']})"
+            continue
+        try:
+            value = float(raw)
+        except ValueError:
+            errors[name] = f"{label} must be a number in {info['unit']} ({info['hint']})"
+            continue
+        if not math.isfinite(value):
+            errors[name] = f"{label} must be a finite number ({info['hint']})"
+            continue
+        data[name] = value
+    given = [n for n in _NECROSIS if n in data or form.get(n, "").strip()]
+    if given and len(given) < 3:
+        for n in _NECROSIS:
+            if n not in given:
+                errors.setdefault(n, "give all three necrosis values, or none")
+    if errors:
+        return None, errors
+    payload: dict[str, Any] = {k: v for k, v in data.items() if k not in _NECROSIS}
+    if given:
+        payload["necrosis"] = {"theta_deg": data["necrosis_theta_deg"],
+                               "phi_deg": data["necrosis_phi_deg"],
+                               "size_deg": data["necrosis_size_deg"]}
+    try:
+        return HipInputs.model_validate(payload), {}
+    except ValidationError as exc:
+        for e in exc.errors():
+            loc = [str(x) for x in e["loc"]]
+            field = f"necrosis_{loc[1]}" if loc[:1] == ["necrosis"] and len(loc) > 1 \
+                else (loc[0] if loc else "form")
+            errors.setdefault(field, str(e["msg"]).removeprefix("Value error, "))
+        return None, errors
+
+
+def _inputs_to_form(inputs: dict[str, Any]) -> dict[str, str]:
+    out = {k: f"{v:g}" for k, v in inputs.items() if isinstance(v, int | float)}
+    n = inputs.get("necrosis")
+    if n:
+        out.update({f"necrosis_{k}": f"{v:g}" for k, v in n.items()})
+    return out
+
+
+def _form_context(user: Any, patient: Patient | None, previous: Analysis | None,
+                  values: dict[str, str], errors: dict[str, str],
+                  model_error: str | None = None) -> dict[str, Any]:
+    return {
+        "patient": patient, "previous": previous, "values": values, "errors": errors,
+        "model_error": model_error,
+        "hip_fields": [{**_field_info(n), "symbol": s, "label": lab} for n, s, lab in
+                       HIP_FIELDS],
+        "optional_fields": [{**_field_info(n), "symbol": s, "label": lab} for n, s, lab in
+                            OPTIONAL_FIELDS],
+        "show_patient_part": user.may_see_patients and patient is None,
+    }
+
+
+@router.get("/analyses")
+def analysis_list(request: Request, user: PageUser, session: SessionDep,
+                  page: Annotated[int, Query(ge=1, le=100000)] = 1) -> Response:
+    per_page = 25
+    items, total = analyses_service.list_analyses_for_user(
+        session, user, limit=per_page, offset=(page - 1) * per_page)
+    return render(request, "analyses.html", {
+        "analyses": items, "total": total, "page": page,
+        "pages": max(1, math.ceil(total / per_page))})
+
+
+@router.get("/analyses/new")
+def analysis_new(
+    request: Request, user: PageUser, session: SessionDep,
+    patient_id: Annotated[int | None, Query(ge=1, le=2**31 - 1)] = None,
+    previous_id: Annotated[int | None, Query(ge=1, le=2**31 - 1)] = None,
+) -> Response:
+    previous = (analyses_service.get_analysis_for_user(session, previous_id, user)
+                if previous_id else None)
+    if previous is not None and previous.patient_id is not None:
+        patient_id = previous.patient_id
+    patient = (patients_service.get_patient_for_user(session, patient_id, user)
+               if patient_id else None)
+    values = _inputs_to_form(previous.inputs) if previous is not None else {}
+    return render(request, "analysis_form.html",
+                  _form_context(user, patient, previous, values, {}))
+
+
+@router.post("/analyses/new")
+def analysis_create(request: Request, user: PageUser, session: SessionDep,
+                    form: FormData) -> Response:
+    check_csrf(request, form.get("csrf_token"))
+
+    def _int(name: str) -> int | None:
+        v = form.get(name, "").strip()
+        return int(v) if v.isdigit() and 0 < int(v) < 2**31 else None
+
+    previous_id = _int("previous_id")
+    previous = (analyses_service.get_analysis_for_user(session, previous_id, user)
+                if previous_id else None)
+    patient_id = previous.patient_id if previous is not None else _int("patient_id")
+    patient = (patients_service.get_patient_for_user(session, patient_id, user)
+               if patient_id else None)
+    values = {k: form.get(k, "") for k, _, _ in HIP_FIELDS + OPTIONAL_FIELDS}
+    values.update(_patient_form_values(form))
+
+    def again(errors: dict[str, str], model_error: str | None = None) -> Response:
+        return render(request, "analysis_form.html",
+                      _form_context(user, patient, previous, values, errors, model_error),
+                      422)
+
+    inputs, errors = parse_analysis_form(form)
+    new_patient: PatientData | None = None
+    if patient is None and user.may_see_patients and values.get("identifier"):
+        existing = patients_service.find_by_identifier(session, values["identifier"], user)
+        if existing is not None:
+            patient = existing
+        else:
+            try:
+                new_patient = _patient_data(_patient_form_values(form))
+            except ValidationError as exc:
+                errors.update(_patient_errors(exc))
+    if inputs is None or errors:
+        return again(errors)
+    try:
+        analyses_service.compute_only(inputs)  # check validity before storing a patient
+    except ModelDomainError as exc:
+        return again({}, str(exc))
+    if new_patient is not None:
+        try:
+            patient = patients_service.create_patient(session, new_patient, user=user)
+        except DomainError as exc:
+            return again({"identifier": exc.message})
+    a = analyses_service.create_analysis(
+        session, inputs, user=user, patient_id=patient.id if patient else None,
+        previous_id=previous.id if previous else None)
+    return _redirect(f"/analyses/{a.id}")
+
+
+@router.get("/analyses/{analysis_id}")
+def analysis_page(request: Request, analysis_id: Id, user: PageUser,
+                  session: SessionDep) -> Response:
+    a = analyses_service.get_analysis_for_user(session, analysis_id, user)
+    ctx = reports.report_context(session, a, user, pngs=False)
+    ctx["history"] = analyses_service.history(session, a, user)
+    ctx["replaced_by"] = list(session.scalars(
+        select(Analysis).where(Analysis.previous_id == a.id).order_by(Analysis.id)))
+    return render(request, "analysis.html", ctx)
+
+
+@router.get("/analyses/{analysis_id}/report")
+def analysis_report(request: Request, analysis_id: Id, user: PageUser,
+                    session: SessionDep) -> Response:
+    a = analyses_service.get_analysis_for_user(session, analysis_id, user)
+    return render(request, "report.html", {**reports.report_context(session, a, user),
+                                           "for_pdf": False})
+
+
+@router.get("/analyses/{analysis_id}/report.pdf")
+def analysis_report_pdf(request: Request, analysis_id: Id, user: PageUser,
+                        session: SessionDep) -> Response:
+    a = analyses_service.get_analysis_for_user(session, analysis_id, user)
+    pdf = reports.report_pdf(request.app.state.templates.env, session, a, user,
+                             base_dir=request.app.state.settings.static_dir.parent)
+    return Response(pdf, media_type="application/pdf", headers={
+        "Content-Disposition": f'attachment; filename="hipstress-analysis-{a.id}.pdf"'})
+
+
+@router.get("/analyses/{analysis_id}/export.json")
+def analysis_json(analysis_id: Id, user: PageUser, session: SessionDep) -> Response:
+    a = analyses_service.get_analysis_for_user(session, analysis_id, user)
+    body = reports.export_json(analyses_service.analysis_public(a))
+    return Response(body, media_type="application/json", headers={
+        "Content-Disposition": f'attachment; filename="hipstress-analysis-{a.id}.json"'})
+
+
+@router.get("/analyses/{analysis_id}/export.csv")
+def analysis_csv(analysis_id: Id, user: PageUser, session: SessionDep) -> Response:
+    a = analyses_service.get_analysis_for_user(session, analysis_id, user)
+    body = reports.export_csv(analyses_service.analysis_public(a))
+    return Response(body, media_type="text/csv; charset=utf-8", headers={
+        "Content-Disposition": f'attachment; filename="hipstress-analysis-{a.id}.csv"'})
+
+
+# --- administration ------------------------------------------------------------------
+
+@router.get("/admin/audit")
+def audit_page(request: Request, user: PageUser, session: SessionDep,
+               page: Annotated[int, Query(ge=1, le=100000)] = 1) -> Response:
+    if not user.is_admin:
+        raise Forbidden("only administrators may read the audit trail")
+    per_page = 100
+    events = audit.recent(session, limit=per_page, offset=(page - 1) * per_page)
+    return render(request, "audit.html", {"events": events, "page": page,
+                                          "more": len(events) == per_page})

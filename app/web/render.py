@@ -1,0 +1,62 @@
+"""Template rendering and CSRF protection for the HTML pages."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import Request
+from fastapi.responses import HTMLResponse, Response
+from fastapi.templating import Jinja2Templates
+
+from app.core.security import csrf_matches, new_csrf_token
+from app.services.errors import Forbidden
+
+__all__ = ["make_templates", "render", "error_page", "csrf_token", "check_csrf"]
+
+_CSRF_KEY = "csrf"
+
+
+def make_templates(directory: str) -> Jinja2Templates:
+    """The Jinja2 environment of the pages (autoescaping on for ``.html``)."""
+    t = Jinja2Templates(directory=directory)
+    t.env.globals["csrf_token"] = csrf_token
+    t.env.trim_blocks = True
+    t.env.lstrip_blocks = True
+    return t
+
+
+def csrf_token(request: Request) -> str:
+    """This session's CSRF token (created on first use)."""
+    tok = request.session.get(_CSRF_KEY)
+    if not isinstance(tok, str):
+        tok = new_csrf_token()
+        request.session[_CSRF_KEY] = tok
+    return tok
+
+
+def check_csrf(request: Request, given: str | None) -> None:
+    """Refuse a form post whose token does not match the session's (403)."""
+    if not csrf_matches(request.session.get(_CSRF_KEY), given):
+        raise Forbidden("the form has expired or was not sent by this site; "
+                        "reload the page and try again")
+
+
+def render(request: Request, name: str, context: dict[str, Any] | None = None,
+           status_code: int = 200) -> Response:
+    """Render a page; ``user`` and ``request`` are always available to templates."""
+    ctx = dict(context or {})
+    ctx.setdefault("user", getattr(request.state, "page_user", None))
+    templates: Jinja2Templates = request.app.state.templates
+    return templates.TemplateResponse(request, name, ctx, status_code=status_code)
+
+
+def error_page(request: Request, status_code: int, message: str) -> Response:
+    """An error page with a message (no stack traces, no patient data)."""
+    titles = {403: "Not allowed", 404: "Not found", 405: "Not allowed", 409: "Conflict",
+              422: "Invalid input"}
+    try:
+        return render(request, "error.html", {"status_code": status_code,
+                                              "title": titles.get(status_code, "Error"),
+                                              "message": message}, status_code)
+    except Exception:  # template trouble must not turn a 404 into a 500
+        return HTMLResponse(f"<h1>{status_code}</h1>", status_code=status_code)
