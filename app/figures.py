@@ -234,7 +234,7 @@ def _num(v: Any) -> str:
 
 
 def _pts(xy: FloatArray) -> str:
-    return " ".join(f"{x:.2f},{y:.2f}" for x, y in xy)
+    return " ".join(f"{x:.1f},{y:.1f}" for x, y in xy)
 
 
 def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
@@ -309,7 +309,7 @@ def frontal_section_svg(
                        sort_keys=True, default=str).encode()
         ).hexdigest()[:8]
         id_prefix = f"hs{digest}"
-    W, H = 560, 420
+    W, H = 600, 420
     cx, cy, Rp = 215.0, 225.0, 118.0  # head centre and radius [px]
     shell_in, shell_out = Rp + 3.0, Rp + 16.0
     mpa = case.mpa_per_bw
@@ -350,7 +350,7 @@ def frontal_section_svg(
         return np.stack([cx - rad * np.sin(a), cy - rad * np.cos(a)], -1)
 
     # the frontal circle, lateral rim → roof → medial rim (α from the vertical, +lateral)
-    alpha = np.linspace(case.ce, case.ce - math.pi, 721)
+    alpha = np.linspace(case.ce, case.ce - math.pi, 361)
     plane = np.stack([-np.cos(alpha), np.zeros_like(alpha), -np.sin(alpha)], -1)
     p = _field(case, plane)
 
@@ -384,14 +384,15 @@ def frontal_section_svg(
            stroke_width=1, stroke_dasharray="2 3")
     svg.el("path", d=_arc_path(cx, cy, shell_out + 26, 0.0, case.ce), fill="none",
            stroke="#41586e", stroke_width=1.2, class_="ce-angle")
-    lab = screen(case.ce + math.copysign(0.06, case.ce or 1.0), shell_out + 40)
-    _text(svg, lab[0], lab[1], f"ϑCE = {_fmt_deg(math.degrees(case.ce))}", size=12,
+    lab = screen(case.ce / 2, shell_out + 32)
+    _text(svg, lab[0] + (-6 if case.ce >= 0 else 6), lab[1],
+          f"ϑCE = {_fmt_deg(math.degrees(case.ce))}", size=12,
           anchor="end" if case.ce >= 0 else "start", cls="ce-label", fill="#2b3f52")
 
     # resultant force R on the head: from the centre, down and (normally) lateral
     tr = case.theta_R
     d = np.array([-math.sin(tr), math.cos(tr)])
-    length = 0.80 * Rp
+    length = 0.74 * Rp
     tip = np.array([cx, cy]) + length * d
     base = tip - 14.0 * d
     nrm = np.array([-d[1], d[0]])
@@ -403,8 +404,7 @@ def frontal_section_svg(
     svg.raw("</g>")
     svg.el("path", d=_arc_path(cx, cy, 0.42 * Rp, math.pi, math.pi + tr), fill="none",
            stroke="#b2182b", stroke_width=1)
-    _text(svg, tip[0] + (-8 if tr >= 0 else 8), tip[1] + 18,
-          f"R/W_B = {case.R_bw:.2f}", anchor="end" if tr >= 0 else "start", size=12,
+    _text(svg, tip[0], tip[1] + 20, f"R/W_B = {case.R_bw:.2f}", anchor="middle", size=12,
           cls="force-label", fill="#8c1020", weight="bold")
     rl = np.array([cx, cy]) + 0.42 * Rp * np.array(
         [-math.sin(math.pi + tr / 2), -math.cos(math.pi + tr / 2)]
@@ -429,30 +429,28 @@ def frontal_section_svg(
     _text(svg, pl[0] + (-4 if a_pole >= 0 else 4), pl[1] + 4, pole_text,
           anchor="end" if a_pole >= 0 else "start", size=11, cls="pole-label")
 
-    # peak of the profile: mark it, label outside the shell
+    # peak of the profile: mark it; label top right with a leader line
+    peak_lines = [f"p_max/W_B = {case.pmax_bw:.0f} m⁻²"]
+    if mpa:
+        peak_lines.append(f"= {case.pmax_bw * mpa:.2f} MPa")
+    tx, ty = 2 * cx - 6, 34.0
     if np.any(p > 0):
         k = int(np.argmax(p))
         a_peak = float(alpha[k])
         mark = screen(a_peak, Rp - depth * float(p[k]))
+        out = screen(a_peak, shell_out + 8)
         svg.el("circle", cx=mark[0], cy=mark[1], r=2.5, fill="#b35c00")
-        lp = screen(a_peak, shell_out + 12)
-        svg.el("line", x1=mark[0], y1=mark[1], x2=lp[0], y2=lp[1], stroke="#b35c00",
-               stroke_width=0.8)
-    else:
-        lp = screen(0.0, shell_out + 12)
-    peak_lines = [f"p_max/W_B = {case.pmax_bw:.0f} m⁻²"]
-    if mpa:
-        peak_lines.append(f"= {case.pmax_bw * mpa:.2f} MPa")
-    ty = min(lp[1], cy - shell_out - 30.0) - 14.0 * (len(peak_lines) - 1)
-    ty = max(ty, 30.0)
-    tx = float(np.clip(lp[0], 100.0, 330.0))
+        width = 7.6 * max(len(line) for line in peak_lines)  # of the bold label [px]
+        lead = np.array([mark, out, [tx - width, ty + 15.0 * len(peak_lines) - 9.0]])
+        svg.el("polyline", points=_pts(lead), fill="none", stroke="#b35c00",
+               stroke_width=0.8, class_="peak-leader")
     spans = "".join(
         f'<tspan x="{tx:.2f}" dy="{0 if n == 0 else 15}">{escape(s)}</tspan>'
         for n, s in enumerate(peak_lines)
     )
     svg.raw(
         f'<text class="peak-label" x="{tx:.2f}" y="{ty:.2f}" font-size="13" '
-        f'text-anchor="middle" font-weight="bold" fill="#7a3d00" '
+        f'text-anchor="end" font-weight="bold" fill="#7a3d00" '
         f'font-family="{escape(_FONT)}">{spans}</text>'
     )
 
@@ -731,9 +729,10 @@ def stress_map_figure(
     fig.text(0.39, 0.955, title, ha="center", va="center", fontsize=10)
     peak = (f"$p_\\max$ = {case.pmax_bw * factor:.2f} MPa" if case.mpa_per_bw
             else f"$p_\\max/W_\\mathrm{{B}}$ = {case.pmax_bw:.0f} m$^{{-2}}$")
-    sub = peak if case.note is None else f"{peak} — {case.note}"
-    fig.text(0.39, 0.915, sub, ha="center", va="center", fontsize=8,
-             color="#9a1b1b" if case.note else "#333")
+    fig.text(0.39, 0.915, peak, ha="center", va="center", fontsize=8, color="#333")
+    if case.note:
+        fig.text(0.39, 0.885, case.note, ha="center", va="center", fontsize=7,
+                 color="#9a1b1b")
     ax.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, -0.06), ncol=2,
               fontsize=7, frameon=False)
     cax = fig.add_axes((0.80, 0.16, 0.04, 0.68))
