@@ -4,6 +4,8 @@ necrosis model and the clinical classification chained together (hip-models.md �
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -12,7 +14,7 @@ from numpy.typing import ArrayLike
 from hipmodel.force import ForceResult, resultant_force
 from hipmodel.indices import GRAVITY, Classification, classify
 from hipmodel.necrosis import NecrosisResult, necrosis_stress
-from hipmodel.stress import StressResult, contact_stress, frontal_force
+from hipmodel.stress import StressResult, contact_stress, contact_stress_frontal, frontal_force
 from hipmodel.validation import check_range
 
 __all__ = ["NecroticCap", "HipAnalysis", "BatchResult", "analyse_hip", "analyse_force",
@@ -76,14 +78,17 @@ class HipAnalysis:
     theta_ce: float
 
 
-def _finish(R, theta_R, force, r, theta_ce, body_mass, cap, R_model=None):  # type: ignore[no-untyped-def]
+def _finish(R, theta_R, force, r, theta_ce, body_mass, cap, R_model=None):
     check_range("r_mm", r)
     check_range("ce_deg", theta_ce)
     weight = None
     if body_mass is not None:
         check_range("weight_kg", body_mass)
         weight = float(body_mass) * GRAVITY
-    stress = contact_stress(R, theta_ce, r)
+    if R_model is not None:  # frontal-plane force of the reduction model
+        stress = contact_stress_frontal(float(np.linalg.norm(R)), theta_R, theta_ce, r)
+    else:
+        stress = contact_stress(R, theta_ce, r)
     nec = None
     if cap is not None:
         nec = necrosis_stress(R, theta_ce, r, cap.theta, cap.phi, cap.radius)
@@ -142,8 +147,9 @@ def analyse_hip(
     # HIPSTRESS applies the cosine model in the frontal plane: |R| inclined by ϑR. The
     # small posterior part R_y (≈3 % of |R|) is not carried over, as in the published
     # method; this is what reproduces Θ of Tab. 5.5 within 0.1°.
-    R_frontal = frontal_force(force.magnitude, force.theta_R)
-    return _finish(R_frontal, force.theta_R, force, r, theta_ce, body_mass, cap, force.R)
+    R_frontal = frontal_force(float(force.magnitude), float(force.theta_R))
+    return _finish(R_frontal, float(force.theta_R), force, r, theta_ce, body_mass, cap,
+                   force.R)
 
 
 def analyse_force(
@@ -192,18 +198,53 @@ class BatchResult:
     valid: np.ndarray
 
 
+def _batch_block(args):
+    l, C, H, z, x, r, ce = args
+    force = resultant_force(l, C, H, z, x, strict=False, chunk=l.size)
+    R = np.where(force.valid, force.magnitude, 1.0)
+    stress = contact_stress_frontal(R, np.where(force.valid, force.theta_R, 0.1), ce, r,
+                                    strict=False)
+    return force, stress
+
+
 def analyse_batch(
     l: ArrayLike, C: ArrayLike, H: ArrayLike, z: ArrayLike, x: ArrayLike, r: ArrayLike,
-    theta_ce: ArrayLike,
+    theta_ce: ArrayLike, *, block: int = 16384, workers: int | None = None,
 ) -> BatchResult:
     """Vectorised force and stress for arrays of hips (population studies).
 
     Parameters are as for :func:`analyse_hip`, as broadcastable arrays. Hips outside
     a model's validity are NaN and ``valid`` is False for them; inputs outside their
-    physiological range raise, as everywhere.
+    physiological range raise, as everywhere. The work is done in blocks of ``block``
+    hips (small arrays stay in cache) spread over ``workers`` threads (numpy releases
+    the GIL inside its loops); by default one thread per core, at most 4.
+    The results are identical to those of :func:`analyse_hip` hip by hip.
     """
-    force = resultant_force(l, C, H, z, x, strict=False)
-    R = np.where(force.valid[..., None], force.R, np.array([1.0, 0.0, 0.0]))
-    stress = contact_stress(R, theta_ce, r, strict=False)
+    arrays = np.broadcast_arrays(
+        *(np.asarray(v, dtype=float) for v in (l, C, H, z, x, r, theta_ce))
+    )
+    for name, v in zip(("l_mm", "c_mm", "h_mm", "z_mm", "x_mm", "r_mm", "ce_deg"), arrays,
+                       strict=True):
+        check_range(name, v)
+    shape = arrays[0].shape
+    flat = [np.ascontiguousarray(a).ravel() for a in arrays]
+    n = flat[0].size
+    blocks = [tuple(f[s:s + block] for f in flat) for s in range(0, max(n, 1), block)]
+    if workers is None:
+        workers = min(4, os.cpu_count() or 1)
+    if workers > 1 and len(blocks) > 1:
+        with ThreadPoolExecutor(workers) as pool:
+            parts = list(pool.map(_batch_block, blocks))
+    else:
+        parts = [_batch_block(b) for b in blocks]
+
+    def cat(objs, name):
+        return np.concatenate([getattr(o, name) for o in objs]).reshape(
+            shape + getattr(objs[0], name).shape[1:])
+
+    forces = [p[0] for p in parts]
+    stresses = [p[1] for p in parts]
+    force = ForceResult(**{f: cat(forces, f) for f in ForceResult.__dataclass_fields__})
+    stress = StressResult(**{f: cat(stresses, f) for f in StressResult.__dataclass_fields__})
     valid = force.valid & stress.valid
     return BatchResult(force, stress, valid)

@@ -38,8 +38,6 @@ _NINE = MUSCLE_SETS["9"]
 _GROUP_OF = np.array([GROUPS.index(g) for g in _NINE.groups or ()])
 # Femoral points that lie on the greater trochanter (all but the two knee insertions).
 _TROCHANTERIC = np.abs(_NINE.femoral[:, 0]) < 0.10
-# (9, 3) indicator: muscle i belongs to group g.
-_GROUP_MATRIX = (_GROUP_OF[:, None] == np.arange(3)[None, :]).astype(float)
 
 
 @dataclass(frozen=True)
@@ -73,50 +71,59 @@ class ForceResult:
     valid: NDArray[np.bool_]
 
 
-def _geometry(l, C, H, z, x):  # type: ignore[no-untyped-def]
-    """Patient-scaled attachment points (§2 steps 1-2), flat arrays of N hips.
+def _geometry(l, C, H, z, x):
+    """Patient-scaled attachment points (§2 steps 1-2) of N hips, muscle-major.
 
-    Returns pelvic points (N, 9, 3), femoral points (N, 9, 3) [m].
+    Returns pelvic and femoral points as tuples of three arrays (x, y, z) broadcastable
+    to (9, N) [m]; the y coordinates are not scaled and stay (9, 1).
     """
     ref = REFERENCE_PELVIS_M
-    n = l.shape[0]
-    pel = np.broadcast_to(_NINE.pelvic, (n, 9, 3)).copy()
-    pel[..., 0] *= (H / ref["H"])[:, None]
-    pel[..., 2] *= (C / ref["C"])[:, None]
-    fem = np.broadcast_to(_NINE.femoral, (n, 9, 3)).copy()
-    fx = np.where(_TROCHANTERIC, fem[..., 0] * (x / ref["x"])[:, None], fem[..., 0])
-    fz = np.where(_TROCHANTERIC, fem[..., 2] * (z / ref["z"])[:, None], fem[..., 2])
+    P, F = _NINE.pelvic, _NINE.femoral
+    t = _TROCHANTERIC[:, None]
+    fx = np.where(t, F[:, 0:1] * (x / ref["x"]), F[:, 0:1])
+    fz = np.where(t, F[:, 2:3] * (z / ref["z"]), F[:, 2:3])
     # Leg abducted so that the foot lies under the centre of gravity: rotate by −ϑ,
     # ϑ = arcsin(b / x0), b = 0.24 l.
-    th = np.arcsin(0.24 * l / FEMUR_LENGTH_M)[:, None]
-    c, s = np.cos(th), np.sin(th)
-    fem[..., 0] = fx * c - fz * s
-    fem[..., 2] = fx * s + fz * c
-    return pel, fem
+    s = 0.24 * l / FEMUR_LENGTH_M
+    c = np.sqrt(1.0 - s * s)
+    pelvic = (P[:, 0:1] * (H / ref["H"]), P[:, 1:2], P[:, 2:3] * (C / ref["C"]))
+    return pelvic, (fx * c - fz * s, F[:, 1:2], fx * s + fz * c)
 
 
-def _solve_flat(l, C, H, z, x):  # type: ignore[no-untyped-def]
-    pel, fem = _geometry(l, C, H, z, x)
-    d = fem - pel
-    e = d / np.sqrt(np.einsum("nij,nij->ni", d, d))[..., None]
-    Ae = e * _NINE.pcsa[None, :, None]  # force per unit tension [m²]
-    moment = np.cross(pel, Ae)  # moment per unit tension [m³]
-    G_m = np.einsum("nik,ig->nkg", moment, _GROUP_MATRIX)  # (N, 3 comps, 3 groups)
-    G_f = np.einsum("nik,ig->nkg", Ae, _GROUP_MATRIX)
-    # Body weight less the loaded leg acts at z = a (§2 step 3), W_B = 1.
+# Muscle indices of each group.
+_GROUP_INDEX = [np.flatnonzero(_GROUP_OF == g).tolist() for g in range(3)]
+
+
+def _solve_flat(l, C, H, z, x):
+    (px, py, pz), (fx, fy, fz) = _geometry(l, C, H, z, x)
+    dx, dy, dz = fx - px, fy - py, fz - pz  # dy is (9, 1): y is never scaled
+    k = _NINE.pcsa[:, None] / np.sqrt(dx * dx + dy * dy + dz * dz)
+    ax, ay, az = dx * k, dy * k, dz * k  # A_i e_i: force per unit tension [m²]
+    # Force and moment (r_i × A_i e_i) per unit tension, summed per group in one matmul:
+    # (6 components, 3 groups, N).
+    parts = np.stack([ax, ay, az, py * az - pz * ay, pz * ax - px * az, px * ay - py * ax])
+    # Sums in a fixed order (not BLAS), so one hip gives the same bits alone or in a batch.
+    g = np.stack([sum(parts[:, i] for i in idx[1:]) + parts[:, idx[0]]
+                  for idx in _GROUP_INDEX], axis=1)
+    # Body weight less the loaded leg acts at z = a (§2 step 3), W_B = 1; the moment
+    # equation G σ = −(a × W) has only a y component, −a w.
     w = 1.0 - LEG_WEIGHT_FRACTION
-    a = (0.5 * l - LEG_WEIGHT_FRACTION * 0.24 * l) / w
-    rhs = np.zeros((l.shape[0], 3))
-    rhs[:, 1] = -a * w  # −(a × W) with a = (0, 0, a), W = (w, 0, 0)
-    det = np.linalg.det(G_m)
+    rhs_y = -(0.5 * l - LEG_WEIGHT_FRACTION * 0.24 * l)
+    # Cramer's rule with G[row = moment component, column = group]:
+    # σ_g = rhs_y · cofactor(1, g) / det G.
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = g[3], g[4], g[5]
+    c10 = a02 * a21 - a01 * a22
+    c11 = a00 * a22 - a02 * a20
+    c12 = a01 * a20 - a00 * a21
+    det = a10 * c10 + a11 * c11 + a12 * c12
     ok = np.abs(det) > 1e-18
-    safe = np.where(ok[:, None, None], G_m, np.eye(3))
-    sigma = np.linalg.solve(safe, rhs[..., None])[..., 0]
-    R = np.einsum("nkg,ng->nk", G_f, sigma)
+    inv = rhs_y / np.where(ok, det, 1.0)
+    sigma = np.stack([c10 * inv, c11 * inv, c12 * inv])  # (3 groups, N)
+    R = (g[:3, 0] * sigma[0] + g[:3, 1] * sigma[1] + g[:3, 2] * sigma[2]).T.copy()
     R[:, 0] += w
-    forces = sigma[:, _GROUP_OF] * _NINE.pcsa[None, :]
-    valid = ok & np.all(sigma >= 0.0, axis=1)
-    return R, sigma, forces, valid
+    forces = (sigma[_GROUP_OF] * _NINE.pcsa[:, None]).T
+    valid = ok & (sigma >= 0.0).all(axis=0)
+    return R, sigma.T, forces, valid
 
 
 def resultant_force(
@@ -190,7 +197,7 @@ def resultant_force(
     for s in range(0, n, chunk):
         sl = slice(s, s + chunk)
         R[sl], sigma[sl], forces[sl], valid[sl] = _solve_flat(*(f[sl] for f in flat))
-    if strict and not np.all(valid):
+    if strict and not valid.all():
         i = int(np.flatnonzero(~valid)[0])
         raise ModelDomainError(
             "negative_group_tension",

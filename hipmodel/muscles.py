@@ -86,7 +86,7 @@ class MuscleSet:
         return len(self.names)
 
 
-def _build(name, rows, source, grouped):  # type: ignore[no-untyped-def]
+def _build(name, rows, source, grouped):
     cm = 0.01
     names = tuple(r[1] for r in rows)
     off = 1 if grouped else 0

@@ -110,19 +110,19 @@ def cap_load(cap_centre: ArrayLike, cap_radius: float) -> FloatArray:
     return alpha * (np.eye(3) - cc) + beta * cc
 
 
-def _tangent_basis(d):  # type: ignore[no-untyped-def]
+def _tangent_basis(d):
     helper = np.array([1.0, 0.0, 0.0]) if abs(d[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     t1 = np.cross(d, helper)
     t1 /= np.linalg.norm(t1)
     return t1, np.cross(d, t1)
 
 
-def _solve_direction(load_fn, d, start, tol=1e-13, max_iter=60):  # type: ignore[no-untyped-def]
+def _solve_direction(load_fn, d, start, tol=1e-13, max_iter=60):
     """Find the unit pole P (acetabular frame) with ``load_fn(P) ∥ d`` by a damped
     Newton iteration on the two tangential components of ``load_fn(P)/|load_fn(P)|``."""
     t1, t2 = _tangent_basis(d)
 
-    def residual(angles):  # type: ignore[no-untyped-def]
+    def residual(angles):
         P = unit_from_angles(angles[0], angles[1])
         F = load_fn(P)
         f = F / np.linalg.norm(F)
@@ -157,11 +157,11 @@ def _solve_direction(load_fn, d, start, tol=1e-13, max_iter=60):  # type: ignore
     return unit_from_angles(ang[0], ang[1])
 
 
-def _angle(u, v):  # type: ignore[no-untyped-def]
+def _angle(u, v):
     return float(np.arccos(np.clip(np.dot(u, v), -1.0, 1.0)))
 
 
-def _finish(R_mag, r, P_a, F, frame, cap_c, cap_radius, p_max):  # type: ignore[no-untyped-def]
+def _finish(R_mag, r, P_a, F, frame, cap_c, cap_radius, p_max):
     p0 = R_mag / (r**2 * np.linalg.norm(F))
     theta_a = _angle(P_a, np.array([0.0, 0.0, 1.0]))
     pole = frame.T @ P_a
@@ -181,7 +181,7 @@ def _finish(R_mag, r, P_a, F, frame, cap_c, cap_radius, p_max):  # type: ignore[
     )
 
 
-def _check(theta_ce, r, theta_n, phi_n, cap_radius):  # type: ignore[no-untyped-def]
+def _check(theta_ce, r, theta_n, phi_n, cap_radius):
     check_range("ce_deg", theta_ce)
     check_range("r_mm", r)
     check_range("necrosis_theta_deg", theta_n)
@@ -265,7 +265,7 @@ def necrosis_stress(
     R_mag = float(np.linalg.norm(R))
     d = frame @ (-R / R_mag)
 
-    def load(P):  # type: ignore[no-untyped-def]
+    def load(P):
         return hemisphere_load(P) - M @ P
 
     P_a = _solve_direction(load, d, frame @ intact.pole)
@@ -280,7 +280,7 @@ def necrosis_stress(
         )
     in_cap = _angle(c, P_a) < cap_radius
 
-    def peak(p0, theta_a):  # type: ignore[no-untyped-def]
+    def peak(p0, theta_a):
         if in_cap:
             return p0 * np.cos(cap_radius - _angle(c, P_a))
         if theta_a > np.pi / 2:
@@ -330,7 +330,7 @@ def necrosis_stress_numerical(
     pts, w = pts[keep], w[keep]
     wn = pts * w[:, None]
 
-    def load(P):  # type: ignore[no-untyped-def]
+    def load(P):
         return np.maximum(0.0, pts @ P) @ wn
 
     R_mag = float(np.linalg.norm(R))

@@ -48,19 +48,19 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 
-def _g(theta, theta_r):  # type: ignore[no-untyped-def]
+def _g(theta, theta_r):
     """Pole equation of §3.1 multiplied out (no tangent, smooth on the bracket)."""
     d = np.pi - theta + np.sin(theta) * np.cos(theta)
     return np.sin(theta - theta_r) * d - np.sin(theta) ** 2 * np.cos(theta - theta_r)
 
 
-def _dg(theta, theta_r):  # type: ignore[no-untyped-def]
+def _dg(theta, theta_r):
     s, c = np.sin(theta), np.cos(theta)
     d = np.pi - theta + s * c
     return np.cos(theta - theta_r) * (d - 2 * s * c) - s * s * np.sin(theta - theta_r)
 
 
-def _bisect(theta_r, iterations=60):  # type: ignore[no-untyped-def]
+def _bisect(theta_r, iterations=60):
     lo = np.array(theta_r, dtype=float)
     hi = lo + np.pi / 2
     for _ in range(iterations):
@@ -71,24 +71,72 @@ def _bisect(theta_r, iterations=60):  # type: ignore[no-untyped-def]
     return 0.5 * (lo + hi)
 
 
-# Table of the root over ϑ_Ra ∈ [0, π/2] as a starting guess; Newton polishes it.
-_TABLE_X = np.linspace(0.0, np.pi / 2, 4097)
+def _slope(theta, theta_r):
+    """dΘ_a/dϑ_Ra along the root, by implicit differentiation of g(Θ_a, ϑ_Ra) = 0."""
+    s = np.sin(theta)
+    d = np.pi - theta + s * np.cos(theta)
+    g_t = -np.cos(theta - theta_r) * d - s * s * np.sin(theta - theta_r)
+    return -g_t / _dg(theta, theta_r)
+
+
+# Cubic Hermite table of the root over ϑ_Ra ∈ [0, π/2]: a start within ~1e-13 rad, so a
+# single safeguarded Newton step confirms it.
+_TABLE_N = 4096
+_TABLE_H = (np.pi / 2) / _TABLE_N
+_TABLE_X = np.arange(_TABLE_N + 1) * _TABLE_H
 _TABLE_Y = _bisect(_TABLE_X)
+_TABLE_D = np.where(_TABLE_X > 0, _slope(_TABLE_Y, _TABLE_X), 0.0) * _TABLE_H
+_TABLE_D[0] = 2 * (_TABLE_Y[1] - _TABLE_Y[0]) - _TABLE_D[1]  # one-sided at ϑ_Ra = 0
 
 
-def pole_angle(theta_ra: ArrayLike, *, tol: float = 1e-13, max_iter: int = 50) -> FloatArray:
+def _table(t):
+    k = np.minimum((t * (1.0 / _TABLE_H)).astype(np.intp), _TABLE_N - 1)
+    u = t * (1.0 / _TABLE_H) - k
+    y0, y1 = _TABLE_Y[k], _TABLE_Y[k + 1]
+    d0, d1 = _TABLE_D[k], _TABLE_D[k + 1]
+    u2 = u * u
+    return y0 + u * d0 + u2 * (3 * (y1 - y0) - 2 * d0 - d1) + u2 * u * (2 * (y0 - y1) + d0 + d1)
+
+
+def _newton(x, t, st, ct, lo, hi):
+    """One safeguarded Newton step of g on the bracket (lo, hi); sin/cos of ϑ_Ra given."""
+    s, c = np.sin(x), np.cos(x)
+    s_d = s * ct - c * st  # sin(Θ − ϑ_Ra)
+    c_d = c * ct + s * st  # cos(Θ − ϑ_Ra)
+    d = np.pi - x + s * c
+    g = s_d * d - s * s * c_d
+    dg = c_d * (d - 2 * s * c) - s * s * s_d
+    neg = g < 0
+    lo = np.where(neg, x, lo)
+    hi = np.where(neg, hi, x)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xn = x - g / dg
+    # Bisect only when Newton leaves the bracket by more than round-off: at the root the
+    # sign of g is noise and x itself is a bracket end.
+    slack = 1e-12
+    xn = np.where((xn >= lo - slack) & (xn <= hi + slack), xn, 0.5 * (lo + hi))
+    return xn, lo, hi
+
+
+def pole_angle(theta_ra: ArrayLike, *, tol: float = 1e-10, max_iter: int = 60) -> FloatArray:
     """Polar angle Θ_a of the stress pole from the acetabular axis (§3.1).
 
     Solves ``tan(Θ_a − ϑ_Ra) = sin²Θ_a / (π − Θ_a + sin Θ_a cos Θ_a)`` on
     ``(ϑ_Ra, ϑ_Ra + π/2)`` by a safeguarded Newton iteration, vectorised: the start
-    comes from a tabulated solution, a step that leaves the bracket is replaced by
-    bisection, and the bracket shrinks with the sign of the residual.
+    comes from a cubic Hermite table of the root, a step that leaves the bracket is
+    replaced by bisection, the bracket shrinks with the sign of the residual, and only
+    the hips not yet converged are iterated again.
 
     Parameters
     ----------
     theta_ra : array_like
         Angle between the load carried by the acetabulum and its axis of symmetry,
         ``0 ≤ ϑ_Ra < π/2`` [rad].
+    tol : float, optional
+        Convergence threshold on the Newton step [rad]; the residual of g itself is
+        limited to ~1e-12 by round-off.
+    max_iter : int, optional
+        Iteration limit; the bisection fallback halves the bracket each time.
 
     Returns
     -------
@@ -101,31 +149,28 @@ def pole_angle(theta_ra: ArrayLike, *, tol: float = 1e-13, max_iter: int = 50) -
     74.66
     """
     tr = np.asarray(theta_ra, dtype=float)
+    shape = tr.shape
+    tr = tr.ravel()
     ok = (tr >= 0.0) & (tr < np.pi / 2)
     t = np.where(ok, tr, 0.25)
-    lo, hi = t.copy(), t + np.pi / 2
-    x = np.interp(t, _TABLE_X, _TABLE_Y)
-    # Each hip stops updating once converged, so a hip's result does not depend on the
-    # other hips of the batch (scalar and batched paths agree exactly).
-    active = np.ones_like(t, dtype=bool)
+    st, ct = np.sin(t), np.cos(t)
+    x0 = _table(t)
+    x, lo, hi = _newton(x0, t, st, ct, t, t + np.pi / 2)
+    # Hips whose first step was not negligible (only within ~1e-4 rad of ϑ_Ra = π/2,
+    # where the root is ill-conditioned) are iterated again on their own, so a hip's
+    # result does not depend on its batch.
+    todo = np.flatnonzero(np.abs(x - x0) >= tol)
     for _ in range(max_iter):
-        g = _g(x, t)
-        neg = g < 0
-        lo = np.where(neg, x, lo)
-        hi = np.where(neg, hi, x)
-        dg = _dg(x, t)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xn = x - g / dg
-        bad = ~((xn > lo) & (xn < hi))
-        xn = np.where(bad, 0.5 * (lo + hi), xn)
-        step = np.abs(xn - x)
-        x = np.where(active, xn, x)
-        active &= step >= tol
-        if not np.any(active):
+        if todo.size == 0:
             break
-    # ϑ_Ra = 0 is the symmetric case: the pole is on the axis.
-    x = np.where(t == 0.0, 0.0, x)
-    return np.where(ok, x, np.nan)
+        xi, lo_i, hi_i = _newton(x[todo], t[todo], st[todo], ct[todo], lo[todo], hi[todo])
+        step = np.abs(xi - x[todo])
+        x[todo], lo[todo], hi[todo] = xi, lo_i, hi_i
+        todo = todo[step >= tol]
+    # ϑ_Ra = 0 is the symmetric case: the pole is on the axis; elsewhere keep the
+    # round-off slack of the last step inside the bracket.
+    x = np.where(t == 0.0, 0.0, np.clip(x, t, t + np.pi / 2))
+    return np.where(ok, x, np.nan).reshape(shape)
 
 
 @dataclass(frozen=True)
@@ -178,12 +223,13 @@ def acetabular_stress(
     """
     R = np.asarray(R, dtype=float)
     r = np.asarray(r, dtype=float)
-    ta = pole_angle(theta_ra)
+    tr = np.asarray(theta_ra, dtype=float)
+    ta = pole_angle(tr)
     d = np.pi - ta + np.sin(ta) * np.cos(ta)
-    p0 = 3.0 * R * np.cos(ta - theta_ra) / (2.0 * r**2 * d)
+    p0 = 3.0 * R * np.cos(ta - tr) / (2.0 * r**2 * d)
     pmax = np.where(ta <= np.pi / 2, p0, p0 * np.cos(ta - np.pi / 2))
     return AcetabularStress(
-        ta, np.asarray(np.asarray(phi_ra, dtype=float) + 0.0 * ta), np.asarray(p0), np.asarray(pmax)
+        ta, np.asarray(phi_ra, dtype=float) + 0.0 * ta, np.asarray(p0), np.asarray(pmax)
     )
 
 
@@ -241,7 +287,7 @@ def pole_angles(pole_model: ArrayLike) -> tuple[FloatArray, FloatArray]:
     return np.where(lateral, polar, -polar), phi
 
 
-def _indices(p0, theta_a, r):  # type: ignore[no-untyped-def]
+def _indices(p0, theta_a, r):
     # G_p = −(p0/r) sin(ϑCE − Θ) and ϑ_F = 90° + ϑCE − Θ (Daniel 2004, Eqs. 5.1-5.2)
     # written with ϑCE − Θ = 90° − Θ_a, which holds for any direction of R.
     return -(p0 / r) * np.cos(theta_a), np.pi - theta_a
@@ -289,7 +335,7 @@ def contact_stress(
     theta_ra = np.arccos(np.clip(la[..., 2], -1.0, 1.0))
     phi_ra = np.arctan2(la[..., 1], la[..., 0])
     valid = (mag > 0) & (theta_ra < np.pi / 2 - 1e-9)
-    if strict and not np.all(valid):
+    if strict and not valid.all():
         raise ModelDomainError(
             "force_outside_acetabulum",
             "outside the contact-stress model's validity: the resultant force points at "
@@ -346,6 +392,13 @@ def contact_stress_frontal(
     -------
     StressResult
 
+    Notes
+    -----
+    The same solution as :func:`contact_stress` (which is tested against this one),
+    written in the frontal plane so that populations of hips need no 3-D frames:
+    ``ϑ_Ra = 90° − ϑCE − ϑR`` (negative: the load lies medial of the axis, azimuth π),
+    ``Θ = Θ_a − 90° + ϑCE``.
+
     Examples
     --------
     Hip A of Daniel 2004 (Tab. 5.5) from the published R/W_B = 2.78, ϑR = 7.29°:
@@ -354,15 +407,46 @@ def contact_stress_frontal(
     >>> round(float(s.p_max)), round(float(np.degrees(s.pole_theta)), 2)
     (3596, 16.66)
     """
-    return contact_stress(frontal_force(R, theta_r), theta_ce, r, strict=strict)
+    R, theta_r, theta_ce, r = np.broadcast_arrays(
+        *(np.asarray(v, dtype=float) for v in (R, theta_r, theta_ce, r))
+    )
+    check_range("ce_deg", theta_ce)
+    check_range("r_mm", r)
+    signed = np.pi / 2 - theta_ce - theta_r
+    theta_ra = np.abs(signed)
+    valid = (R > 0) & (theta_ce + theta_r > 1e-9) & (theta_ra < np.pi / 2 - 1e-9)
+    if strict and not valid.all():
+        raise ModelDomainError(
+            "force_outside_acetabulum",
+            "outside the contact-stress model's validity: the resultant force points at "
+            "or beyond the acetabular rim, so the hemisphere cannot carry it "
+            "(ϑCE + ϑR ≤ 0°)",
+        )
+    acs = acetabular_stress(R, np.where(valid, theta_ra, np.nan), 0.0, r)
+    side = np.where(signed >= 0, 1.0, -1.0)
+    theta = side * acs.theta_a - np.pi / 2 + theta_ce
+    pole = np.stack([-np.cos(theta), np.zeros_like(theta), -np.sin(theta)], -1)
+    gp, tf = _indices(acs.p0, acs.theta_a, r)
+    return StressResult(
+        pole=pole,
+        pole_theta=theta,
+        pole_phi=np.where(theta > 0, np.pi, 0.0),
+        theta_a=acs.theta_a,
+        p0=acs.p0,
+        p_max=acs.p_max,
+        gradient_index=gp,
+        functional_angle=tf,
+        pole_in_weight_bearing_area=acs.theta_a <= np.pi / 2,
+        valid=valid,
+    )
 
 
-def _rot_x(a):  # type: ignore[no-untyped-def]
+def _rot_x(a):
     c, s = np.cos(a), np.sin(a)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
-def _rot_z(a):  # type: ignore[no-untyped-def]
+def _rot_z(a):
     c, s = np.cos(a), np.sin(a)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 

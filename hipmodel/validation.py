@@ -124,16 +124,21 @@ def check_range(name: str, value: ArrayLike, *, si: bool = True) -> None:
     Examples
     --------
     >>> check_range("r_mm", 0.0225)
-    >>> check_range("r_mm", 0.225)
-    Traceback (most recent call last):
-    ...
-    hipmodel.validation.InputRangeError: r_mm (femoral head radius r) must be between 15 and 40 mm; 225 mm was given
+    >>> try:
+    ...     check_range("r_mm", 0.225)
+    ... except InputRangeError as exc:
+    ...     print(exc)
+    r_mm (femoral head radius r) must be between 15 and 40 mm; 225 mm was given
     """
     p = PARAMETERS[name]
     v = np.asarray(value, dtype=float)
+    if v.size == 1:  # fast path for one hip: plain float comparisons
+        c = float(v.flat[0]) / p.si_factor if si else float(v.flat[0])
+        slack = 1e-9 * max(abs(p.minimum), abs(p.maximum), 1.0)
+        if p.minimum - slack <= c <= p.maximum + slack:
+            return
+        raise InputRangeError(name, p.message(c))
     clinical = v / p.si_factor if si else v
-    # A small relative slack so that a value typed exactly at a bound survives unit
-    # conversion round-off.
     tol = 1e-9 * max(abs(p.minimum), abs(p.maximum), 1.0)
     bad = ~((clinical >= p.minimum - tol) & (clinical <= p.maximum + tol))
     if np.any(bad):

@@ -16,7 +16,7 @@ from hipmodel.validation import PARAMETERS
 __all__ = ["NecrosisInput", "HipInputs", "ForceInputs", "clinical_field"]
 
 
-def _ranged(name: str):  # type: ignore[no-untyped-def]
+def _ranged(name: str):
     p = PARAMETERS[name]
 
     def check(v: float) -> float:

@@ -34,13 +34,15 @@ def _balance(l, C, H, z, x):
     muscle forces the model reports (W_B = 1)."""
     res = resultant_force(l, C, H, z, x)
     pel, fem = _geometry(*(np.atleast_1d(np.asarray(v, float)) for v in (l, C, H, z, x)))
+    pel = np.stack(np.broadcast_arrays(*pel), -1)[:, 0]  # (9, 3)
+    fem = np.stack(np.broadcast_arrays(*fem), -1)[:, 0]
     e = (fem - pel) / np.linalg.norm(fem - pel, axis=-1, keepdims=True)
-    F = res.muscle_forces.reshape(-1, 9)[..., None] * e
+    F = res.muscle_forces[:, None] * e
     w = 1 - LEG_WEIGHT_FRACTION
     a = (0.5 * l - LEG_WEIGHT_FRACTION * 0.24 * l) / w
     W = np.array([w, 0, 0])
-    force = F.sum(axis=1) - res.R.reshape(-1, 3) + W
-    moment = np.cross(pel, F).sum(axis=1) + np.cross([0, 0, a], W)
+    force = F.sum(axis=0) - res.R + W
+    moment = np.cross(pel, F).sum(axis=0) + np.cross([0, 0, a], W)
     return force, moment
 
 
