@@ -34,7 +34,7 @@ from html import escape
 from typing import Any
 
 import numpy as np
-from matplotlib import colormaps
+from matplotlib import colormaps, rc_context
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
@@ -745,7 +745,8 @@ def stress_map_figure(
 def figure_bytes(fig: Figure, fmt: str = "png") -> bytes:
     """Render a figure to ``png`` or ``svg`` bytes (Agg / SVG backend, no pyplot)."""
     buf = io.BytesIO()
-    with _RENDER_LOCK:
+    with _RENDER_LOCK, rc_context({"svg.hashsalt": "hipstress"}):
+        # fixed hash salt and no date: the same record gives byte-identical files
         fig.savefig(buf, format=fmt, dpi=fig.dpi, facecolor="white",
                     metadata={"Software": None} if fmt == "png" else {"Date": None})
     return buf.getvalue()
@@ -849,20 +850,22 @@ def ce_sweep_figure(
         colour = colormaps["viridis"](0.15 + 0.6 * i)
         ax1.plot(ce, s.p_max, color=colour, label=c.label)
         ax2.plot(ce, np.degrees(s.pole_theta), color=colour, label=c.label)
-    ax2.plot(ce, ce, color="#777", linestyle="--", linewidth=1, label="lateral rim (Θ = ϑCE)")
+    ax2.plot(ce, ce, color="#777", linestyle="--", linewidth=1)
+    ax2.text(ce[-1], ce[-1] - 9, "lateral rim (Θ = ϑCE)", color="#555", ha="right", va="top",
+             fontsize=8)
+    ax1.set_yscale("log")
+    ax1.set_ylim(1e3, 1e5)
     ax1.axhline(2912.5, color="#b2182b", linestyle=":", linewidth=1)
     ax1.text(ce[-1], 2912.5, "2 MPa at 70 kg", color="#b2182b", ha="right", va="bottom",
              fontsize=8)
-    ax1.axvspan(ce[0], 20.0, color="#f4d6d6", alpha=0.5, zorder=0)
-    ax2.axvspan(ce[0], 20.0, color="#f4d6d6", alpha=0.5, zorder=0)
-    ax1.text(ce[0] + 1, ax1.get_ylim()[1] * 0.97 if np.isfinite(ax1.get_ylim()[1]) else 0,
-             "dysplastic (ϑCE < 20°)", fontsize=8, va="top", color="#8c1020")
+    for a in (ax1, ax2):
+        a.axvspan(ce[0], 20.0, color="#f4d6d6", alpha=0.5, zorder=0, lw=0)
+    ax1.text(0.01, 0.04, "dysplastic (ϑCE < 20°)", transform=ax1.transAxes, fontsize=8,
+             color="#8c1020")
     ax1.set_ylabel("$p_\\max/W_\\mathrm{B}$ [m$^{-2}$]")
-    ax1.set_yscale("log")
     ax2.set_ylabel("pole angle Θ [deg]")
     ax2.set_xlabel("centre-edge angle ϑCE [deg]")
     ax1.legend(fontsize=8, loc="upper right")
-    ax2.legend(fontsize=8, loc="upper left")
     for a in (ax1, ax2):
         a.grid(True, alpha=0.3)
     fig.suptitle("Contact stress against lateral coverage (frontal-plane model)", fontsize=10)

@@ -352,3 +352,22 @@ def test_gradient_sweep_changes_sign_where_the_pole_crosses_the_rim():
     ok = np.isfinite(gp)
     assert np.all(np.sign(gp[ok]) == np.sign(theta[ok] - ce[ok]))
     assert gp[ok][0] > 0 > gp[ok][-1]
+
+
+def test_docs_figures_build(tmp_path):
+    import runpy
+
+    from app import figures as _figures  # noqa: F401  (the script imports it too)
+
+    script = runpy.run_path(str(__import__("pathlib").Path(__file__).parents[2]
+                                / "docs" / "make_figures.py"), run_name="make_figures")
+    written = script["build"](tmp_path)
+    names = {p.name for p, _, _ in written}
+    assert {"ce_sweep.png", "gradient_sweep.svg", "hip_a_section.svg",
+            "hip_a_section_necrosis.svg", "hip_a_top.png", "hip_a_top_necrosis.png"} <= names
+    for path, size, _ in written:
+        assert path.stat().st_size == size < 300_000
+        if path.suffix == ".svg":
+            ET.parse(path)
+        else:
+            assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
