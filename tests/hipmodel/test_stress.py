@@ -180,3 +180,15 @@ def test_measured_force_transform_is_a_rotation_and_dysplasia_loads_the_rim(orth
     dysplastic = measured_force_stress(F, 10.0 * DEG, 70.3 * DEG, 0.027)
     assert np.all(np.isfinite(normal.p_max)) and np.all(np.isfinite(dysplastic.p_max))
     assert np.all(dysplastic.p_max > 2 * normal.p_max)
+
+
+def test_general_and_frontal_paths_agree():
+    rng = np.random.default_rng(3)
+    R_bw, tr = rng.uniform(2, 4, 300), rng.uniform(-5, 15, 300) * DEG
+    ce = rng.uniform(0, 60, 300) * DEG
+    ce = np.where(ce + tr > 0.02, ce, 0.3)
+    fast = contact_stress_frontal(R_bw, tr, ce, 0.025)
+    general = contact_stress(frontal_force(R_bw, tr), ce, 0.025)
+    for f in ("p0", "p_max", "pole_theta", "theta_a", "gradient_index", "functional_angle"):
+        assert_allclose(getattr(fast, f), getattr(general, f), rtol=1e-11, atol=1e-11)
+    assert_allclose(fast.pole, general.pole, atol=1e-12)
