@@ -63,10 +63,11 @@ FloatArray = NDArray[np.float64]
 
 #: Perceptually uniform colour map of the stress maps (top of scale = yellow).
 COLORMAP = "viridis"
-#: Neutral grey of the unloaded (zero-stress) surface.
-ZERO_STRESS_COLOUR = "#b4b4b4"
-#: Colour of the necrotic cap (hatched); outside viridis so it is never read as a stress.
-CAP_COLOUR = "#e8737a"
+#: Neutral grey of the unloaded (zero-stress) surface (the 3D viewer's ``ZERO_COLOUR``).
+ZERO_STRESS_COLOUR = "#a5a5a5"
+#: Colour of the necrotic cap (hatched here; the 3D viewer's ``CAP_COLOUR``): a red that
+#: viridis never produces, so it is never read as a stress.
+CAP_COLOUR = "#d73027"
 #: Colour of the stress profile in the frontal section.
 _PROFILE_COLOUR = "#f0a030"
 _FONT = "DejaVu Sans, Verdana, Arial, sans-serif"
@@ -487,7 +488,17 @@ def frontal_section_svg(
         _text(svg, x0, 40 + 17 * n_line, s, size=12, anchor="start", weight=wgt,
               cls="summary")
     if case.note:
-        _wrap_note(svg, case.note, x0, H - 70)
+        _wrap_note(svg, case.note, x0, 270.0)
+    # legend
+    legend = [(f'fill="{_PROFILE_COLOUR}" fill-opacity="0.55" stroke="#b35c00"',
+               "contact stress p")]
+    if case.cap_centre is not None:
+        legend.append((f'fill="url(#{id_prefix}-hatch)" stroke="{CAP_COLOUR}"',
+                       "necrotic cap (p = 0)"))
+    for n_item, (paint, label) in enumerate(legend):
+        y = H - 22 - 20 * (len(legend) - 1 - n_item)
+        svg.raw(f'<rect x="{x0:.0f}" y="{y - 10:.0f}" width="18" height="12" {paint}/>')
+        _text(svg, x0 + 24, y, label, size=11, anchor="start", cls="legend")
     svg.raw("</svg>")
     return "".join(svg.parts)
 
@@ -502,7 +513,7 @@ def _wrap_note(svg: _Svg, note: str, x: float, y: float, width: int = 20) -> Non
             cur = f"{cur} {w}".strip()
     lines.append(cur)
     lines = lines[:5]
-    y0 = y - 14 * (len(lines) - 1) + 20
+    y0 = y
     spans = "".join(
         f'<tspan x="{x:.2f}" dy="{0 if i == 0 else 14}">{escape(s)}</tspan>'
         for i, s in enumerate(lines)
@@ -562,11 +573,6 @@ def _draw_cap(svg: _Svg, case: _Case, cx: float, cy: float, Rp: float, prefix: s
         svg.el("polyline", points=_pts(pts), fill="none", stroke="#c0262f", stroke_width=4.5,
                stroke_linecap="round")
     svg.raw("</g>")
-    # label next to the cap, inside the head
-    centre_xy = np.array([cx + Rp * c[2], cy + Rp * c[0]])
-    lab = np.array([cx, cy]) + 0.62 * (centre_xy - np.array([cx, cy]))
-    _text(svg, float(lab[0]) + 40, float(lab[1]) + 4, "necrotic cap", size=10, fill="#a01c24",
-          cls="cap-label")
 
 
 # ----------------------------------------------------------------------- stress maps

@@ -371,3 +371,14 @@ def test_docs_figures_build(tmp_path):
             ET.parse(path)
         else:
             assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_map_colours_are_the_3d_viewers():
+    # paper and screen agree: same colour map, zero-stress grey and cap colour
+    from app.viewer import scene
+
+    assert figures.COLORMAP == scene.COLOUR_MAP
+    assert np.allclose(np.array(to_rgb(figures.ZERO_STRESS_COLOUR)) * 255,
+                       scene.ZERO_COLOUR[:3], atol=0.5)
+    assert np.allclose(np.array(to_rgb(figures.CAP_COLOUR)) * 255, scene.CAP_COLOUR[:3],
+                       atol=0.5)
