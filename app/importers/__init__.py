@@ -1,0 +1,1 @@
+"""Readers of external data sets (file I/O lives here, never in hipmodel)."""
