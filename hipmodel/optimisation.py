@@ -516,27 +516,32 @@ def criterion_value(criterion: str, problem: EquilibriumProblem, forces: FloatAr
     900.0
     """
     get_criterion(criterion)
-    F = np.asarray(forces, dtype=float)
+    return float(_values(criterion, problem, np.asarray(forces, dtype=float)))
+
+
+def _values(criterion: str, problem: EquilibriumProblem, F: FloatArray) -> FloatArray:
+    """Criterion values of force patterns F (..., n), summed over the last axis."""
     power = _power_terms(problem, criterion)
     if power is not None:
-        return float(np.sum(power.signs * (power.weights * F) ** power.power))
+        return np.asarray(np.sum(power.signs * (power.weights * F) ** power.power, axis=-1))
     R = F @ problem.directions + problem.weight
     if criterion == "R_lin":
-        return float(np.abs(R).sum())
+        return np.asarray(np.abs(R).sum(axis=-1))
     if criterion == "R_nonlin":
-        return float(np.linalg.norm(R))
+        return np.asarray(np.linalg.norm(R, axis=-1))
     if criterion == "double_lp":
-        return float(F.sum())
+        return np.asarray(F.sum(axis=-1))
     u = np.clip(F / problem.upper, 0.0, 1.0)
     if criterion == "soft_saturation":
-        return float(np.sum(np.sqrt(1.0 - u**2)))
+        return np.asarray(np.sum(np.sqrt(1.0 - u**2), axis=-1))
     N = problem.gto_count
     g = GTO_PARAMETERS
     if criterion == "gto_nonlin1":
         q = np.maximum(0.0, F / N - g["F_th"])
-        return float(np.sum(N * _gto1_rate(q)))
+        return np.asarray(np.sum(N * _gto1_rate(q), axis=-1))
     # gto_nonlin2
-    return float(np.sum(N * g["A"] * np.log(np.maximum(F, 0.0) / (N * g["B"]) + 1.0)))
+    return np.asarray(np.sum(N * g["A"] * np.log(np.maximum(F, 0.0) / (N * g["B"]) + 1.0),
+                             axis=-1))
 
 
 # --------------------------------------------------------------------------------------
@@ -611,6 +616,13 @@ def _polish(s: _Scaled, u: FloatArray) -> FloatArray:
     return u
 
 
+def _snap(s: _Scaled, u: FloatArray) -> FloatArray:
+    """Put activations within 1e-9 of a bound onto it (interior-point results approach
+    their bounds only asymptotically), then restore the equilibrium."""
+    u = np.where(u < 1e-9, 0.0, np.where(u > 1.0 - 1e-9, 1.0, u))
+    return _polish(s, u)
+
+
 def _linear_solution(s: _Scaled, criterion: str) -> tuple[FloatArray, str]:
     p = s.problem
     n = p.n
@@ -649,10 +661,9 @@ class _Smooth:
     to_u: Callable[[FloatArray], FloatArray]
     from_u: Callable[[FloatArray], FloatArray]
     shape: str  # "convex", "concave" or "indefinite"
-    # For separable strictly convex criteria Σ φ_i(u_i): t -> (u, du/dt) with
-    # u = argmin_{0 ≤ u ≤ 1} φ_i(u) − t_i u, used by the dual Newton method.
-    # Returns (Σ φ_i(u_i), u, du/dt).
-    response: Callable[[FloatArray], tuple[float, FloatArray, FloatArray]] | None = None
+    # Convex criteria: u -> (value, gradient, Hessian), the Hessian either its diagonal
+    # (n,) for separable criteria or a full (n, n) matrix; used by the interior point.
+    hess_fun: Callable[[FloatArray], tuple[float, FloatArray, FloatArray]] | None = None
 
 
 def _smooth(s: _Scaled, criterion: str) -> _Smooth:
@@ -679,15 +690,12 @@ def _smooth(s: _Scaled, criterion: str) -> _Smooth:
 
             ck = x_scale**k
 
-            def power_response(t: FloatArray) -> tuple[float, FloatArray, FloatArray]:
-                # φ_i = (c_i u)^k / k: φ_i'(u) = c_i^k u^(k−1) = t_i.
-                tp = np.maximum(t, 0.0)
-                u = (tp / ck) ** (1.0 / (k - 1))
-                inside = (t > 0) & (u < 1.0)
-                du = np.where(inside, u / ((k - 1) * np.where(t > 0, t, 1.0)), 0.0)
-                u = np.minimum(u, 1.0)
-                return float(np.sum(ck * u**k)) / k, u, du
-            return _Smooth(pnorm, zero, one, s.A, ident, ident, "convex", power_response)
+            def power_sum(u: FloatArray) -> tuple[float, FloatArray, FloatArray]:
+                # Σ (x_i)^k / k with its (diagonal) Hessian, for the interior point.
+                uu = np.maximum(u, 0.0)
+                return (float(np.sum(ck * uu**k)) / k, ck * uu ** (k - 1),
+                        (k - 1) * ck * uu ** (k - 2))
+            return _Smooth(pnorm, zero, one, s.A, ident, ident, "convex", power_sum)
 
         def signed(u: FloatArray) -> tuple[float, FloatArray]:
             x = x_scale * np.maximum(u, 0.0)
@@ -702,7 +710,13 @@ def _smooth(s: _Scaled, criterion: str) -> _Smooth:
         def r2(u: FloatArray) -> tuple[float, FloatArray]:
             R = D @ u + w
             return float(R @ R), 2.0 * (D.T @ R)
-        return _Smooth(r2, zero, one, s.A, ident, ident, "convex")
+
+        DtD = 2.0 * D.T @ D
+
+        def r2_hess(u: FloatArray) -> tuple[float, FloatArray, FloatArray]:
+            f, grad = r2(u)
+            return f, grad, DtD
+        return _Smooth(r2, zero, one, s.A, ident, ident, "convex", r2_hess)
 
     if criterion == "soft_saturation":
         cap = 1.0 - 1e-9  # the gradient is infinite at u = 1
@@ -712,13 +726,12 @@ def _smooth(s: _Scaled, criterion: str) -> _Smooth:
             root = np.sqrt(1.0 - uc**2)
             return -float(np.sum(root)) / n, uc / root / n
 
-        def soft_response(t: FloatArray) -> tuple[float, FloatArray, FloatArray]:
-            # φ_i = −sqrt(1 − u²): φ_i'(u) = u / sqrt(1 − u²) = t_i, always below 1.
-            tp = np.maximum(t, 0.0)
-            root = np.sqrt(1.0 + tp**2)
-            u = np.minimum(tp / root, cap)
-            return -float(np.sum(np.sqrt(1.0 - u**2))), u, np.where(t > 0, root**-3, 0.0)
-        return _Smooth(soft, zero, np.full(n, cap), s.A, ident, ident, "convex", soft_response)
+        def soft_hess(u: FloatArray) -> tuple[float, FloatArray, FloatArray]:
+            # The barrier keeps u < 1, where everything is finite.
+            uc = np.clip(u, 0.0, 1.0 - 1e-15)
+            root = np.sqrt(1.0 - uc**2)
+            return -float(np.sum(root)) / n, uc / root / n, root**-3 / n
+        return _Smooth(soft, zero, np.full(n, cap), s.A, ident, ident, "convex", soft_hess)
 
     N = p.gto_count
     g = GTO_PARAMETERS
@@ -799,47 +812,69 @@ def _slsqp(sm: _Smooth, v0: FloatArray, b: FloatArray) -> FloatArray | None:
     return np.asarray(res.x, dtype=float)
 
 
-def _dual_newton(s: _Scaled, sm: _Smooth, max_iter: int = 60) -> FloatArray | None:
-    """Global optimum of a separable strictly convex criterion through its dual.
+def _interior_point(s: _Scaled, sm: _Smooth, max_iter: int = 200) -> FloatArray | None:
+    """Optimum of a smooth convex criterion by a primal-dual interior-point method.
 
-    The Lagrangian Σ φ_i(u_i) + λ·(A u − b) separates: u_i(λ) minimises
-    φ_i(u) − t_i u on [0, 1] with t = −Aᵀλ. The dual is concave and smooth in the
-    three multipliers λ; its gradient is the residual A u(λ) − b. Newton's method with
-    backtracking on the dual value solves it to machine precision.
+    Solves min f(u) subject to A u = b, lo ≤ u ≤ hi (the perturbed KKT conditions
+    ∇f + Aᵀλ − z_lo + z_hi = 0, A u = b, (u − lo) z_lo = μ, (hi − u) z_hi = μ) by
+    Newton steps with a fraction-to-the-boundary rule, μ shrinking with the duality gap.
+    Every iterate stays strictly inside the bounds, where the criteria are finite; for
+    a convex criterion the point it converges to is the global optimum.
     """
-    assert sm.response is not None
-    A, b = s.A, s.b
+    hf = sm.hess_fun
+    assert hf is not None
+    A, b, lo, hi = sm.A, s.b, sm.lo, sm.hi
+    # Scale the criterion by its value at the minimum-norm solution of A u = b, a
+    # pattern of activations of the size of the optimum (for high powers the value at
+    # mid-range activations would be orders of magnitude larger).
+    u_rep = np.clip(sm.from_u(np.linalg.lstsq(s.A, b, rcond=None)[0]), lo, hi)
+    f0 = abs(hf(u_rep)[0]) or abs(hf(lo + 0.5 * (hi - lo))[0]) or 1.0
+    u = lo + 0.5 * (hi - lo)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        return _ipm_loop(hf, A, b, lo, hi, u, f0, max_iter)
 
-    def dual(lam: FloatArray) -> tuple[float, FloatArray, FloatArray, FloatArray]:
-        response = sm.response
-        assert response is not None
-        phi, u, du = response(-(A.T @ lam))
-        r = A @ u - b
-        return phi + float(lam @ r), r, u, du
 
-    # Start where a quadratic criterion would be optimal without the bounds.
-    lam = np.asarray(-np.linalg.solve(A @ A.T, b), dtype=np.float64)
-    reg = float(np.trace(A @ A.T))
-    g, r, u, du = dual(lam)
+def _ipm_loop(hf: Callable[[FloatArray], tuple[float, FloatArray, FloatArray]],
+              A: FloatArray, b: FloatArray, lo: FloatArray, hi: FloatArray, u: FloatArray,
+              f0: float, max_iter: int) -> FloatArray | None:
+    n = lo.size
+    lam = np.zeros(3)
+    zl = np.ones(n)
+    zu = np.ones(n)
+    mu = 0.1
     for _ in range(max_iter):
-        if np.max(np.abs(r)) * s.scale < 1e-4 * RESIDUAL_TOLERANCE:
+        _, grad, hess = hf(u)
+        grad, hess = grad / f0, hess / f0
+        dl, du = u - lo, hi - u
+        r_dual = grad + A.T @ lam - zl + zu
+        r_prim = b - A @ u
+        gap = float(zl @ dl + zu @ du) / (2 * n)
+        if (np.max(np.abs(r_prim)) < 1e-13 and np.max(np.abs(r_dual)) < 1e-10
+                and gap < 1e-12):
             return u
-        # Ascent on the concave dual, whose Hessian is −A diag(du/dt) Aᵀ. It is flat
-        # where every muscle is at a bound, so the Newton system is regularised
-        # (Levenberg-Marquardt) with a weight raised until the dual increases.
-        H = (A * du) @ A.T
-        for mu in (0.0, *np.logspace(-10, 6, 17)):
-            M = H + (mu * reg + 1e-14 * np.trace(H)) * np.eye(3)
-            if abs(np.linalg.det(M)) < 1e-300:
-                continue
-            step = np.linalg.solve(M, r)
-            trial = dual(np.asarray(lam + step, dtype=float))
-            if trial[0] > g and np.all(np.isfinite(trial[1])):
-                break
-        else:
+        mu = min(mu, 0.1 * gap)
+        sigma = zl / dl + zu / du
+        rhs = -(grad + A.T @ lam - mu / dl + mu / du)
+        H = np.diag(hess + sigma) if hess.ndim == 1 else hess + np.diag(sigma)
+        K = np.block([[H, A.T], [A, np.zeros((3, 3))]])
+        try:
+            step = np.linalg.solve(K, np.r_[rhs, r_prim])
+        except np.linalg.LinAlgError:
             return None
-        lam = np.asarray(lam + step, dtype=float)
-        g, r, u, du = trial
+        d_u, d_lam = step[:n], step[n:]
+        d_zl = mu / dl - zl - zl / dl * d_u
+        d_zu = mu / du - zu + zu / du * d_u
+        alpha = 1.0
+        for x, dx in ((dl, d_u), (du, -d_u), (zl, d_zl), (zu, d_zu)):
+            neg = dx < 0
+            if np.any(neg):
+                alpha = min(alpha, 0.995 * float(np.min(-x[neg] / dx[neg])))
+        u = u + alpha * d_u
+        lam = lam + alpha * d_lam
+        zl = zl + alpha * d_zl
+        zu = zu + alpha * d_zu
+        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(zl + zu))):
+            return None
     return None
 
 
@@ -875,14 +910,14 @@ def _basic_solutions(s: _Scaled, levels: FloatArray) -> FloatArray:
     n = s.problem.n
     k = levels.shape[1]
     out = []
+    # All k^(n−3) assignments of the non-basic variables.
+    idx = np.array(list(itertools.product(range(k), repeat=n - 3)))
     for basis in itertools.combinations(range(n), 3):
         B = s.A[:, basis]
         if abs(np.linalg.det(B)) < 1e-12:
             continue
         Binv = np.linalg.inv(B)
         rest = [i for i in range(n) if i not in basis]
-        # All k^(n−3) assignments of the non-basic variables.
-        idx = np.array(list(itertools.product(range(k), repeat=n - 3)))
         vals = levels[rest][np.arange(n - 3), idx]  # (m, n−3)
         xb = (s.b[None, :] - vals @ s.A[:, rest].T) @ Binv.T
         ok = np.all((xb >= -1e-12) & (xb <= 1.0 + 1e-12), axis=1)
@@ -917,10 +952,10 @@ def _nonlinear_solution(
 ) -> tuple[FloatArray, str, bool, int]:
     sm = _smooth(s, criterion)
     candidates: list[FloatArray] = []
-    if sm.response is not None:
-        u = _dual_newton(s, sm)
+    if sm.hess_fun is not None:
+        u = _interior_point(s, sm)
         if u is not None:
-            return u, "dual newton", True, 1
+            return _snap(s, u), "interior point", True, 1
     if sm.shape == "convex":
         starts = _starts(s, n_starts or 2, seed)
         for u0 in starts:
@@ -937,7 +972,8 @@ def _nonlinear_solution(
         if levels is not None:
             pts = _basic_solutions(s, levels)
             if len(pts):
-                vals = [_forces_objective(s, criterion, u) for u in pts]
+                sign = -1.0 if CRITERIA[criterion].sense == "max" else 1.0
+                vals = sign * _values(criterion, s.problem, pts * s.problem.upper)
                 candidates.append(pts[int(np.argmin(vals))])
                 method, proven = "slp + vertex enumeration", True
     else:

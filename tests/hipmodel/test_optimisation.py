@@ -147,19 +147,23 @@ def test_linear_criteria_are_global_and_single_start(table):
             assert r.global_optimum and r.n_starts == 1 and r.method.startswith("highs")
 
 
-@pytest.mark.parametrize("criterion", ["F3", "sigma4", "F_Fmax2", "soft_saturation"])
-def test_dual_newton_agrees_with_slsqp(problems, criterion):
-    # Two independent routes to the same convex optimum.
-    s = opt._scaled(problems["27"])
+@pytest.mark.parametrize("model", ["9", "27"])
+@pytest.mark.parametrize("criterion", ["F2", "F7", "sigma4", "F_Mmax2", "R_nonlin",
+                                       "soft_saturation"])
+def test_interior_point_agrees_with_slsqp(table, problems, model, criterion):
+    # Two independent routes to the same convex optimum: the interior point used by
+    # optimise() and SLSQP from three starting points.
+    res = table[(model, criterion)]
+    assert res.method == "interior point" and res.global_optimum
+    s = opt._scaled(problems[model])
     sm = opt._smooth(s, criterion)
-    dual = opt._dual_newton(s, sm)
-    assert dual is not None
-    slsqp = [opt._slsqp(sm, sm.from_u(u0), s.b) for u0 in opt._starts(s, 3, 0)]
-    best = min(opt._forces_objective(s, criterion, opt._polish(s, u)) for u in slsqp
-               if u is not None)
-    f_dual = opt._forces_objective(s, criterion, opt._polish(s, dual))
-    assert f_dual <= best + 1e-6 * abs(best)
-    assert f_dual >= best - 1e-4 * abs(best)
+    runs = [opt._slsqp(sm, sm.from_u(u0), s.b) for u0 in opt._starts(s, 3, 0)]
+    best = min(criterion_value(criterion, problems[model],
+                               problems[model].upper * opt._polish(s, u))
+               for u in runs if u is not None)
+    sign = -1.0 if CRITERIA[criterion].sense == "max" else 1.0
+    assert sign * res.objective <= sign * best + 1e-6 * abs(best)
+    assert sign * res.objective >= sign * best - 1e-3 * abs(best)
 
 
 @pytest.mark.parametrize("criterion", ["gto_nonlin1", "gto_nonlin2", "My_F_Mmax2"])
