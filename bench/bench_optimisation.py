@@ -91,7 +91,8 @@ def markdown_table(results: list[OptimisationResult]) -> str:
 def my_sign_variant() -> str:
     """The My criteria with the opposite sign convention for the y moment (abductor
     moment positive): same feasible set, negated signs."""
-    lines = ["| model | criterion | R_x | R_y | R_z | \\|R\\| | S |", "|---|---|---|---|---|---|---|"]
+    lines = ["| model | criterion | R_x | R_y | R_z | \\|R\\| | S |",
+             "|---|---|---|---|---|---|---|"]
     for model in MODELS:
         p = equilibrium_problem(model)
         arms = p.moment_arms * [1.0, -1.0, 1.0]

@@ -827,7 +827,8 @@ def _interior_point(s: _Scaled, sm: _Smooth, max_iter: int = 200) -> FloatArray 
     # Scale the criterion by its value at the minimum-norm solution of A u = b, a
     # pattern of activations of the size of the optimum (for high powers the value at
     # mid-range activations would be orders of magnitude larger).
-    u_rep = np.clip(sm.from_u(np.linalg.lstsq(s.A, b, rcond=None)[0]), lo, hi)
+    u_ls = np.asarray(np.linalg.lstsq(s.A, b, rcond=None)[0], dtype=np.float64)
+    u_rep = np.clip(sm.from_u(u_ls), lo, hi)
     f0 = abs(hf(u_rep)[0]) or abs(hf(lo + 0.5 * (hi - lo))[0]) or 1.0
     u = lo + 0.5 * (hi - lo)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
