@@ -403,15 +403,15 @@ def frontal_section_svg(
            stroke_width=3.5, fill="none")
     svg.el("polygon", points=_pts(head), fill="#b2182b")
     svg.raw("</g>")
-    svg.el("path", d=_arc_path(cx, cy, 0.42 * Rp, math.pi, math.pi + tr), fill="none",
-           stroke="#b2182b", stroke_width=1)
+    # ϑR between the downward vertical (α = π) and R (α = π − ϑR), label beside R
+    svg.el("path", d=_arc_path(cx, cy, 0.42 * Rp, math.pi, math.pi - tr), fill="none",
+           stroke="#b2182b", stroke_width=1, class_="force-angle")
     _text(svg, tip[0], tip[1] + 20, f"R/W_B = {case.R_bw:.2f}", anchor="middle", size=12,
           cls="force-label", fill="#8c1020", weight="bold")
-    rl = np.array([cx, cy]) + 0.42 * Rp * np.array(
-        [-math.sin(math.pi + tr / 2), -math.cos(math.pi + tr / 2)]
-    )
-    _text(svg, rl[0] + (8 if tr >= 0 else -8), rl[1] + 16, f"ϑR = {_fmt_deg(math.degrees(tr))}",
-          anchor="start" if tr >= 0 else "end", size=11, cls="force-angle-label",
+    side = 1.0 if tr >= 0 else -1.0  # +1: R leans laterally (to the left)
+    rl = screen(math.pi - tr, 0.42 * Rp)
+    _text(svg, rl[0] - side * 10, rl[1] + 4, f"ϑR = {_fmt_deg(math.degrees(tr))}",
+          anchor="end" if tr >= 0 else "start", size=11, cls="force-angle-label",
           fill="#8c1020")
 
     # stress pole (its direction projected onto the frontal plane)

@@ -10,20 +10,25 @@ from __future__ import annotations
 import io
 import math
 import re
+import runpy
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
 from matplotlib import colormaps
 from matplotlib.colors import to_rgb
 from matplotlib.image import imread
 
 from app import figures
-from app.schemas.inputs import HipInputs
-from app.services.compute import compute
+from app.schemas.inputs import ForceInputs, HipInputs
+from app.services.compute import compute, compute_force
+from hipmodel import ModelDomainError
 from hipmodel.geometry import acetabular_frame, anatomical_to_model, unit_from_angles
 from hipmodel.stress import stress_field
 
@@ -355,12 +360,8 @@ def test_gradient_sweep_changes_sign_where_the_pole_crosses_the_rim():
 
 
 def test_docs_figures_build(tmp_path):
-    import runpy
-
-    from app import figures as _figures  # noqa: F401  (the script imports it too)
-
-    script = runpy.run_path(str(__import__("pathlib").Path(__file__).parents[2]
-                                / "docs" / "make_figures.py"), run_name="make_figures")
+    script = runpy.run_path(str(Path(__file__).parents[2] / "docs" / "make_figures.py"),
+                            run_name="make_figures")
     written = script["build"](tmp_path)
     names = {p.name for p, _, _ in written}
     assert {"ce_sweep.png", "gradient_sweep.svg", "hip_a_section.svg",
@@ -382,3 +383,67 @@ def test_map_colours_are_the_3d_viewers():
                        scene.ZERO_COLOUR[:3], atol=0.5)
     assert np.allclose(np.array(to_rgb(figures.CAP_COLOUR)) * 255, scene.CAP_COLOUR[:3],
                        atol=0.5)
+
+
+def test_theta_r_arc_spans_from_the_vertical_to_r(hip_a):
+    inputs, results = hip_a
+    root = ET.fromstring(figures.frontal_section_svg(inputs, results))
+    cx, cy, _ = _centre(root)
+    (arc,) = _by_class(root, "force-angle")
+    xy = np.array(re.findall(r"(-?\d+(?:\.\d+)?) (-?\d+(?:\.\d+)?)", arc.get("d")), dtype=float)
+    down = np.degrees(np.arctan2(cx - xy[:, 0], xy[:, 1] - cy))  # from the downward vertical
+    assert down[0] == pytest.approx(0.0, abs=0.1)
+    assert down[-1] == pytest.approx(results["force"]["theta_R_deg"], abs=0.1)
+
+
+# ------------------------------------------------------------- any valid record draws
+
+_records = st.fixed_dictionaries({
+    "force_bw": st.floats(0.5, 6.0),
+    "theta_r_deg": st.floats(-20.0, 30.0),
+    "r_mm": st.floats(15.0, 40.0),
+    "ce_deg": st.floats(-30.0, 70.0),
+    "weight_kg": st.one_of(st.none(), st.floats(20.0, 250.0)),
+    "necrosis": st.one_of(st.none(), st.fixed_dictionaries({
+        "theta_deg": st.floats(0.0, 90.0), "phi_deg": st.floats(0.0, 360.0),
+        "size_deg": st.floats(1.0, 60.0)})),
+})
+
+
+def _force_record(raw: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    inputs = ForceInputs(**raw).model_dump()
+    try:
+        return inputs, compute_force(ForceInputs(**inputs))
+    except ModelDomainError:
+        assume(False)
+        raise
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_records)
+def test_any_record_gives_a_well_formed_section(raw):
+    inputs, results = _force_record(raw)
+    for nec in (False, True):
+        root = ET.fromstring(figures.frontal_section_svg(inputs, results, with_necrosis=nec))
+        block = results["stress"]
+        if nec and (results.get("necrosis_stress") or {}).get("valid"):
+            block = results["necrosis_stress"]
+        (peak,) = _by_class(root, "peak-label")
+        assert f"{block['pmax_bw']:.0f} m⁻²" in _text_of(peak)
+        assert len(_by_class(root, "stress-pole")) == 1
+        # the profile never leaves the loaded arc: inside the head, outside its inner half
+        cx, cy, r = _centre(root)
+        for profile in _by_class(root, "stress-profile"):
+            pts = np.array([[float(c) for c in p.split(",")]
+                            for p in profile.get("points").split()])
+            dist = np.hypot(pts[:, 0] - cx, pts[:, 1] - cy)
+            assert np.all(dist <= r + 0.1) and np.all(dist >= 0.48 * r - 0.1)
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_records, st.sampled_from(["top", "frontal"]))
+def test_any_record_gives_a_map(raw, view):
+    inputs, results = _force_record(raw)
+    png = figures.stress_map_png(inputs, results, view=view, with_necrosis=True, dpi=40)
+    img = imread(io.BytesIO(png))
+    assert img.shape[:2] == (176, 208)
