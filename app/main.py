@@ -9,6 +9,7 @@ first use.
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -23,6 +24,7 @@ from app.api.routes import analyses, compute, health, patients
 from app.core.config import Settings, get_settings
 from app.core.db import Database
 from app.core.logging import RequestLogMiddleware
+from app.services import reports
 from app.web.pages import router as pages_router
 from app.web.render import make_templates
 
@@ -58,6 +60,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         await run_in_threadpool(db.migrate)
+        threading.Thread(target=reports.warm_up, args=(settings.static_dir.parent,),
+                         name="report-warm-up", daemon=True).start()
         _log.info("started", extra={"database": db.engine.dialect.name})
         hooks = _viewer_hooks(app)
         # Each hook is an async context manager factory (start on enter, stop on exit).

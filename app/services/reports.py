@@ -34,6 +34,7 @@ __all__ = [
     "export_json",
     "export_csv",
     "flatten",
+    "warm_up",
 ]
 
 _log = logging.getLogger("hipstress.reports")
@@ -224,6 +225,20 @@ def report_pdf(env: Environment, session: Session, a: Analysis, user: User, *,
     assert pdf is not None
     _pdf_cache.put(key, pdf)
     return bytes(pdf)
+
+
+def warm_up(base_dir: Path) -> None:
+    """Load WeasyPrint, its fonts and the plotting module once, so that the first report
+    a clinician asks for is not the slow one (run in a background thread at start-up)."""
+    try:
+        from weasyprint import CSS, HTML
+
+        css = CSS(filename=str(base_dir / "static" / "css" / "report.css"))
+        HTML(string="<p>HIPSTRESS <b>warm-up</b> 3582 m⁻²</p>",
+             base_url=str(base_dir)).write_pdf(stylesheets=[css])
+        _figures_module()
+    except Exception:  # only an optimisation; the real request will report errors
+        _log.warning("report warm-up failed", exc_info=True)
 
 
 def export_json(public: dict[str, Any]) -> str:

@@ -49,6 +49,7 @@ OPTIONAL_FIELDS = [
     ("necrosis_phi_deg", "φN", "Necrosis centre, azimuth (0 medial, 180 lateral)"),
     ("necrosis_size_deg", "ϑ0", "Necrosis angular radius"),
 ]
+_REQUIRED = {n for n, _, _ in HIP_FIELDS}
 _NECROSIS = ("necrosis_theta_deg", "necrosis_phi_deg", "necrosis_size_deg")
 _PATIENT_FIELDS = ("identifier", "name", "sex", "birth_date", "side")
 
@@ -225,7 +226,7 @@ def parse_analysis_form(form: dict[str, str]) -> tuple[HipInputs | None, dict[st
         raw = form.get(name, "").strip().replace(",", ".")
         info = _field_info(name)
         if not raw:
-            if name in dict((n, 1) for n, _, _ in HIP_FIELDS):
+            if name in _REQUIRED:
                 errors[name] = f"{label} is required ({info['hint']})"
             continue
         try:
@@ -235,6 +236,10 @@ def parse_analysis_form(form: dict[str, str]) -> tuple[HipInputs | None, dict[st
             continue
         if not math.isfinite(value):
             errors[name] = f"{label} must be a finite number ({info['hint']})"
+            continue
+        p = PARAMETERS[name]
+        if not p.minimum <= value <= p.maximum:
+            errors[name] = p.message(value)
             continue
         data[name] = value
     given = [n for n in _NECROSIS if n in data or form.get(n, "").strip()]
