@@ -406,9 +406,10 @@ def frontal_section_svg(
     # ϑR between the downward vertical (α = π) and R (α = π − ϑR), label beside R
     svg.el("path", d=_arc_path(cx, cy, 0.42 * Rp, math.pi, math.pi - tr), fill="none",
            stroke="#b2182b", stroke_width=1, class_="force-angle")
-    _text(svg, tip[0], tip[1] + 20, f"R/W_B = {case.R_bw:.2f}", anchor="middle", size=12,
-          cls="force-label", fill="#8c1020", weight="bold")
     side = 1.0 if tr >= 0 else -1.0  # +1: R leans laterally (to the left)
+    _text(svg, tip[0] - side * 10, tip[1] + 8, f"R/W_B = {case.R_bw:.2f}",
+          anchor="end" if tr >= 0 else "start", size=12, cls="force-label", fill="#8c1020",
+          weight="bold")
     rl = screen(math.pi - tr, 0.42 * Rp)
     _text(svg, rl[0] - side * 10, rl[1] + 4, f"ϑR = {_fmt_deg(math.degrees(tr))}",
           anchor="end" if tr >= 0 else "start", size=11, cls="force-angle-label",
@@ -663,7 +664,17 @@ def stress_map_figure(
     Returns
     -------
     matplotlib.figure.Figure
-        Not attached to pyplot; ``fig.axes[0]`` is the map in head-radius units.
+        Not attached to pyplot; ``fig.axes[0]`` is the map in head-radius units
+        (:func:`project_to_view` gives a point's position), ``fig.axes[1]`` the colour bar.
+
+    Notes
+    -----
+    Each grid point is the point of the unit sphere seen behind it (orthographic
+    back-projection), so the map shows :func:`hipmodel.stress.stress_field` exactly at
+    the pixels instead of interpolating a ϑ/φ grid. The view from above shows the upper
+    hemisphere only; with a medial pole (Θ < 0) a thin medial strip of the loaded area
+    below the equator is hidden. Build and render under one thread at a time
+    (:func:`stress_map_png` does so).
     """
     case = _case(inputs, results, with_necrosis)
     if resolution is None:
@@ -724,6 +735,9 @@ def stress_map_figure(
                     fontsize=8,
                     zorder=6, bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none",
                                     "alpha": 0.8})
+    else:
+        ax.text(-1.25, -1.25, f"stress pole (Θ = {_fmt_deg(case.theta_deg)}) on the far side",
+                fontsize=7, color="#333", ha="left", va="bottom")
     name, lab = _VIEW_LABELS[view]
     kw: dict[str, Any] = {"fontsize": 9, "color": "#333"}
     ax.text(1.06, 0, lab["right"], ha="left", va="center", rotation=90, **kw)

@@ -447,3 +447,16 @@ def test_any_record_gives_a_map(raw, view):
     png = figures.stress_map_png(inputs, results, view=view, with_necrosis=True, dpi=40)
     img = imread(io.BytesIO(png))
     assert img.shape[:2] == (176, 208)
+
+
+def test_pole_on_the_far_side_is_said_not_drawn():
+    # a posterior cap draws the necrotic pole posteriorly: hidden in the view from the front
+    inputs, results = _record(necrosis={"theta_deg": 15.0, "phi_deg": 270.0, "size_deg": 20.0})
+    nec = results["necrosis_stress"]
+    assert nec["valid"] and nec["pole_vector"][1] > 0  # y posterior
+    fig = figures.stress_map_figure(inputs, results, view="frontal", with_necrosis=True)
+    texts = [t.get_text() for t in fig.axes[0].texts]
+    assert any("on the far side" in t for t in texts)
+    assert not any(t.startswith("pole, Θ") for t in texts)
+    fig_top = figures.stress_map_figure(inputs, results, view="top", with_necrosis=True)
+    assert any(t.get_text().startswith("pole, Θ") for t in fig_top.axes[0].texts)
