@@ -36,6 +36,10 @@ from hipmodel.geometry import acetabular_frame, anatomical_to_model, unit_from_a
 from hipmodel.stress import stress_field
 
 __all__ = [
+    "CAMERA_FOV",
+    "CAMERA_LOOK_AT",
+    "CAMERA_POSITION",
+    "CAMERA_UP",
     "CAP_COLOUR",
     "COLOUR_MAP",
     "MODEL_TO_WORLD",
@@ -51,6 +55,7 @@ __all__ = [
     "has_necrosis",
     "model_to_world",
     "sphere_mesh",
+    "srgb_to_linear",
     "stress_unit",
 ]
 
@@ -67,6 +72,14 @@ ZERO_COLOUR = (165, 165, 165, 255)
 CAP_COLOUR = (215, 48, 39, 255)
 #: Allowed mesh resolutions: rings per hemisphere (4 × as many segments around).
 RESOLUTIONS = (12, 120)
+
+#: Initial view (world frame, units of r): from above like the published top views,
+#: tilted 25° towards posterior so the sphere still reads as 3D; anterior is up on the
+#: screen. Every scene is normalised, so one view serves all.
+CAMERA_POSITION = 6.0 * np.array([0.0, -math.cos(math.radians(65)), math.sin(math.radians(65))])
+CAMERA_LOOK_AT = np.array([0.0, 0.0, 0.3])
+CAMERA_UP = np.array([0.0, 0.0, 1.0])
+CAMERA_FOV = math.radians(45.0)
 
 _RIM_EPS = 1e-9  # nudges the duplicated rim rings to their side of the rim [rad]
 
@@ -86,6 +99,14 @@ def colour_lut(name: str = COLOUR_MAP, n: int = 256) -> NDArray[np.uint8]:
     out = np.asarray(np.rint(lut * 255), dtype=np.uint8)
     out.flags.writeable = False
     return out
+
+
+def srgb_to_linear(rgba: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    """sRGB-encoded RGBA uint8 to linear-light RGBA uint8 (alpha unchanged)."""
+    c = np.asarray(rgba, dtype=float) / 255.0
+    lin = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    lin[..., 3] = c[..., 3]
+    return np.asarray(np.rint(lin * 255), dtype=np.uint8)
 
 
 def colour_values(
@@ -268,24 +289,62 @@ class StressScene:
     legend_html: str
 
     def trimesh(self) -> Any:
-        """The coloured sphere as a ``trimesh.Trimesh`` (exact normals, no processing)."""
+        """The coloured sphere as a ``trimesh.Trimesh`` (exact normals, no processing).
+
+        Its vertex colours are *linear* RGB (:func:`srgb_to_linear`): glTF vertex
+        colours are linear, and sRGB values stored as such render pale.
+        """
         import trimesh
 
         return trimesh.Trimesh(
             vertices=self.vertices,
             faces=self.faces,
             vertex_normals=self.vertices,
-            vertex_colors=self.vertex_colours,
+            vertex_colors=srgb_to_linear(self.vertex_colours),
             process=False,
         )
 
     def glb(self) -> bytes:
-        """The coloured sphere as binary glTF (what viser's ``add_mesh_trimesh`` sends)."""
+        """The coloured sphere as binary glTF (what viser's ``add_mesh_trimesh`` sends),
+        with a matte dielectric material so the vertex colours read true."""
         import io
 
         buf = io.BytesIO()
         self.trimesh().export(buf, file_type="glb", include_normals=True)
-        return buf.getvalue()
+        return _with_matte_material(buf.getvalue())
+
+
+def _with_matte_material(glb: bytes) -> bytes:
+    """Give every primitive of a binary glTF a non-metallic, fairly rough material.
+
+    trimesh writes vertex-coloured meshes without a material, and glTF's default one is
+    fully metallic, which washes the colour map out under viser's environment light.
+    """
+    import json
+    import struct
+
+    magic, version, _ = struct.unpack_from("<4sII", glb, 0)
+    json_len, json_type = struct.unpack_from("<I4s", glb, 12)
+    if magic != b"glTF" or json_type != b"JSON":
+        raise ValueError("not a binary glTF")
+    doc = json.loads(glb[20:20 + json_len])
+    doc["materials"] = [{
+        "name": "stress",
+        "pbrMetallicRoughness": {
+            "baseColorFactor": [1.0, 1.0, 1.0, 1.0],
+            "metallicFactor": 0.0,
+            "roughnessFactor": 0.75,
+        },
+    }]
+    for mesh in doc.get("meshes", []):
+        for prim in mesh.get("primitives", []):
+            prim["material"] = 0
+    chunk = json.dumps(doc, separators=(",", ":")).encode()
+    chunk += b" " * (-len(chunk) % 4)  # JSON chunks are space-padded to 4 bytes
+    rest = glb[20 + json_len:]
+    total = 12 + 8 + len(chunk) + len(rest)
+    return struct.pack("<4sII", magic, version, total) + struct.pack(
+        "<I4s", len(chunk), b"JSON") + chunk + rest
 
 
 def has_necrosis(inputs: Mapping[str, Any], results: Mapping[str, Any]) -> bool:
@@ -347,6 +406,9 @@ def _legend_html(
     items = [f"{swatch.format(*ZERO_COLOUR[:3])} no contact stress"]
     if necrosis and state == "necrosis":
         items.append(f"{swatch.format(*CAP_COLOUR[:3])} necrotic cap (unloaded)")
+    elif necrosis:
+        items.append("dark red circle: border of the necrotic cap (loaded in this view)")
+    items.append("black circle: acetabular rim")
     mode = "automatic (0 … p<sub>max</sub>)" if auto else "fixed"
     return (
         '<div style="font:13px/1.35 system-ui,sans-serif;padding:2px 0">'
@@ -456,12 +518,6 @@ def build_stress_scene(
         _circle(model_to_world(cap_centre), cap_radius, 1.006) if cap_centre is not None else None
     )
 
-    # View from above (published top views), tilted 25° towards posterior so the
-    # sphere still reads as 3D; anterior is up on the screen.
-    elevation = math.radians(65.0)
-    distance = 5.0
-    camera_position = distance * np.array([0.0, -math.cos(elevation), math.sin(elevation)])
-
     return StressScene(
         state=options.state,
         vertices=model_to_world(points).astype(np.float32),
@@ -477,12 +533,12 @@ def build_stress_scene(
         rim=rim,
         cap_outline=cap_outline,
         force=force,
-        force_label=f"R = {R_bw:.2f} W_B",
+        force_label=f"R/W_B = {R_bw:.2f}",
         acetabular_axis=acetabular_axis,
         axes=axes,
-        camera_position=camera_position,
-        camera_look_at=np.zeros(3),
-        camera_up=np.array([0.0, 0.0, 1.0]),
+        camera_position=CAMERA_POSITION,
+        camera_look_at=CAMERA_LOOK_AT,
+        camera_up=CAMERA_UP,
         legend_html=_legend_html(
             (float(scale[0]), float(scale[1])), unit, options.state, necrosis,
             options.scale is None,

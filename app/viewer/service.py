@@ -32,6 +32,10 @@ from typing import Any
 import numpy as np
 
 from app.viewer.scene import (
+    CAMERA_FOV,
+    CAMERA_LOOK_AT,
+    CAMERA_POSITION,
+    CAMERA_UP,
     RESOLUTIONS,
     SceneOptions,
     State,
@@ -54,6 +58,10 @@ log = logging.getLogger(__name__)
 #: Websocket subprotocol of the bundled viser client (the version is pinned).
 SUBPROTOCOL = "viser-v1.1.1"
 _TICKET_PATH = "/hipstress/"
+
+#: Lighting of every scene: viser's default directional lights and an ambient light, no
+#: environment map (its reflections wash the colour map out towards white).
+AMBIENT_INTENSITY = 1.0
 
 # Labels of the GUI controls (the tests look for them).
 _STATE_LABELS = {"intact": "intact", "necrosis": "with necrosis"}
@@ -169,6 +177,12 @@ class ViewerService:
             # hide it and make the request a no-op (the relay also drops the message).
             server.gui.configure_theme(show_share_button=False, show_logo=False)
             server.request_share_url = _no_share  # type: ignore[method-assign]
+            # Every scene is normalised (head radius 1, centre at the origin), so one
+            # initial view from above serves all; "reset view" returns to it.
+            server.initial_camera.position = CAMERA_POSITION
+            server.initial_camera.look_at = CAMERA_LOOK_AT
+            server.initial_camera.up = CAMERA_UP
+            server.initial_camera.fov = CAMERA_FOV
             server.on_client_connect(self._on_connect)
             server.on_client_disconnect(self._on_disconnect)
             self._server = server
@@ -260,7 +274,7 @@ def _nice_ceiling(x: float) -> float:
     if x <= 0:
         return 1.0
     e = math.floor(math.log10(x))
-    for m in (1.0, 2.0, 5.0, 10.0):
+    for m in (1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0):
         if m * 10**e >= x:
             return m * 10**e
     return 10.0 ** (e + 1)
@@ -291,6 +305,8 @@ class _ClientView:
             show_share_button=False, show_logo=False, control_width="medium",
             brand_color=(33, 102, 172),
         )
+        self.client.scene.configure_environment_map(hdri=None)
+        self.client.scene.add_light_ambient("/light/ambient", intensity=AMBIENT_INTENSITY)
         title = self.request.title or f"Analysis {self.request.analysis_id}"
         gui.add_markdown(f"**{title}** — contact stress on the articular sphere")
         g = self.gui

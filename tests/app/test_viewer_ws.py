@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import websockets
 
+from app.viewer.scene import ZERO_COLOUR, srgb_to_linear
 from tests.app.viewer_support import (
     VISER_SUBPROTOCOL,
     LiveApp,
@@ -121,9 +122,12 @@ def test_clinician_receives_the_stress_scene(live: LiveApp) -> None:
     glb = glb["bytes"] if isinstance(glb, dict) else glb
     doc, colours = _glb_colours(bytes(glb))
     assert "NORMAL" in doc["meshes"][0]["primitives"][0]["attributes"]
-    unique = {tuple(c) for c in colours}
-    assert (253, 231, 37, 255) in unique  # viridis(1.0)
-    assert (165, 165, 165, 255) in unique  # no contact stress
+    unique = {tuple(int(v) for v in c) for c in colours}
+    # glTF vertex colours are linear RGB
+    top = tuple(int(v) for v in srgb_to_linear(np.array([[253, 231, 37, 255]]))[0])
+    grey = tuple(int(v) for v in srgb_to_linear(np.array([ZERO_COLOUR]))[0])
+    assert top in unique  # viridis(1.0)
+    assert grey in unique  # no contact stress
     assert len(unique) > 100  # a graded map, not a single colour
 
     label = next(m for m in messages if m.get("name") == "/hip/pole_label")

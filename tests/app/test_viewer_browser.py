@@ -1,0 +1,139 @@
+"""The 3D viewer in Debian's chromium (SwiftShader WebGL): the coloured sphere is drawn.
+
+Skipped when chromium is missing, unless HIPSTRESS_REQUIRE_BROWSER is set (then it fails).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import shutil
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from tests.app.viewer_support import PASSWORD, LiveApp, run_app
+
+pytestmark = pytest.mark.browser
+
+CHROMIUM = "/usr/bin/chromium"
+ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+ARTIFACTS = Path(__file__).resolve().parents[2] / "var" / "test-artifacts"
+
+
+def _require_browser() -> None:
+    if os.path.exists(CHROMIUM) or shutil.which("chromium"):
+        return
+    if os.environ.get("HIPSTRESS_REQUIRE_BROWSER"):
+        pytest.fail("chromium is required (HIPSTRESS_REQUIRE_BROWSER) but missing; "
+                    "run scripts/system-deps.sh")
+    pytest.skip("chromium is not installed")
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveApp]:
+    _require_browser()
+    yield from run_app(tmp_path_factory.mktemp("viewer-browser"))
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    _require_browser()
+    sync_api = pytest.importorskip("playwright.sync_api")
+    with sync_api.sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+def viridis_fraction(png: bytes) -> tuple[float, float, float]:
+    """Fractions of strongly saturated pixels with viridis hues, and of its two ends.
+
+    Returns (all viridis-like, yellow–green end, blue–teal end). Red and orange (pole
+    marker, force arrow) and the greys of the page and unloaded surface do not count.
+    """
+    from PIL import Image
+
+    rgb = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=float) / 255.0
+    mx, mn = rgb.max(-1), rgb.min(-1)
+    sat = np.where(mx > 0, (mx - mn) / np.maximum(mx, 1e-9), 0.0)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    d = np.maximum(mx - mn, 1e-9)
+    hue = np.where(mx == r, ((g - b) / d) % 6, np.where(mx == g, (b - r) / d + 2,
+                                                         (r - g) / d + 4)) * 60.0
+    strong = (sat > 0.45) & (mx > 0.2)
+    viridis = strong & (hue >= 45) & (hue <= 300)
+    yellow_green = strong & (hue >= 45) & (hue < 130)
+    blue_teal = strong & (hue >= 150) & (hue <= 300)
+    n = rgb.shape[0] * rgb.shape[1]
+    return viridis.sum() / n, yellow_green.sum() / n, blue_teal.sum() / n
+
+
+def _login(page: Any, base_url: str) -> None:
+    page.goto(f"{base_url}/login")
+    page.fill("input[name=username]", "clin")
+    page.fill("input[name=password]", PASSWORD)
+    page.click("button[type=submit], input[type=submit]")
+    page.wait_for_load_state()
+    assert "/login" not in page.url
+
+
+def test_viewer_page_shows_the_coloured_sphere(live: LiveApp, browser: Any) -> None:
+    context = browser.new_context(viewport={"width": 1100, "height": 800},
+                                  accept_downloads=True)
+    page = context.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda exc: errors.append(str(exc)))
+    try:
+        _login(page, live.base_url)
+        page.goto(f"{live.base_url}/viewer/analyses/{live.analysis_id}")
+        page.wait_for_selector("canvas", timeout=60_000)
+        # The scene arrives over the relay after the page; wait until the controls are
+        # there and the sphere is drawn (WebGL in software can take a few seconds).
+        page.get_by_text("Mesh resolution").first.wait_for(timeout=60_000)
+        shot = b""
+        fractions = (0.0, 0.0, 0.0)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            shot = page.screenshot()
+            fractions = viridis_fraction(shot)
+            if fractions[1] > 0.005 and fractions[2] > 0.005:
+                break
+            page.wait_for_timeout(500)
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        (ARTIFACTS / "viewer-sphere.png").write_bytes(shot)
+        total, yellow_green, blue_teal = fractions
+        assert total > 0.03, f"no coloured sphere on screen: {fractions}"
+        assert yellow_green > 0.005 and blue_teal > 0.005, f"not a graded map: {fractions}"
+        assert not errors, errors
+
+        # "Save image" renders the view in the browser and downloads a PNG.
+        with page.expect_download(timeout=60_000) as info:
+            page.get_by_role("button", name="Save image (PNG)").click()
+        download = info.value
+        path = download.path()
+        assert path is not None
+        data = Path(path).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n"
+        assert download.suggested_filename.endswith(".png")
+        assert viridis_fraction(data)[0] > 0.03
+    finally:
+        context.close()
+
+
+def test_viewer_page_without_login_shows_no_scene(live: LiveApp, browser: Any) -> None:
+    context = browser.new_context()
+    page = context.new_page()
+    try:
+        page.goto(f"{live.base_url}/viewer/analyses/{live.analysis_id}")
+        assert "/login" in page.url
+        assert page.locator("canvas").count() == 0
+    finally:
+        context.close()
