@@ -9,16 +9,20 @@ Solvers, chosen by the shape of the criterion:
 
 * linear criteria: one linear programme (HiGHS through :func:`scipy.optimize.linprog`);
   ``R_lin`` with three auxiliary variables, ``double_lp`` as two programmes;
-* convex criteria: SLSQP in activations ``u_i = F_i / (σ_max A_i)`` with analytic
-  gradients, from two starting points (the optimum is unique, the second start guards
-  against a solver stop);
+* convex criteria (``F2``…``F7``, ``sigma2``…``sigma7``, ``F_Fmax2``, ``F_Mmax2``,
+  ``R_nonlin``, ``soft_saturation``): a primal-dual interior-point method in
+  activations ``u_i = F_i / (σ_max A_i)`` with analytic gradients and Hessians; its
+  KKT point is the global optimum. Should it fail, SLSQP from two starts takes over;
 * concave criteria (``gto_nonlin1``, ``gto_nonlin2``, ``My_F_Mmax2`` on the 9 muscles):
   the minimum lies on a vertex of the feasible polytope. Successive linear programming
-  (each LP of the linearised criterion cannot increase a concave criterion) from several
-  vertices and, when the model is small enough, an exhaustive enumeration of every
-  vertex, which proves the global optimum;
+  (each LP of the linearised criterion cannot increase a concave criterion) from eight
+  vertices and, when the model is small enough (9 muscles), an exhaustive enumeration
+  of every vertex, which proves the global optimum;
 * indefinite criteria (``My_F_Mmax2`` on the 27 muscles, convex and concave terms
-  mixed): SLSQP from several starts, keeping the best feasible result.
+  mixed): SLSQP from eight starts, keeping the best feasible result.
+
+``gto_nonlin1`` has a kink at the firing threshold; it is solved in the exact smooth
+reformulation F_i = p_i + q_i, 0 ≤ p_i ≤ N_i F_th free of cost, q_i ≥ 0 above it.
 
 Every result is polished onto the equality constraints and checked: moment residual
 below :data:`RESIDUAL_TOLERANCE` [N·m], forces within their bounds, solver status. A
@@ -310,6 +314,8 @@ def equilibrium_problem(
     *,
     geometry: PatientGeometry | None = None,
     body_weight: float = BODY_WEIGHT_N,
+    pelvic_rotation: float = PELVIC_ROTATION_RAD,
+    cog_fraction: float = COG_FRACTION,
 ) -> EquilibriumProblem:
     """Set up the equilibrium of hip-models.md §6 for one muscle model.
 
@@ -322,6 +328,12 @@ def equilibrium_problem(
         scripts (all scale ratios 1, l = 16.9 cm).
     body_weight : float, optional
         W_B [N], default 800 N.
+    pelvic_rotation : float, optional
+        Rotation φ of the pelvic points, ``r ← rot_y(r, φ)`` [rad]; default −0.5° as in
+        the published scripts (for sensitivity studies).
+    cog_fraction : float, optional
+        Distance c of the centre of gravity from the loaded hip as a fraction of l [1];
+        default 0.505 as in the published scripts (0.5 in the reduction model).
 
     Returns
     -------
@@ -360,9 +372,9 @@ def equilibrium_problem(
         femoral[troch, 0] *= troch_x / ref["x"]
         femoral[troch, 2] *= troch_z / ref["z"]
     b = LEG_OFFSET_FRACTION * length_l
-    c = COG_FRACTION * length_l
+    c = cog_fraction * length_l
     femoral = rot_y(femoral, -np.arcsin(b / FEMUR_LENGTH_M))
-    pelvic = rot_y(pelvic, PELVIC_ROTATION_RAD)
+    pelvic = rot_y(pelvic, pelvic_rotation)
     d = femoral - pelvic
     length = np.linalg.norm(d, axis=1)
     e = d / length[:, None]
@@ -556,7 +568,6 @@ class _Scaled:
     b: FloatArray  # (3,)
     scale: float  # [N·m]
     starts: list[FloatArray] = field(default_factory=list)
-    lp_count: int = 0
 
 
 def _scaled(problem: EquilibriumProblem) -> _Scaled:
@@ -578,18 +589,16 @@ def _lp(
     n_extra: int = 0,
     extra_bounds: Sequence[tuple[float, float | None]] = (),
     upper: FloatArray | None = None,
-    A_eq: FloatArray | None = None,
 ) -> FloatArray:
     """One LP in activations (plus ``n_extra`` auxiliary variables at the end)."""
     n = s.problem.n
     hi = np.ones(n) if upper is None else upper
     bounds = [(0.0, float(h)) for h in hi] + list(extra_bounds)
-    aeq = s.A if A_eq is None else A_eq
+    aeq = s.A
     if n_extra:
         aeq = np.hstack([aeq, np.zeros((3, n_extra))])
     c = np.asarray(cost, dtype=float)
     cmax = float(np.max(np.abs(c))) or 1.0
-    s.lp_count += 1
     res = linprog(c / cmax, A_ub=A_ub, b_ub=b_ub, A_eq=aeq, b_eq=s.b, bounds=bounds,
                   method="highs")
     if res.status == 2:
@@ -896,7 +905,6 @@ def _lp_v(s: _Scaled, sm: _Smooth, cost: FloatArray) -> FloatArray:
     """LP over the solver variables v of a reformulated criterion."""
     c = np.asarray(cost, dtype=float)
     cmax = float(np.max(np.abs(c))) or 1.0
-    s.lp_count += 1
     res = linprog(c / cmax, A_eq=sm.A, b_eq=s.b, bounds=np.column_stack([sm.lo, sm.hi]),
                   method="highs")
     if res.status != 0:
@@ -978,6 +986,8 @@ def _nonlinear_solution(
                 candidates.append(pts[int(np.argmin(vals))])
                 method, proven = "slp + vertex enumeration", True
     else:
+        # A convex-concave procedure (majorant minimised by the interior point) was
+        # tried here: it stops in clearly worse local optima than SLSQP.
         starts = _starts(s, n_starts or 8, seed)
         for u0 in starts:
             v = _slsqp(sm, sm.from_u(u0), s.b)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from typing import TYPE_CHECKING, Any
 
@@ -83,6 +84,9 @@ def _fail(args: argparse.Namespace, kind: str, field: str | None, message: str) 
 
 
 def _run(args: argparse.Namespace) -> int:
+    # Tiny problems: a multi-threaded BLAS only adds contention (effective when numpy is
+    # not imported yet, as in the console script).
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from hipmodel import InputRangeError
     from hipmodel.optimisation import (
         CRITERIA,
