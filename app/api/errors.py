@@ -103,5 +103,10 @@ def install_exception_handlers(app: FastAPI) -> None:
             from app.web.render import error_page
 
             return error_page(request, exc.status_code, str(exc.detail))
+        if exc.status_code == 400:
+            # FastAPI's "error parsing the body" (bytes that are not JSON/UTF-8): bad
+            # input like any other, so the API answers 422 in the documented shape.
+            return JSONResponse({"detail": [{"loc": ["body"], "msg": str(exc.detail),
+                                             "type": "body_parsing"}]}, status_code=422)
         return JSONResponse({"detail": exc.detail}, status_code=exc.status_code,
                             headers=getattr(exc, "headers", None))

@@ -214,5 +214,6 @@ def test_openapi_documents_paths(live_server: LiveServer) -> None:
               "/api/v1/analyses/{analysis_id}", "/api/v1/analyses/{analysis_id}/report.pdf"):
         assert p in paths, p
     assert {"401", "422"} <= set(paths["/api/v1/compute"]["post"]["responses"])
-    assert {"401", "403", "409", "422", "201"} <= set(paths["/api/v1/patients"]["post"]["responses"])
+    created = paths["/api/v1/patients"]["post"]["responses"]
+    assert {"401", "403", "409", "422", "201"} <= set(created)
     assert "R_bw" in spec["components"]["schemas"]["ForceResult"]["properties"]

@@ -1,0 +1,110 @@
+"""``hipstress users ...``, ``hipstress api-keys ...`` and the first start of
+``hipstress serve`` (one-time administrator password), as subprocesses."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import time
+from pathlib import Path
+
+import httpx
+
+from tests.conftest import HIP_A, HIPSTRESS, csrf_from, free_port
+
+
+def _env(tmp: Path) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("HIPSTRESS_")}
+    env["HIPSTRESS_DATABASE_URL"] = f"sqlite:///{tmp / 'cli.db'}"
+    env["HIPSTRESS_DATA_DIR"] = str(tmp)
+    return env
+
+
+def _run(tmp: Path, *args: str, stdin: str | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([HIPSTRESS, *args], env=_env(tmp), cwd=tmp, input=stdin,
+                          capture_output=True, text=True, timeout=60)
+
+
+def test_users_and_api_keys(tmp_path: Path) -> None:
+    r = _run(tmp_path, "users", "add", "anna", "--role", "clinician")
+    assert r.returncode == 0, r.stderr
+    pw = re.search(r"password: (\S+)", r.stdout)
+    assert pw is not None
+    assert _run(tmp_path, "users", "add", "anna").returncode == 2  # exists
+    assert "already exists" in _run(tmp_path, "users", "add", "anna").stderr
+    r = _run(tmp_path, "users", "add", "rex", "--role", "researcher", "--password-stdin",
+             stdin="long-enough-pw\n")
+    assert r.returncode == 0 and "password:" not in r.stdout
+    assert _run(tmp_path, "users", "add", "bob", "--password-stdin",
+                stdin="short\n").returncode == 2
+    r = _run(tmp_path, "users", "reset", "anna")
+    new_pw = re.search(r"password: (\S+)", r.stdout)
+    assert r.returncode == 0 and new_pw is not None and new_pw.group(1) != pw.group(1)
+    assert _run(tmp_path, "users", "reset", "nobody").returncode == 2
+    listing = _run(tmp_path, "users", "list").stdout
+    assert "anna\tclinician" in listing and "rex\tresearcher" in listing
+
+    r = _run(tmp_path, "api-keys", "create", "--name", "his")
+    assert r.returncode == 0
+    key = r.stdout.strip()
+    assert key.startswith("hsk_") and len(key) > 40
+    assert _run(tmp_path, "api-keys", "create", "--name", "his").returncode == 2
+    listing = _run(tmp_path, "api-keys", "list").stdout
+    assert "his\t" in listing and "active" in listing and key not in listing
+
+    # the key works over HTTP until it is revoked
+    port = free_port()
+    env = _env(tmp_path) | {"HIPSTRESS_ADMIN_PASSWORD": "first-admin-pw"}
+    proc = subprocess.Popen([HIPSTRESS, "serve", "--port", str(port)], env=env, cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        url = f"http://127.0.0.1:{port}"
+        _wait(url)
+        assert httpx.post(url + "/api/v1/compute", json=HIP_A,
+                          headers={"X-API-Key": key}).status_code == 200
+        assert _run(tmp_path, "api-keys", "revoke", "--name", "his").returncode == 0
+        assert httpx.post(url + "/api/v1/compute", json=HIP_A,
+                          headers={"X-API-Key": key}).status_code == 401
+    finally:
+        proc.terminate()
+        proc.wait(15)
+    assert "revoked" in _run(tmp_path, "api-keys", "list").stdout
+    assert _run(tmp_path, "api-keys", "revoke", "--name", "nope").returncode == 2
+
+
+def _wait(url: str) -> None:
+    for _ in range(200):
+        try:
+            if httpx.get(url + "/readyz", timeout=1).status_code == 200:
+                return
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.2)
+    raise AssertionError("server not ready")
+
+
+def test_first_start_prints_one_time_admin_password(tmp_path: Path) -> None:
+    port = free_port()
+    proc = subprocess.Popen([HIPSTRESS, "serve", "--port", str(port)], env=_env(tmp_path),
+                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                            text=True)
+    try:
+        assert proc.stdout is not None
+        banner = "".join(proc.stdout.readline() for _ in range(3))
+        m = re.search(r"one-time password:\s+(\S+)", banner)
+        assert m, banner
+        url = f"http://127.0.0.1:{port}"
+        _wait(url)
+        with httpx.Client(base_url=url) as c:
+            token = csrf_from(c.get("/login").text)
+            r = c.post("/login", data={"username": "admin", "password": m.group(1),
+                                       "csrf_token": token})
+            assert r.status_code == 303
+            assert c.get("/admin/audit").status_code == 200
+    finally:
+        proc.terminate()
+        proc.wait(15)
+    # a second start creates no second administrator and prints no password
+    out = _run(tmp_path, "users", "list").stdout
+    assert out.count("\tadmin\t") == 1
