@@ -251,3 +251,24 @@ def test_patient_geometries_balance(l_mm, c_mm, h_mm, z_mm, x_mm, criterion):
     assert 1.5 < res.R_bw_magnitude < 5.0
     # R points down and laterally, as the weight it carries.
     assert res.R_bw[0] > 0 and res.R_bw[2] < 0
+
+
+@pytest.fixture(scope="module")
+def hip_a_table():
+    # Hip A of Daniel 2004 Tab. 5.5 with a heavier patient: every criterion must still
+    # give a checked optimum on a scaled geometry.
+    geo = PatientGeometry(0.1991, 0.0609, 0.1431, 0.0606, 0.0174)
+    return {(r.model, r.criterion): r for r in optimise_all(geometry=geo, body_weight=1100.0)}
+
+
+@pytest.mark.filterwarnings("error")
+@pytest.mark.parametrize("model", ["9", "27"])
+@pytest.mark.parametrize("criterion", IDS)
+def test_every_criterion_on_a_scaled_geometry(hip_a_table, model, criterion):
+    res = hip_a_table[(model, criterion)]
+    p = equilibrium_problem(model, geometry=PatientGeometry(0.1991, 0.0609, 0.1431, 0.0606,
+                                                            0.0174), body_weight=1100.0)
+    assert res.residual < RESIDUAL_TOLERANCE and res.body_weight == 1100.0
+    assert np.all(res.forces >= 0) and np.all(res.forces <= p.upper)
+    if CRITERIA[criterion].kind == "nonlinear" and criterion != "My_F_Mmax2":
+        assert res.method != "slsqp"  # the interior point or SLP handled it
