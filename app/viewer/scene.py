@@ -52,6 +52,7 @@ __all__ = [
     "build_stress_scene",
     "colour_lut",
     "colour_values",
+    "glb_bytes",
     "has_necrosis",
     "model_to_world",
     "sphere_mesh",
@@ -86,8 +87,9 @@ _RIM_EPS = 1e-9  # nudges the duplicated rim rings to their side of the rim [rad
 
 def model_to_world(v: Any) -> NDArray[np.float64]:
     """Model-frame vectors (x down, y posterior, z medial) in the viewer's world frame
-    (X lateral, Y anterior, Z superior)."""
-    return np.asarray(v, dtype=float) @ MODEL_TO_WORLD.T
+    (X lateral, Y anterior, Z superior): ``(−z, −y, −x)``, i.e. ``v @ MODEL_TO_WORLD.T``
+    done as a reversal (a 3×3 matmul over many rows is several times slower)."""
+    return -np.asarray(v, dtype=float)[..., ::-1]
 
 
 @lru_cache(maxsize=4)
@@ -101,12 +103,21 @@ def colour_lut(name: str = COLOUR_MAP, n: int = 256) -> NDArray[np.uint8]:
     return out
 
 
+def _srgb_table() -> NDArray[np.uint8]:
+    c = np.arange(256) / 255.0
+    lin = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    return np.asarray(np.rint(lin * 255), dtype=np.uint8)
+
+
+_SRGB_TO_LINEAR = _srgb_table()
+
+
 def srgb_to_linear(rgba: NDArray[np.uint8]) -> NDArray[np.uint8]:
     """sRGB-encoded RGBA uint8 to linear-light RGBA uint8 (alpha unchanged)."""
-    c = np.asarray(rgba, dtype=float) / 255.0
-    lin = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-    lin[..., 3] = c[..., 3]
-    return np.asarray(np.rint(lin * 255), dtype=np.uint8)
+    rgba = np.asarray(rgba, dtype=np.uint8)
+    out = _SRGB_TO_LINEAR[rgba]
+    out[..., 3] = rgba[..., 3]
+    return out
 
 
 def colour_values(
@@ -124,6 +135,44 @@ def colour_values(
     colours = lut[idx].copy()
     colours[values <= 0.0] = ZERO_COLOUR
     return colours
+
+
+@lru_cache(maxsize=16)
+def _local_sphere(
+    n_rings: int,
+) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.bool_]]:
+    """Grid of :func:`sphere_mesh` in acetabular coordinates (axis = +z), cached."""
+    n_phi = 4 * n_rings
+    half = np.pi / 2
+    theta_up = np.linspace(0.0, half - _RIM_EPS, n_rings + 1)
+    theta_low = np.linspace(half + _RIM_EPS, np.pi, n_rings + 1)
+    theta = np.concatenate([theta_up, theta_low])
+    phi = np.arange(n_phi) * (2 * np.pi / n_phi)
+    st, ct = np.sin(theta)[:, None], np.cos(theta)[:, None]
+    local = np.empty((len(theta), n_phi, 3))
+    local[..., 0] = st * np.cos(phi)
+    local[..., 1] = st * np.sin(phi)
+    local[..., 2] = ct
+    local = local.reshape(-1, 3)
+
+    rows = 2 * (n_rings + 1)
+    grid = np.arange(rows * n_phi).reshape(rows, n_phi)
+    # Quads between consecutive rings of the same hemisphere only (no face crosses
+    # the rim).
+    ring = np.r_[np.arange(n_rings), np.arange(n_rings) + n_rings + 1]
+    a = grid[ring]
+    b = grid[ring + 1]
+    a1 = np.roll(a, -1, axis=1)
+    b1 = np.roll(b, -1, axis=1)
+    # θ grows downwards from the axis and φ anticlockwise about it: (a, b, b1) is
+    # counter-clockwise seen from outside.
+    faces = np.concatenate([np.stack([a, b, b1], -1).reshape(-1, 3),
+                            np.stack([a, b1, a1], -1).reshape(-1, 3)])
+    upper = np.zeros(rows * n_phi, dtype=bool)
+    upper[: (n_rings + 1) * n_phi] = True
+    for arr in (local, faces, upper):
+        arr.flags.writeable = False
+    return local, faces, upper
 
 
 def sphere_mesh(
@@ -148,36 +197,14 @@ def sphere_mesh(
     vertices : ndarray, shape (2 (n_rings + 1) 4 n_rings, 3)
         Unit vectors in the model frame (also the vertex normals).
     faces : ndarray, shape (2 · 2 n_rings · 4 n_rings, 3)
-        Counter-clockwise (outward) triangles, indices into ``vertices``.
+        Counter-clockwise (outward) triangles, indices into ``vertices`` (read-only).
     upper : ndarray of bool
-        Whether a vertex belongs to the acetabular (loaded) hemisphere.
+        Whether a vertex belongs to the acetabular (loaded) hemisphere (read-only).
     """
-    n_phi = 4 * n_rings
-    half = np.pi / 2
-    theta_up = np.linspace(0.0, half - _RIM_EPS, n_rings + 1)
-    theta_low = np.linspace(half + _RIM_EPS, np.pi, n_rings + 1)
-    theta = np.concatenate([theta_up, theta_low])
-    phi = np.arange(n_phi) * (2 * np.pi / n_phi)
-    tt, pp = np.meshgrid(theta, phi, indexing="ij")
-    local = unit_from_angles(tt, pp).reshape(-1, 3)
-    vertices = local @ frame  # rows of frame are the local axes in model coordinates
-
-    rows = 2 * (n_rings + 1)
-    grid = np.arange(rows * n_phi).reshape(rows, n_phi)
-    # Quads between consecutive rings of the same hemisphere only (no face crosses
-    # the rim).
-    ring = np.r_[np.arange(n_rings), np.arange(n_rings) + n_rings + 1]
-    a = grid[ring]
-    b = grid[ring + 1]
-    a1 = np.roll(a, -1, axis=1)
-    b1 = np.roll(b, -1, axis=1)
-    # θ grows downwards from the axis and φ anticlockwise about it: (a, b, b1) is
-    # counter-clockwise seen from outside.
-    tri1 = np.stack([a, b, b1], -1).reshape(-1, 3)
-    tri2 = np.stack([a, b1, a1], -1).reshape(-1, 3)
-    faces = np.concatenate([tri1, tri2])
-    upper = np.zeros(rows * n_phi, dtype=bool)
-    upper[: (n_rings + 1) * n_phi] = True
+    local, faces, upper = _local_sphere(int(n_rings))
+    f = np.asarray(frame, dtype=float)
+    # rows of frame are the local axes in model coordinates
+    vertices = local @ f
     return vertices, faces, upper
 
 
@@ -305,46 +332,83 @@ class StressScene:
         )
 
     def glb(self) -> bytes:
-        """The coloured sphere as binary glTF (what viser's ``add_mesh_trimesh`` sends),
-        with a matte dielectric material so the vertex colours read true."""
-        import io
+        """The coloured sphere as binary glTF 2.0, the payload of viser's ``add_glb``.
 
-        buf = io.BytesIO()
-        self.trimesh().export(buf, file_type="glb", include_normals=True)
-        return _with_matte_material(buf.getvalue())
+        Written directly with numpy (positions, normals, linear-RGB vertex colours,
+        indices) and a matte, non-metallic material: the same file as
+        ``add_mesh_trimesh(self.trimesh())`` would send, several times faster, and with
+        glTF's default fully metallic material replaced (it washes the colours out).
+        """
+        return glb_bytes(self.vertices, self.vertices, srgb_to_linear(self.vertex_colours),
+                         self.faces)
 
 
-def _with_matte_material(glb: bytes) -> bytes:
-    """Give every primitive of a binary glTF a non-metallic, fairly rough material.
+def glb_bytes(
+    positions: NDArray[np.float32],
+    normals: NDArray[np.float32],
+    colours: NDArray[np.uint8],
+    faces: NDArray[np.uint32],
+) -> bytes:
+    """Binary glTF of one indexed triangle mesh with per-vertex RGBA colours.
 
-    trimesh writes vertex-coloured meshes without a material, and glTF's default one is
-    fully metallic, which washes the colour map out under viser's environment light.
+    Parameters
+    ----------
+    positions, normals : ndarray (n, 3)
+        Vertex positions and unit normals [scene units].
+    colours : ndarray (n, 4) uint8
+        Linear-RGB vertex colours with alpha (normalised integers).
+    faces : ndarray (m, 3)
+        Counter-clockwise triangles.
     """
     import json
     import struct
 
-    magic, version, _ = struct.unpack_from("<4sII", glb, 0)
-    json_len, json_type = struct.unpack_from("<I4s", glb, 12)
-    if magic != b"glTF" or json_type != b"JSON":
-        raise ValueError("not a binary glTF")
-    doc = json.loads(glb[20:20 + json_len])
-    doc["materials"] = [{
-        "name": "stress",
-        "pbrMetallicRoughness": {
-            "baseColorFactor": [1.0, 1.0, 1.0, 1.0],
-            "metallicFactor": 0.0,
-            "roughnessFactor": 0.75,
-        },
-    }]
-    for mesh in doc.get("meshes", []):
-        for prim in mesh.get("primitives", []):
-            prim["material"] = 0
+    pos = np.ascontiguousarray(positions, dtype="<f4")
+    nrm = np.ascontiguousarray(normals, dtype="<f4")
+    col = np.ascontiguousarray(colours, dtype=np.uint8)
+    idx = np.ascontiguousarray(faces, dtype="<u4").reshape(-1)
+    blobs = [idx.tobytes(), pos.tobytes(), nrm.tobytes(), col.tobytes()]
+    offsets = np.cumsum([0] + [len(b) for b in blobs[:-1]]).tolist()  # all 4-aligned
+    n = len(pos)
+    views = [
+        {"buffer": 0, "byteOffset": offsets[0], "byteLength": len(blobs[0]), "target": 34963},
+        {"buffer": 0, "byteOffset": offsets[1], "byteLength": len(blobs[1]), "target": 34962},
+        {"buffer": 0, "byteOffset": offsets[2], "byteLength": len(blobs[2]), "target": 34962},
+        {"buffer": 0, "byteOffset": offsets[3], "byteLength": len(blobs[3]), "target": 34962},
+    ]
+    accessors = [
+        {"bufferView": 0, "componentType": 5125, "count": int(idx.size), "type": "SCALAR"},
+        {"bufferView": 1, "componentType": 5126, "count": n, "type": "VEC3",
+         "min": pos.min(axis=0).tolist(), "max": pos.max(axis=0).tolist()},
+        {"bufferView": 2, "componentType": 5126, "count": n, "type": "VEC3"},
+        {"bufferView": 3, "componentType": 5121, "normalized": True, "count": n,
+         "type": "VEC4"},
+    ]
+    doc = {
+        "asset": {"version": "2.0", "generator": "hipstress viewer"},
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0, "name": "articular sphere"}],
+        "meshes": [{"name": "articular sphere", "primitives": [{
+            "attributes": {"POSITION": 1, "NORMAL": 2, "COLOR_0": 3},
+            "indices": 0, "material": 0, "mode": 4}]}],
+        "materials": [{"name": "stress", "pbrMetallicRoughness": {
+            "baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0,
+            "roughnessFactor": 0.75}}],
+        "accessors": accessors,
+        "bufferViews": views,
+        "buffers": [{"byteLength": sum(len(b) for b in blobs)}],
+    }
     chunk = json.dumps(doc, separators=(",", ":")).encode()
     chunk += b" " * (-len(chunk) % 4)  # JSON chunks are space-padded to 4 bytes
-    rest = glb[20 + json_len:]
-    total = 12 + 8 + len(chunk) + len(rest)
-    return struct.pack("<4sII", magic, version, total) + struct.pack(
-        "<I4s", len(chunk), b"JSON") + chunk + rest
+    binary = b"".join(blobs)
+    binary += b"\0" * (-len(binary) % 4)
+    total = 12 + 8 + len(chunk) + 8 + len(binary)
+    return b"".join([
+        struct.pack("<4sII", b"glTF", 2, total),
+        struct.pack("<I4s", len(chunk), b"JSON"), chunk,
+        struct.pack("<I4s", len(binary), b"BIN\0"), binary,
+    ])
 
 
 def has_necrosis(inputs: Mapping[str, Any], results: Mapping[str, Any]) -> bool:

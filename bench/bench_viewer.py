@@ -1,0 +1,101 @@
+"""Benchmark of the 3D viewer's scene building (issue 5; target < 100 ms per scene).
+
+Prints, for hip A of the spec (with necrosis) at several mesh resolutions:
+(a) the pure scene description (mesh, stress field, colours, geometry, legend),
+(b) its glTF export (what ``add_mesh_trimesh`` sends), and (c) a cached lookup through
+the service's scene cache. Then (d) the time from a websocket connection to the private
+viser server until the sphere mesh has arrived (scene built per client, not cached).
+
+Run: ``.venv/bin/python bench/bench_viewer.py [--repeat 20]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import statistics
+import time
+
+from app.schemas.inputs import HipInputs
+from app.services.compute import compute
+from app.viewer.scene import SceneOptions, build_stress_scene
+from app.viewer.service import SUBPROTOCOL, SceneRequest, ViewerService
+
+HIP_A = HipInputs(l_mm=199.1, c_mm=60.9, h_mm=143.1, z_mm=60.6, x_mm=17.4, r_mm=22.5,
+                  ce_deg=32.0, weight_kg=70.0,
+                  necrosis={"theta_deg": 4.0, "phi_deg": 180.0, "size_deg": 28.0})
+
+
+def timed(fn, repeat: int) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+    """Median and best wall time [ms] of ``fn()`` over ``repeat`` calls."""
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t0) * 1e3)
+    return statistics.median(times), min(times)
+
+
+async def first_mesh(url: str) -> float:
+    """Seconds from connecting until the sphere's glTF message arrives."""
+    import websockets
+
+    from tests.app.viewer_support import camera_message, decode_frame
+
+    t0 = time.perf_counter()
+    async with websockets.connect(url, subprotocols=[websockets.Subprotocol(SUBPROTOCOL)],
+                                  max_size=64 * 1024 * 1024) as ws:
+        await ws.send(camera_message())
+        while True:
+            frame = await ws.recv()
+            assert isinstance(frame, bytes)
+            if any(m.get("name") == "/hip/sphere" for m in decode_frame(frame)):
+                return time.perf_counter() - t0
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=20)
+    args = parser.parse_args()
+
+    inputs = HIP_A.model_dump()
+    results = compute(HIP_A)
+    build_stress_scene(inputs, results).glb()  # imports, LUT, first export: not counted
+
+    print(f"{'resolution':>10} {'vertices':>9} {'state':>9} {'scene ms':>10} "
+          f"{'glTF ms':>9} {'total ms':>9}  (median / best of {args.repeat})")
+    worst = 0.0
+    for res in (24, 48, 96, 120):
+        for state in ("intact", "necrosis"):
+            opts = SceneOptions(resolution=res, state=state)  # type: ignore[arg-type]
+            scene = build_stress_scene(inputs, results, opts)
+            s_med, s_min = timed(lambda o=opts: build_stress_scene(inputs, results, o),
+                                 args.repeat)
+            g_med, g_min = timed(scene.glb, args.repeat)
+            worst = max(worst, s_med + g_med)
+            print(f"{res:>10} {len(scene.vertices):>9} {state:>9} "
+                  f"{s_med:>5.1f}/{s_min:<4.1f} {g_med:>5.1f}/{g_min:<4.1f} "
+                  f"{s_med + g_med:>8.1f}")
+    print(f"worst median scene + glTF: {worst:.1f} ms (target < 100 ms): "
+          f"{'OK' if worst < 100 else 'MISSED'}")
+
+    service = ViewerService()
+    request = SceneRequest(analysis_id=1, inputs=inputs, results=results)
+    service.cache.get(request, SceneOptions())
+    c_med, _ = timed(lambda: service.cache.get(request, SceneOptions()), args.repeat)
+    print(f"cached scene lookup: {c_med * 1e3:.1f} µs")
+
+    service.start()
+    try:
+        latencies = []
+        for _ in range(5):
+            url = service.upstream_url(service.issue_ticket(request))
+            latencies.append(asyncio.run(first_mesh(url)) * 1e3)
+        print(f"connect → sphere mesh received (private server, default resolution): "
+              f"median {statistics.median(latencies):.0f} ms, best {min(latencies):.0f} ms")
+    finally:
+        service.stop()
+
+
+if __name__ == "__main__":
+    main()
