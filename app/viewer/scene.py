@@ -149,11 +149,11 @@ def _local_sphere(
     theta = np.concatenate([theta_up, theta_low])
     phi = np.arange(n_phi) * (2 * np.pi / n_phi)
     st, ct = np.sin(theta)[:, None], np.cos(theta)[:, None]
-    local = np.empty((len(theta), n_phi, 3))
-    local[..., 0] = st * np.cos(phi)
-    local[..., 1] = st * np.sin(phi)
-    local[..., 2] = ct
-    local = local.reshape(-1, 3)
+    grid3 = np.empty((len(theta), n_phi, 3))
+    grid3[..., 0] = st * np.cos(phi)
+    grid3[..., 1] = st * np.sin(phi)
+    grid3[..., 2] = ct
+    local = grid3.reshape(-1, 3)
 
     rows = 2 * (n_rings + 1)
     grid = np.arange(rows * n_phi).reshape(rows, n_phi)

@@ -85,6 +85,22 @@ def _login(page: Any, base_url: str) -> None:
     assert "/login" not in page.url
 
 
+def _wait_for_sphere(shoot: Any, page: Any, name: str) -> tuple[bytes, tuple[float, ...]]:
+    """Screenshots until the graded map is on screen (or a minute has passed)."""
+    shot = b""
+    fractions: tuple[float, ...] = (0.0, 0.0, 0.0)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        shot = shoot()
+        fractions = viridis_fraction(shot)
+        if fractions[1] > 0.005 and fractions[2] > 0.005:
+            break
+        page.wait_for_timeout(500)
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    (ARTIFACTS / name).write_bytes(shot)
+    return shot, fractions
+
+
 def test_viewer_page_shows_the_coloured_sphere(live: LiveApp, browser: Any) -> None:
     context = browser.new_context(viewport={"width": 1100, "height": 800},
                                   accept_downloads=True)
@@ -98,17 +114,7 @@ def test_viewer_page_shows_the_coloured_sphere(live: LiveApp, browser: Any) -> N
         # The scene arrives over the relay after the page; wait until the controls are
         # there and the sphere is drawn (WebGL in software can take a few seconds).
         page.get_by_text("Mesh resolution").first.wait_for(timeout=60_000)
-        shot = b""
-        fractions = (0.0, 0.0, 0.0)
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            shot = page.screenshot()
-            fractions = viridis_fraction(shot)
-            if fractions[1] > 0.005 and fractions[2] > 0.005:
-                break
-            page.wait_for_timeout(500)
-        ARTIFACTS.mkdir(parents=True, exist_ok=True)
-        (ARTIFACTS / "viewer-sphere.png").write_bytes(shot)
+        _, fractions = _wait_for_sphere(page.screenshot, page, "viewer-sphere.png")
         total, yellow_green, blue_teal = fractions
         assert total > 0.03, f"no coloured sphere on screen: {fractions}"
         assert yellow_green > 0.005 and blue_teal > 0.005, f"not a graded map: {fractions}"
@@ -124,6 +130,26 @@ def test_viewer_page_shows_the_coloured_sphere(live: LiveApp, browser: Any) -> N
         assert data[:8] == b"\x89PNG\r\n\x1a\n"
         assert download.suggested_filename.endswith(".png")
         assert viridis_fraction(data)[0] > 0.03
+    finally:
+        context.close()
+
+
+def test_result_page_embeds_the_viewer(live: LiveApp, browser: Any) -> None:
+    context = browser.new_context(viewport={"width": 1200, "height": 1000})
+    page = context.new_page()
+    try:
+        _login(page, live.base_url)
+        page.goto(f"{live.base_url}/analyses/{live.analysis_id}")
+        frame_el = page.locator("iframe#viewer-frame")
+        frame_el.scroll_into_view_if_needed()
+        frame = page.frame_locator("iframe#viewer-frame")
+        frame.locator("canvas").first.wait_for(timeout=60_000)
+        frame.get_by_text("Mesh resolution").first.wait_for(timeout=60_000)
+        # the necrosis toggle is offered for this hip
+        frame.get_by_text("Show", exact=True).first.wait_for(timeout=10_000)
+        _, (total, yellow_green, blue_teal) = _wait_for_sphere(
+            frame_el.screenshot, page, "result-page-viewer.png")
+        assert total > 0.03 and yellow_green > 0.005 and blue_teal > 0.005
     finally:
         context.close()
 
