@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import websockets
 
-from app.viewer.scene import ZERO_COLOUR, srgb_to_linear
+from app.viewer.scene import CAP_COLOUR, ZERO_COLOUR, srgb_to_linear
 from tests.app.viewer_support import (
     VISER_SUBPROTOCOL,
     LiveApp,
@@ -219,3 +219,69 @@ def test_service_gives_nothing_without_a_ticket(tmp_path: Path) -> None:
         assert service.active_views() == 0
     finally:
         service.stop()
+
+
+def test_controls_switch_to_necrosis_and_change_the_mesh(live: LiveApp) -> None:
+    """The client's GUI updates rebuild this browser's scene: necrosis, resolution."""
+    import msgpack
+
+    http = login(live.base_url, "clin")
+    url = f"{live.ws_url}/viewer/analyses/{live.analysis_id}"
+    cap = tuple(int(v) for v in srgb_to_linear(np.array([CAP_COLOUR]))[0])
+
+    async def next_glb(ws: Any, seconds: float = 20.0) -> bytes:
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + seconds
+        while loop.time() < deadline:
+            try:
+                frame = await asyncio.wait_for(ws.recv(), timeout=1.0)
+            except TimeoutError:
+                continue
+            for m in decode_frame(frame):
+                if m["type"] == "GlbMessage" and m.get("name") == "/hip/sphere":
+                    glb = m["props"]["glb_data"]
+                    return bytes(glb["bytes"] if isinstance(glb, dict) else glb)
+        raise AssertionError("no new sphere mesh")
+
+    async def session() -> tuple[np.ndarray, np.ndarray, int]:
+        async with websockets.connect(
+            url, subprotocols=[websockets.Subprotocol(VISER_SUBPROTOCOL)],
+            additional_headers={"Cookie": cookie_header(http)},
+            max_size=64 * 1024 * 1024,
+        ) as ws:
+            await ws.send(camera_message())
+            uuids: dict[str, str] = {}
+            first = b""
+            loop = asyncio.get_running_loop()
+            deadline = loop.time() + 20
+            while (not first or {"Show", "Mesh resolution"} - set(uuids)) \
+                    and loop.time() < deadline:
+                try:
+                    frame = await asyncio.wait_for(ws.recv(), timeout=1.0)
+                except TimeoutError:
+                    continue
+                for m in decode_frame(frame):
+                    props = m.get("props") if isinstance(m.get("props"), dict) else {}
+                    if m["type"].startswith("Gui") and "label" in props:
+                        uuids[props["label"]] = m["uuid"]
+                    if m["type"] == "GlbMessage":
+                        glb = m["props"]["glb_data"]
+                        first = bytes(glb["bytes"] if isinstance(glb, dict) else glb)
+            assert first and {"Show", "Mesh resolution"} <= set(uuids)
+            await ws.send(msgpack.packb({"type": "GuiUpdateMessage", "uuid": uuids["Show"],
+                                         "updates": {"value": "with necrosis"}}))
+            necrotic = await next_glb(ws)
+            await ws.send(msgpack.packb({"type": "GuiUpdateMessage",
+                                         "uuid": uuids["Mesh resolution"],
+                                         "updates": {"value": 24}}))
+            coarse = await next_glb(ws)
+            _, c0 = _glb_colours(first)
+            _, c1 = _glb_colours(necrotic)
+            _, c2 = _glb_colours(coarse)
+            return c0, c1, len(c2)
+
+    intact, necrotic, coarse_vertices = asyncio.run(session())
+    assert not (intact == cap).all(axis=1).any()
+    assert (necrotic == cap).all(axis=1).sum() > 50
+    assert len(necrotic) == len(intact) == 2 * 49 * 192
+    assert coarse_vertices == 2 * 25 * 96
