@@ -37,9 +37,11 @@ from app.viewer.scene import (
     CAMERA_POSITION,
     CAMERA_UP,
     RESOLUTIONS,
+    MuscleScene,
     SceneOptions,
     State,
     StressScene,
+    build_muscle_scene,
     build_stress_scene,
     has_necrosis,
     stress_unit,
@@ -79,12 +81,15 @@ class SceneRequest:
         The stored inputs and results of that analysis.
     title : str
         Heading of the control panel (no patient data).
+    kind : {"stress", "muscles"}
+        The stress map of the articular sphere, or the muscle-model scene.
     """
 
     analysis_id: int
     inputs: Mapping[str, Any]
     results: Mapping[str, Any]
     title: str = ""
+    kind: str = "stress"  # or "muscles"
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -128,6 +133,33 @@ class _SceneCache:
             self._items.clear()
 
 
+class _MuscleCache:
+    """Thread-safe LRU of muscle scenes keyed by (analysis id, model, criterion)."""
+
+    def __init__(self, size: int) -> None:
+        self._size = size
+        self._items: OrderedDict[tuple[int, str, str], MuscleScene] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, request: SceneRequest, model: str, criterion: str) -> MuscleScene:
+        key = (request.analysis_id, model, criterion)
+        with self._lock:
+            scene = self._items.get(key)
+            if scene is not None:
+                self._items.move_to_end(key)
+                return scene
+        scene = build_muscle_scene(request.inputs, model=model, criterion=criterion)
+        with self._lock:
+            self._items[key] = scene
+            while len(self._items) > self._size:
+                self._items.popitem(last=False)
+        return scene
+
+    def clear(self) -> None:
+        with self._lock:
+            self._items.clear()
+
+
 class ViewerService:
     """The private viser server, its tickets and the scene cache.
 
@@ -147,10 +179,11 @@ class ViewerService:
         self.host = host
         self.ticket_ttl_s = ticket_ttl_s
         self.cache = _SceneCache(cache_size)
+        self.muscle_cache = _MuscleCache(cache_size)
         self._server: Any = None
         self._tickets: dict[str, tuple[float, SceneRequest]] = {}
         self._lock = threading.Lock()
-        self._views: dict[int, _ClientView] = {}
+        self._views: dict[int, _ClientView | _MuscleView] = {}
 
     # -- life cycle -------------------------------------------------------------------
     @property
@@ -198,6 +231,7 @@ class ViewerService:
             with contextlib.redirect_stdout(io.StringIO()):
                 server.stop()
         self.cache.clear()
+        self.muscle_cache.clear()
 
     @property
     def port(self) -> int:
@@ -250,7 +284,11 @@ class ViewerService:
         if request is None:
             client.gui.add_markdown("No scene: open the viewer from an analysis page.")
             return
-        view = _ClientView(self, client, request)
+        view: _ClientView | _MuscleView
+        if request.kind == "muscles":
+            view = _MuscleView(self, client, request)
+        else:
+            view = _ClientView(self, client, request)
         with self._lock:
             self._views[client.client_id] = view
         view.setup()
@@ -465,6 +503,93 @@ class _ClientView:
         Image.fromarray(np.asarray(image, dtype=np.uint8)).save(buf, format="PNG")
         name = f"hipstress-analysis-{self.request.analysis_id}-{self.options.state}.png"
         self.client.send_file_download(name, buf.getvalue(), save_immediately=True)
+
+
+class _MuscleView:
+    """Muscle-model scene of one browser connection: model and criterion controls."""
+
+    def __init__(self, service: ViewerService, client: Any, request: SceneRequest) -> None:
+        self.service = service
+        self.client = client
+        self.request = request
+        self._lock = threading.Lock()
+        self.gui: dict[str, Any] = {}
+        self.placed_camera = False
+        self.drawn = 0
+
+    def setup(self) -> None:
+        from hipmodel.optimisation import CRITERIA, MODELS
+
+        gui = self.client.gui
+        gui.configure_theme(show_share_button=False, show_logo=False,
+                            brand_color=(33, 102, 172))
+        self.client.scene.configure_environment_map(hdri=None)
+        self.client.scene.add_light_ambient("/light/ambient", intensity=AMBIENT_INTENSITY)
+        title = self.request.title or f"Analysis {self.request.analysis_id}"
+        gui.add_markdown(f"**{title}** — muscle model (static optimisation)")
+        g = self.gui
+        g["model"] = gui.add_dropdown("Muscle model", tuple(MODELS), initial_value="9")
+        g["criterion"] = gui.add_dropdown(
+            "Criterion", tuple(CRITERIA), initial_value="F3",
+            hint="optimisation criterion (hipmodel.optimisation.CRITERIA)")
+        g["labels"] = gui.add_checkbox("Labels", False)
+        g["force"] = gui.add_checkbox("Force arrow R", True)
+        g["legend"] = gui.add_html("")
+        g["status"] = gui.add_markdown("")
+        g["model"].on_update(lambda _e: self.rebuild())
+        g["criterion"].on_update(lambda _e: self.rebuild())
+        g["labels"].on_update(lambda _e: self.rebuild())
+        g["force"].on_update(lambda _e: self.rebuild())
+        self.rebuild()
+
+    def rebuild(self) -> None:
+        from hipmodel.validation import ModelDomainError
+
+        g = self.gui
+        with self._lock:
+            try:
+                scene = self.service.muscle_cache.get(
+                    self.request, str(g["model"].value), str(g["criterion"].value))
+            except (KeyError, ValueError, ModelDomainError) as exc:
+                g["status"].content = f"No solution: {exc}"
+                return
+            self._draw(scene)
+            g["legend"].content = scene.legend_html
+            g["status"].content = f"{len(scene.names)} muscles"
+
+    def _draw(self, m: MuscleScene) -> None:
+        sc = self.client.scene
+        show_labels = bool(self.gui["labels"].value)
+        # Node names are stable (the models' muscles are m00…m26): re-adding replaces.
+        for i in range(len(m.names), self.drawn):
+            sc.remove_by_name(f"/muscles/m{i:02d}")
+        for i in range(self.drawn):
+            if not show_labels or i >= len(m.names):
+                sc.remove_by_name(f"/muscles/m{i:02d}_label")
+        self.drawn = len(m.names)
+        with self.client.atomic():
+            sc.add_icosphere("/muscles/head", radius=1.0, color=(225, 215, 195),
+                             subdivisions=4, cast_shadow=False, receive_shadow=False)
+            for i, name in enumerate(m.names):
+                sc.add_line_segments(
+                    f"/muscles/m{i:02d}", m.segments[i:i + 1], tuple(int(c) for c in m.colours[i]),
+                    thickness=float(m.widths[i]))
+                if show_labels:
+                    sc.add_label(
+                        f"/muscles/m{i:02d}_label",
+                        f"{name}: {m.forces_bw[i]:.2f} W_B",
+                        position=m.segments[i].mean(axis=0), anchor="center-left")
+            sc.add_arrows("/muscles/R", m.force, (240, 120, 20), shaft_radius=0.08,
+                          head_radius=0.22, head_length=0.5,
+                          visible=bool(self.gui["force"].value))
+            sc.add_label("/muscles/R_label", f"R/W_B = {m.R_bw:.2f}",
+                         position=m.force[0, 0], anchor="bottom-center")
+        if not self.placed_camera:
+            # position first: setting it shifts look_at along (viser's CameraHandle)
+            self.client.camera.position = m.camera_position
+            self.client.camera.look_at = m.camera_look_at
+            self.client.camera.up_direction = (0.0, 0.0, 1.0)
+            self.placed_camera = True
 
 
 @dataclasses.dataclass(frozen=True)

@@ -45,7 +45,8 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveApp]:
 
 
 async def _collect(url: str, headers: dict[str, str], *, until: set[tuple[str, str]],
-                   seconds: float = 20.0) -> list[dict[str, Any]]:
+                   seconds: float = 20.0,
+                   controls: set[str] = EXPECTED_CONTROLS) -> list[dict[str, Any]]:
     """Connect as viser's client does, send the camera, gather messages."""
     messages: list[dict[str, Any]] = []
     async with websockets.connect(
@@ -64,7 +65,7 @@ async def _collect(url: str, headers: dict[str, str], *, until: set[tuple[str, s
             assert isinstance(frame, bytes)
             messages.extend(decode_frame(frame))
             seen = {(m["type"], m.get("name")) for m in messages}
-            if until <= seen and _gui_labels(messages) >= EXPECTED_CONTROLS:
+            if until <= seen and _gui_labels(messages) >= controls:
                 # one more quiet second so the legend/status updates arrive too
                 with_more = True
                 while with_more:
@@ -140,15 +141,16 @@ def test_clinician_receives_the_stress_scene(live: LiveApp) -> None:
     assert any("[MPa]" in h for h in html + updates)
 
 
+@pytest.mark.parametrize("suffix", ["", "/muscles"])
 @pytest.mark.parametrize("who", ["researcher", "anonymous", "cross-site"])
-def test_refused_connections_get_nothing(live: LiveApp, who: str) -> None:
+def test_refused_connections_get_nothing(live: LiveApp, who: str, suffix: str) -> None:
     headers: dict[str, str] = {}
     if who == "researcher":  # may not see patients' analyses
         headers["Cookie"] = cookie_header(login(live.base_url, "res"))
     if who == "cross-site":  # a logged-in browser on another site's page
         headers["Cookie"] = cookie_header(login(live.base_url, "clin"))
         headers["Origin"] = "http://evil.example"
-    url = f"{live.ws_url}/viewer/analyses/{live.analysis_id}"
+    url = f"{live.ws_url}/viewer/analyses/{live.analysis_id}{suffix}"
 
     async def attempt() -> None:
         async with websockets.connect(
@@ -163,6 +165,25 @@ def test_refused_connections_get_nothing(live: LiveApp, who: str) -> None:
     assert info.value.response.status_code == 403
 
 
+def test_muscle_scene_arrives_for_the_clinician(live: LiveApp) -> None:
+    http = login(live.base_url, "clin")
+    page = http.get(f"/viewer/analyses/{live.analysis_id}/muscles")
+    assert page.status_code == 200
+    url = f"{live.ws_url}/viewer/analyses/{live.analysis_id}/muscles"
+    expected = {("LineSegmentsMessage", f"/muscles/m{i:02d}") for i in range(9)} | {
+        ("ArrowMessage", "/muscles/R"), ("IcosphereMessage", "/muscles/head")}
+    messages = asyncio.run(_collect(url, {"Cookie": cookie_header(http)}, until=expected,
+                                    controls={"Muscle model", "Criterion", "Labels"}))
+    seen = {(m["type"], m.get("name")) for m in messages}
+    assert expected <= seen
+    assert {"Muscle model", "Criterion"} <= _gui_labels(messages)
+    # no stress-map nodes in this scene
+    assert not any(m.get("name") == "/hip/sphere" for m in messages)
+    widths = {m["name"]: m["props"]["thickness"] for m in messages
+              if m["type"] == "LineSegmentsMessage"}
+    assert len(set(widths.values())) > 3  # width ∝ PCSA differs between muscles
+
+
 def test_page_needs_login_and_access(live: LiveApp) -> None:
     import httpx
 
@@ -171,6 +192,7 @@ def test_page_needs_login_and_access(live: LiveApp) -> None:
     assert anon.status_code in (302, 303) and "/login" in anon.headers["location"]
     res = login(live.base_url, "res")
     assert res.get(f"/viewer/analyses/{live.analysis_id}").status_code == 404
+    assert res.get(f"/viewer/analyses/{live.analysis_id}/muscles").status_code == 404
     assert res.get(f"/viewer/analyses/{live.own_analysis_id}").status_code == 200
     assert res.get("/viewer/analyses/999999").status_code == 404
 

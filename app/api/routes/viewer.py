@@ -2,6 +2,9 @@
 
 - ``GET /viewer/analyses/{id}`` serves viser's bundled client page (the iframe of the
   result page) to a logged-in user who may see that analysis.
+- ``GET /viewer/analyses/{id}/muscles`` (and its websocket on the same path): the
+  muscle-model scene of the analysed pelvis, muscles as tubes (width ∝ PCSA, colour ∝
+  force of the static optimisation).
 - ``WS /viewer/analyses/{id}`` (the same path: the client connects to its own URL) is
   the relay. It authenticates the connection (session cookie or API key), checks the
   Origin and the right to see the analysis *before* accepting, accepts the client's
@@ -62,12 +65,12 @@ def _has_scene(results: Any) -> bool:
     return isinstance(results, dict) and isinstance(results.get("stress"), dict)
 
 
-@router.get("/analyses/{analysis_id}", response_class=HTMLResponse, name="viewer_page")
-def viewer_page(analysis_id: int, user: PageUser, session: SessionDep) -> HTMLResponse:
-    """The viewer page of one analysis (viser's client, talking to the relay below)."""
-    analysis = get_analysis_for_user(session, analysis_id, user)
-    if not _has_scene(analysis.results):
-        raise NotFound("this analysis has no contact stress to show")
+def _has_muscles(inputs: Any) -> bool:
+    keys = ("l_mm", "c_mm", "h_mm", "z_mm", "x_mm", "r_mm")
+    return isinstance(inputs, dict) and all(k in inputs for k in keys)
+
+
+def _client_page() -> HTMLResponse:
     body = client_html()
     return HTMLResponse(
         body,
@@ -81,8 +84,27 @@ def viewer_page(analysis_id: int, user: PageUser, session: SessionDep) -> HTMLRe
     )
 
 
-def _authorise(conn: WebSocket, analysis_id: int) -> SceneRequest | None:
-    """The scene this connection may see, or None (unknown user, no access, no stress)."""
+@router.get("/analyses/{analysis_id}", response_class=HTMLResponse, name="viewer_page")
+def viewer_page(analysis_id: int, user: PageUser, session: SessionDep) -> HTMLResponse:
+    """The 3D stress map of one analysis (viser's client, talking to the relay below)."""
+    analysis = get_analysis_for_user(session, analysis_id, user)
+    if not _has_scene(analysis.results):
+        raise NotFound("this analysis has no contact stress to show")
+    return _client_page()
+
+
+@router.get("/analyses/{analysis_id}/muscles", response_class=HTMLResponse,
+            name="viewer_muscles_page")
+def viewer_muscles_page(analysis_id: int, user: PageUser, session: SessionDep) -> HTMLResponse:
+    """The muscle-model scene of one analysis' pelvis (static optimisation)."""
+    analysis = get_analysis_for_user(session, analysis_id, user)
+    if not _has_muscles(analysis.inputs):
+        raise NotFound("this analysis has no pelvic geometry for the muscle model")
+    return _client_page()
+
+
+def _authorise(conn: WebSocket, analysis_id: int, kind: str) -> SceneRequest | None:
+    """The scene this connection may see, or None (unknown user, no access, no data)."""
     with get_database(conn).session() as session:
         user = user_from_connection(conn, session)
         if user is None:
@@ -91,13 +113,16 @@ def _authorise(conn: WebSocket, analysis_id: int) -> SceneRequest | None:
             analysis = get_analysis_for_user(session, analysis_id, user)
         except NotFound:
             return None
-        if not _has_scene(analysis.results):
+        usable = _has_muscles(analysis.inputs) if kind == "muscles" else _has_scene(
+            analysis.results)
+        if not usable:
             return None
         return SceneRequest(
             analysis_id=analysis.id,
             inputs=dict(analysis.inputs),
             results=dict(analysis.results),
             title=f"Analysis {analysis.id}",
+            kind=kind,
         )
 
 
@@ -119,12 +144,23 @@ def _blocked(data: bytes) -> bool:
 
 @router.websocket("/analyses/{analysis_id}")
 async def viewer_socket(websocket: WebSocket, analysis_id: int) -> None:
-    """Relay between the browser's viser client and the private viser server."""
+    """Relay of the stress map between the browser's viser client and the private server."""
+    await _relay(websocket, analysis_id, "stress")
+
+
+@router.websocket("/analyses/{analysis_id}/muscles")
+async def viewer_muscles_socket(websocket: WebSocket, analysis_id: int) -> None:
+    """Relay of the muscle-model scene."""
+    await _relay(websocket, analysis_id, "muscles")
+
+
+async def _relay(websocket: WebSocket, analysis_id: int, kind: str) -> None:
+    """Authorise, then forward frames both ways to the private viser server."""
     offered: list[str] = list(websocket.scope.get("subprotocols") or [])
     if not _same_origin(websocket):
         await websocket.close(code=_POLICY)
         return
-    request = await run_in_threadpool(_authorise, websocket, analysis_id)
+    request = await run_in_threadpool(_authorise, websocket, analysis_id, kind)
     if request is None:
         await websocket.close(code=_POLICY)
         return
