@@ -50,7 +50,9 @@ from app.viewer.scene import (
 __all__ = [
     "SUBPROTOCOL",
     "SceneRequest",
+    "Visibility",
     "ViewerService",
+    "draw_stress_scene",
     "service_for",
     "viewer_service",
 ]
@@ -168,13 +170,14 @@ class ViewerService:
     host : str, optional
         Interface of the private server; keep it on loopback.
     ticket_ttl_s : float, optional
-        Lifetime of an unused ticket [s].
+        Lifetime of an unused ticket [s]. A ticket is redeemed when the browser's first
+        camera message reaches viser, right after the relay connects.
     cache_size : int, optional
         Number of built scenes kept.
     """
 
     def __init__(
-        self, *, host: str = "127.0.0.1", ticket_ttl_s: float = 30.0, cache_size: int = 64
+        self, *, host: str = "127.0.0.1", ticket_ttl_s: float = 120.0, cache_size: int = 64
     ) -> None:
         self.host = host
         self.ticket_ttl_s = ticket_ttl_s
@@ -184,6 +187,10 @@ class ViewerService:
         self._tickets: dict[str, tuple[float, SceneRequest]] = {}
         self._lock = threading.Lock()
         self._views: dict[int, _ClientView | _MuscleView] = {}
+        self._export_server: Any = None
+        self._export_lock = threading.Lock()
+        self._exports: OrderedDict[tuple[int, SceneOptions], bytes] = OrderedDict()
+        self._export_cache_size = 16
 
     # -- life cycle -------------------------------------------------------------------
     @property
@@ -203,33 +210,25 @@ class ViewerService:
                     f"viser {viser.__version__} is installed but the relay speaks "
                     f"{SUBPROTOCOL}; install the pinned version"
                 )
-            # viser prints a banner with its (private) address; keep it out of our logs.
-            with contextlib.redirect_stdout(io.StringIO()):
-                server = viser.ViserServer(host=self.host, port=0, verbose=False)
-            # The share button would open a public tunnel to this private server;
-            # hide it and make the request a no-op (the relay also drops the message).
-            server.gui.configure_theme(show_share_button=False, show_logo=False)
-            server.request_share_url = _no_share  # type: ignore[method-assign]
-            # Every scene is normalised (head radius 1, centre at the origin), so one
-            # initial view from above serves all; "reset view" returns to it.
-            server.initial_camera.position = CAMERA_POSITION
-            server.initial_camera.look_at = CAMERA_LOOK_AT
-            server.initial_camera.up = CAMERA_UP
-            server.initial_camera.fov = CAMERA_FOV
+            server = _new_private_server(self.host)
             server.on_client_connect(self._on_connect)
             server.on_client_disconnect(self._on_disconnect)
             self._server = server
             log.info("viewer server started", extra={"port": server.get_port()})
 
     def stop(self) -> None:
-        """Stop the private server and forget tickets, views and cached scenes."""
+        """Stop the private servers and forget tickets, views and cached scenes."""
         with self._lock:
             server, self._server = self._server, None
             self._tickets.clear()
             self._views.clear()
-        if server is not None:
-            with contextlib.redirect_stdout(io.StringIO()):
-                server.stop()
+        with self._export_lock:
+            export, self._export_server = self._export_server, None
+            self._exports.clear()
+        for s in (server, export):
+            if s is not None:
+                with contextlib.redirect_stdout(io.StringIO()):
+                    s.stop()
         self.cache.clear()
         self.muscle_cache.clear()
 
@@ -238,6 +237,44 @@ class ViewerService:
         """Port of the private server (starts it if needed)."""
         self.start()
         return int(self._server.get_port())
+
+    # -- static scene files -------------------------------------------------------------
+    def export_scene(self, request: SceneRequest, options: SceneOptions | None = None) -> bytes:
+        """The stress scene as a ``.viser`` file for viser's client (``?playbackPath=``).
+
+        Drawn on a second private viser server that no browser is given a ticket for:
+        scene serialisation records that server's shared scene, so live clients never
+        see it. The file has the scene, the lighting and the initial view, not the GUI
+        (viser does not record GUI elements); a legend label replaces the colour bar.
+        """
+        options = options or SceneOptions()
+        key = (request.analysis_id, options)
+        with self._export_lock:
+            data = self._exports.get(key)
+            if data is not None:
+                self._exports.move_to_end(key)
+                return data
+            server = self._export_server
+            if server is None:
+                server = self._export_server = _new_private_server(self.host)
+                server.scene.configure_environment_map(hdri=None)
+            built = self.cache.get(request, options)
+            s = built.scene
+            server.scene.reset()
+            server.scene.add_light_ambient("/light/ambient", intensity=AMBIENT_INTENSITY)
+            draw_stress_scene(server.scene, s, built.glb, Visibility())
+            lo, hi = s.scale
+            server.scene.add_label(
+                "/legend",
+                f"contact stress [{s.unit}]: viridis {lo:.3g} (purple) … {hi:.3g} (yellow);"
+                " grey: no contact",
+                position=(0.0, -1.6, -1.3), anchor="top-center")
+            data = server.get_scene_serializer().serialize()
+            server.scene.reset()
+            self._exports[key] = data
+            while len(self._exports) > self._export_cache_size:
+                self._exports.popitem(last=False)
+            return data
 
     # -- tickets ----------------------------------------------------------------------
     def issue_ticket(self, request: SceneRequest) -> str:
@@ -251,6 +288,11 @@ class ViewerService:
                     del self._tickets[t]
             self._tickets[ticket] = (now, request)
         return ticket
+
+    def revoke(self, ticket: str) -> None:
+        """Forget a ticket that was not used (its relay connection has ended)."""
+        with self._lock:
+            self._tickets.pop(ticket, None)
 
     def upstream_url(self, ticket: str) -> str:
         """Websocket URL of the private server for one ticket."""
@@ -307,6 +349,26 @@ def _no_share(verbose: bool = True) -> None:
     return None
 
 
+def _new_private_server(host: str) -> Any:
+    """A quiet viser server on ``host`` and an OS-chosen port, without sharing."""
+    import viser
+
+    # viser prints a banner with its (private) address; keep it out of our logs.
+    with contextlib.redirect_stdout(io.StringIO()):
+        server = viser.ViserServer(host=host, port=0, verbose=False)
+    # The share button would open a public tunnel to this private server; hide it and
+    # make the request a no-op (the relay also drops the message).
+    server.gui.configure_theme(show_share_button=False, show_logo=False)
+    server.request_share_url = _no_share  # type: ignore[method-assign]
+    # Every scene is normalised (head radius 1, centre at the origin), so one initial
+    # view from above serves all; "reset view" returns to it.
+    server.initial_camera.position = CAMERA_POSITION
+    server.initial_camera.look_at = CAMERA_LOOK_AT
+    server.initial_camera.up = CAMERA_UP
+    server.initial_camera.fov = CAMERA_FOV
+    return server
+
+
 def _nice_ceiling(x: float) -> float:
     """Round up to 1, 2 or 5 × a power of ten."""
     if x <= 0:
@@ -316,6 +378,71 @@ def _nice_ceiling(x: float) -> float:
         if m * 10**e >= x:
             return m * 10**e
     return 10.0 ** (e + 1)
+
+
+@dataclasses.dataclass(frozen=True)
+class Visibility:
+    """Which optional parts of the stress scene are shown."""
+
+    labels: bool = True
+    force: bool = True
+    axes: bool = True
+    acetabulum: bool = False
+
+    def by_node(self) -> dict[str, bool]:
+        """Visibility of every optional scene node, by node name."""
+        axes_labels = self.labels and self.axes
+        return {
+            "/hip/force": self.force,
+            "/hip/acetabulum": self.acetabulum,
+            "/hip/pole_label": self.labels,
+            "/hip/force_label": self.labels and self.force,
+            "/axes/lateral": self.axes,
+            "/axes/anterior": self.axes,
+            "/axes/superior": self.axes,
+            "/axes/acetabular_axis": self.axes,
+            "/axes/lateral_label": axes_labels,
+            "/axes/anterior_label": axes_labels,
+            "/axes/superior_label": axes_labels,
+            "/axes/acetabular_axis_label": axes_labels,
+        }
+
+
+def draw_stress_scene(sc: Any, s: StressScene, glb: bytes, vis: Visibility) -> None:
+    """Add (or replace) the nodes of a stress scene in a viser ``SceneApi``.
+
+    Used for a live client's ``client.scene`` and for the private export server's
+    ``server.scene`` alike, so the ``.viser`` file shows what the live viewer shows.
+    """
+    shown = vis.by_node()
+    # The coloured sphere: the glTF that add_mesh_trimesh would send, cached.
+    sc.add_glb("/hip/sphere", glb_data=glb, cast_shadow=False, receive_shadow=False)
+    sc.add_line_segments("/hip/rim", s.rim, (25, 25, 25), thickness=0.018)
+    if s.cap_outline is not None:
+        sc.add_line_segments("/hip/cap_outline", s.cap_outline, (150, 20, 20),
+                             thickness=0.012)
+    sc.add_mesh_simple(
+        "/hip/acetabulum", *_hemisphere(s), color=(200, 200, 210), opacity=0.25,
+        side="double", cast_shadow=False, receive_shadow=False,
+        visible=shown["/hip/acetabulum"])
+    sc.add_icosphere("/hip/pole", radius=0.045, color=(230, 30, 30), position=s.pole,
+                     subdivisions=3, cast_shadow=False, receive_shadow=False)
+    sc.add_label("/hip/pole_label", s.pole_label, position=s.pole * 1.12,
+                 anchor="bottom-center", visible=shown["/hip/pole_label"])
+    sc.add_arrows("/hip/force", s.force, (240, 120, 20), shaft_radius=0.03,
+                  head_radius=0.08, head_length=0.2, visible=shown["/hip/force"])
+    sc.add_label("/hip/force_label", s.force_label, position=s.force[0, 0],
+                 anchor="bottom-center", visible=shown["/hip/force_label"])
+    for a in s.axes:
+        sc.add_arrows(f"/axes/{a.name}", a.points, a.colour, shaft_radius=0.012,
+                      head_radius=0.04, head_length=0.1, visible=shown[f"/axes/{a.name}"])
+        sc.add_label(f"/axes/{a.name}_label", a.label, position=a.points[0, 1],
+                     anchor="center-left", visible=shown[f"/axes/{a.name}_label"])
+    sc.add_line_segments("/axes/acetabular_axis", s.acetabular_axis, (90, 90, 90),
+                         thickness=0.012, visible=shown["/axes/acetabular_axis"])
+    sc.add_label("/axes/acetabular_axis_label", "acetabular axis",
+                 position=s.acetabular_axis[0, 1], anchor="center-left",
+                 visible=shown["/axes/acetabular_axis_label"])
 
 
 class _ClientView:
@@ -333,7 +460,6 @@ class _ClientView:
         self.fixed_default = _nice_ceiling(max(peaks))
         self.options = SceneOptions()
         self._lock = threading.Lock()
-        self.labels: list[Any] = []
         self.gui: dict[str, Any] = {}
 
     # GUI ---------------------------------------------------------------------------
@@ -414,74 +540,20 @@ class _ClientView:
                 f"{len(built.scene.vertices)} vertices, {len(built.scene.faces)} triangles"
             )
 
-    def _draw(self, s: StressScene, glb: bytes) -> None:
-        sc = self.client.scene
+    def _visibility(self) -> Visibility:
         g = self.gui
-        show_labels = bool(g["labels"].value)
-        show_force = bool(g["force"].value)
-        show_axes = bool(g["axes"].value)
-        labels: list[Any] = []
+        return Visibility(labels=bool(g["labels"].value), force=bool(g["force"].value),
+                          axes=bool(g["axes"].value), acetabulum=bool(g["acetabulum"].value))
+
+    def _draw(self, s: StressScene, glb: bytes) -> None:
         with self.client.atomic():
-            # The coloured sphere: the glTF of add_mesh_trimesh, cached.
-            sc.add_glb("/hip/sphere", glb_data=glb, cast_shadow=False, receive_shadow=False)
-            sc.add_line_segments("/hip/rim", s.rim, (25, 25, 25), thickness=0.018)
-            if s.cap_outline is not None:
-                sc.add_line_segments(
-                    "/hip/cap_outline", s.cap_outline, (150, 20, 20), thickness=0.012)
-            sc.add_mesh_simple(
-                "/hip/acetabulum", *_hemisphere(s), color=(200, 200, 210), opacity=0.25,
-                side="double", cast_shadow=False, receive_shadow=False,
-                visible=bool(g["acetabulum"].value))
-            sc.add_icosphere(
-                "/hip/pole", radius=0.045, color=(230, 30, 30), position=s.pole * 1.0,
-                subdivisions=3, cast_shadow=False, receive_shadow=False)
-            labels.append(sc.add_label(
-                "/hip/pole_label", s.pole_label, position=s.pole * 1.12,
-                anchor="bottom-center", visible=show_labels))
-            sc.add_arrows(
-                "/hip/force", s.force, (240, 120, 20), shaft_radius=0.03,
-                head_radius=0.08, head_length=0.2, visible=show_force)
-            labels.append(sc.add_label(
-                "/hip/force_label", s.force_label, position=s.force[0, 0],
-                anchor="bottom-center", visible=show_labels and show_force))
-            for a in s.axes:
-                sc.add_arrows(
-                    f"/axes/{a.name}", a.points, a.colour, shaft_radius=0.012,
-                    head_radius=0.04, head_length=0.1, visible=show_axes)
-                labels.append(sc.add_label(
-                    f"/axes/{a.name}_label", a.label, position=a.points[0, 1],
-                    anchor="center-left", visible=show_labels and show_axes))
-            sc.add_line_segments(
-                "/axes/acetabular_axis", s.acetabular_axis, (90, 90, 90), thickness=0.012,
-                visible=show_axes)
-            labels.append(sc.add_label(
-                "/axes/acetabular_axis_label", "acetabular axis",
-                position=s.acetabular_axis[0, 1], anchor="center-left",
-                visible=show_labels and show_axes))
-        self.labels = labels
+            draw_stress_scene(self.client.scene, s, glb, self._visibility())
         self.scene = s
 
     def _set_visible(self, what: str) -> None:
-        g = self.gui
         sc = self.client.scene
-        show_labels = bool(g["labels"].value)
-        show_force = bool(g["force"].value)
-        show_axes = bool(g["axes"].value)
         with self._lock, self.client.atomic():
-            for name, visible in (
-                ("/hip/force", show_force),
-                ("/axes/lateral", show_axes),
-                ("/axes/anterior", show_axes),
-                ("/axes/superior", show_axes),
-                ("/axes/acetabular_axis", show_axes),
-                ("/hip/acetabulum", bool(g["acetabulum"].value)),
-                ("/hip/pole_label", show_labels),
-                ("/hip/force_label", show_labels and show_force),
-                ("/axes/lateral_label", show_labels and show_axes),
-                ("/axes/anterior_label", show_labels and show_axes),
-                ("/axes/superior_label", show_labels and show_axes),
-                ("/axes/acetabular_axis_label", show_labels and show_axes),
-            ):
+            for name, visible in self._visibility().by_node().items():
                 handle = sc.get_handle_by_name(name)
                 if handle is not None:
                     handle.visible = visible

@@ -154,6 +154,21 @@ def test_result_page_embeds_the_viewer(live: LiveApp, browser: Any) -> None:
         context.close()
 
 
+def test_static_scene_file_plays_in_the_bundled_client(live: LiveApp, browser: Any) -> None:
+    context = browser.new_context(viewport={"width": 1000, "height": 750})
+    page = context.new_page()
+    try:
+        _login(page, live.base_url)
+        page.goto(f"{live.base_url}/viewer/analyses/{live.analysis_id}/static")
+        assert "playbackPath=" in page.url
+        page.wait_for_selector("canvas", timeout=60_000)
+        _, (total, yellow_green, blue_teal) = _wait_for_sphere(
+            page.screenshot, page, "static-scene.png")
+        assert total > 0.03 and yellow_green > 0.005 and blue_teal > 0.005
+    finally:
+        context.close()
+
+
 def test_viewer_page_without_login_shows_no_scene(live: LiveApp, browser: Any) -> None:
     context = browser.new_context()
     page = context.new_page()

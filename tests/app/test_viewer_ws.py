@@ -307,3 +307,34 @@ def test_controls_switch_to_necrosis_and_change_the_mesh(live: LiveApp) -> None:
     assert (necrotic == cap).all(axis=1).sum() > 50
     assert len(necrotic) == len(intact) == 2 * 49 * 192
     assert coarse_vertices == 2 * 25 * 96
+
+
+def test_static_scene_file_for_playback(live: LiveApp) -> None:
+    import msgpack
+    import zstandard
+
+    http = login(live.base_url, "clin")
+    r = http.get(f"/viewer/analyses/{live.analysis_id}/scene.viser")
+    assert r.status_code == 200
+    assert int(r.headers["content-length"]) == len(r.content)  # the player needs it
+    data = r.content
+    inner_size = int.from_bytes(data[:8], "little")
+    inner = zstandard.ZstdDecompressor().decompress(data[8:], max_output_size=inner_size)
+    n = int.from_bytes(inner[:8], "little")
+    doc = msgpack.unpackb(inner[8:8 + n], raw=False)
+    assert doc["viserVersion"] == VISER_SUBPROTOCOL[len("viser-v"):]
+    names = {(m["type"], m.get("name")) for _, m in doc["messages"]}
+    assert {("GlbMessage", "/hip/sphere"), ("ArrowMessage", "/hip/force"),
+            ("IcosphereMessage", "/hip/pole"), ("LabelMessage", "/hip/pole_label"),
+            ("LabelMessage", "/legend")} <= names
+    assert any(m["type"] == "SetCameraPositionMessage" for _, m in doc["messages"])
+
+    page = http.get(f"/viewer/analyses/{live.analysis_id}/static")
+    assert page.status_code == 303
+    assert page.headers["location"].endswith(
+        f"?playbackPath=/viewer/analyses/{live.analysis_id}/scene.viser")
+    crafted = http.get(f"/viewer/analyses/{live.analysis_id}/static",
+                       params={"playbackPath": "https://elsewhere.example/x.viser"})
+    assert crafted.status_code == 303
+    res = login(live.base_url, "res")
+    assert res.get(f"/viewer/analyses/{live.analysis_id}/scene.viser").status_code == 404

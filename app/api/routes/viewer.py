@@ -5,6 +5,8 @@
 - ``GET /viewer/analyses/{id}/muscles`` (and its websocket on the same path): the
   muscle-model scene of the analysed pelvis, muscles as tubes (width ∝ PCSA, colour ∝
   force of the static optimisation).
+- ``GET /viewer/analyses/{id}/scene.viser``: the stress scene as a static file, played
+  by ``GET /viewer/analyses/{id}/static`` (viser's client with ``?playbackPath=``).
 - ``WS /viewer/analyses/{id}`` (the same path: the client connects to its own URL) is
   the relay. It authenticates the connection (session cookie or API key), checks the
   Origin and the right to see the analysis *before* accepting, accepts the client's
@@ -25,9 +27,9 @@ from urllib.parse import urlsplit
 
 import msgspec
 import websockets
-from fastapi import APIRouter, WebSocket
+from fastapi import APIRouter, Request, WebSocket
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import HTMLResponse
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from starlette.websockets import WebSocketDisconnect
 
 from app.api.deps import PageUser, SessionDep, user_from_connection
@@ -61,6 +63,13 @@ def client_html() -> bytes:
     return (Path(viser.__file__).parent / "client" / "build" / "index.html").read_bytes()
 
 
+@lru_cache(maxsize=1)
+def _client_html_gzip() -> bytes:
+    import gzip
+
+    return gzip.compress(client_html(), compresslevel=6, mtime=0)
+
+
 def _has_scene(results: Any) -> bool:
     return isinstance(results, dict) and isinstance(results.get("stress"), dict)
 
@@ -70,11 +79,15 @@ def _has_muscles(inputs: Any) -> bool:
     return isinstance(inputs, dict) and all(k in inputs for k in keys)
 
 
-def _client_page() -> HTMLResponse:
-    body = client_html()
+def _client_page(request: Request) -> HTMLResponse:
+    gzipped = "gzip" in request.headers.get("accept-encoding", "")
+    body = _client_html_gzip() if gzipped else client_html()
+    extra = {"Content-Encoding": "gzip"} if gzipped else {}
     return HTMLResponse(
         body,
         headers={
+            **extra,
+            "Vary": "Accept-Encoding",
             "Cache-Control": "private, no-store",
             # The result page embeds this page in an iframe of the same origin.
             "X-Frame-Options": "SAMEORIGIN",
@@ -85,22 +98,62 @@ def _client_page() -> HTMLResponse:
 
 
 @router.get("/analyses/{analysis_id}", response_class=HTMLResponse, name="viewer_page")
-def viewer_page(analysis_id: int, user: PageUser, session: SessionDep) -> HTMLResponse:
+def viewer_page(
+    request: Request, analysis_id: int, user: PageUser, session: SessionDep
+) -> HTMLResponse:
     """The 3D stress map of one analysis (viser's client, talking to the relay below)."""
     analysis = get_analysis_for_user(session, analysis_id, user)
     if not _has_scene(analysis.results):
         raise NotFound("this analysis has no contact stress to show")
-    return _client_page()
+    return _client_page(request)
 
 
 @router.get("/analyses/{analysis_id}/muscles", response_class=HTMLResponse,
             name="viewer_muscles_page")
-def viewer_muscles_page(analysis_id: int, user: PageUser, session: SessionDep) -> HTMLResponse:
+def viewer_muscles_page(
+    request: Request, analysis_id: int, user: PageUser, session: SessionDep
+) -> HTMLResponse:
     """The muscle-model scene of one analysis' pelvis (static optimisation)."""
     analysis = get_analysis_for_user(session, analysis_id, user)
     if not _has_muscles(analysis.inputs):
         raise NotFound("this analysis has no pelvic geometry for the muscle model")
-    return _client_page()
+    return _client_page(request)
+
+
+@router.get("/analyses/{analysis_id}/scene.viser", name="viewer_scene_file")
+def viewer_scene_file(
+    request: Request, analysis_id: int, user: PageUser, session: SessionDep
+) -> Response:
+    """The stress scene as a static ``.viser`` file (with Content-Length, as viser's
+    playback client requires), for ``/viewer/analyses/{id}/static`` or archiving."""
+    analysis = get_analysis_for_user(session, analysis_id, user)
+    if not _has_scene(analysis.results):
+        raise NotFound("this analysis has no contact stress to show")
+    scene = SceneRequest(analysis_id=analysis.id, inputs=dict(analysis.inputs),
+                         results=dict(analysis.results))
+    data = service_for(request.app).export_scene(scene)
+    return Response(
+        data, media_type="application/octet-stream",
+        headers={"Cache-Control": "private, max-age=300",
+                 "Content-Disposition": f'inline; filename="analysis-{analysis.id}.viser"'},
+    )
+
+
+@router.get("/analyses/{analysis_id}/static", response_class=HTMLResponse,
+            name="viewer_static_page")
+def viewer_static_page(
+    request: Request, analysis_id: int, user: PageUser, session: SessionDep
+) -> Response:
+    """viser's client playing the static scene file (no websocket, no controls)."""
+    analysis = get_analysis_for_user(session, analysis_id, user)
+    if not _has_scene(analysis.results):
+        raise NotFound("this analysis has no contact stress to show")
+    scene_path = f"/viewer/analyses/{analysis.id}/scene.viser"
+    # Only our own scene file: a crafted playbackPath could show someone else's picture.
+    if request.query_params.get("playbackPath") != scene_path or len(request.query_params) != 1:
+        return RedirectResponse(f"{request.url.path}?playbackPath={scene_path}",
+                                status_code=303)
+    return _client_page(request)
 
 
 def _authorise(conn: WebSocket, analysis_id: int, kind: str) -> SceneRequest | None:
@@ -188,6 +241,7 @@ async def _relay(websocket: WebSocket, analysis_id: int, kind: str) -> None:
             open_timeout=10,
         )
     except (OSError, websockets.InvalidHandshake, TimeoutError):
+        service.revoke(ticket)
         log.exception("viewer upstream unavailable")
         await websocket.close(code=_UNAVAILABLE)
         return
@@ -225,5 +279,6 @@ async def _relay(websocket: WebSocket, analysis_id: int, kind: str) -> None:
             ):
                 await task
         await upstream.close()
+        service.revoke(ticket)  # no-op once redeemed
         with contextlib.suppress(RuntimeError, WebSocketDisconnect):
             await websocket.close(code=1001)
