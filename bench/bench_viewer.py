@@ -36,20 +36,34 @@ def timed(fn, repeat: int) -> tuple[float, float]:  # type: ignore[no-untyped-de
     return statistics.median(times), min(times)
 
 
+def _names(frame: bytes) -> list[str]:
+    """Node names in one viser frame (zstd-compressed msgpack after a 16-byte header)."""
+    import msgspec
+    import zstandard
+
+    raw, comp = int.from_bytes(frame[:8], "little"), int.from_bytes(frame[8:16], "little")
+    inner = zstandard.ZstdDecompressor().decompress(frame[16:16 + comp], max_output_size=raw)
+    return [m.get("name", "") for m in msgspec.msgpack.decode(inner)["messages"]]
+
+
 async def first_mesh(url: str) -> float:
     """Seconds from connecting until the sphere's glTF message arrives."""
+    import msgspec
     import websockets
 
-    from tests.app.viewer_support import camera_message, decode_frame
-
+    camera = msgspec.msgpack.encode({
+        "type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0],
+        "position": [0.0, -2.0, 4.5], "fov": 0.9, "near": 0.01, "far": 1000.0,
+        "image_height": 600, "image_width": 800, "look_at": [0.0, 0.0, 0.0],
+        "up_direction": [0.0, 0.0, 1.0]})
     t0 = time.perf_counter()
     async with websockets.connect(url, subprotocols=[websockets.Subprotocol(SUBPROTOCOL)],
                                   max_size=64 * 1024 * 1024) as ws:
-        await ws.send(camera_message())
+        await ws.send(camera)
         while True:
             frame = await ws.recv()
             assert isinstance(frame, bytes)
-            if any(m.get("name") == "/hip/sphere" for m in decode_frame(frame)):
+            if "/hip/sphere" in _names(frame):
                 return time.perf_counter() - t0
 
 

@@ -1,13 +1,12 @@
 """The 3D viewer in Debian's chromium (SwiftShader WebGL): the coloured sphere is drawn.
 
-Skipped when chromium is missing, unless HIPSTRESS_REQUIRE_BROWSER is set (then it fails).
+Skipped when chromium is missing, unless HIPSTRESS_REQUIRE_BROWSER is set (then it fails),
+through the conftest's ``chromium_browser``.
 """
 
 from __future__ import annotations
 
 import io
-import os
-import shutil
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -16,41 +15,33 @@ from typing import Any
 import numpy as np
 import pytest
 
-from tests.app.viewer_support import PASSWORD, LiveApp, run_app
+from tests.app.viewer_support import PASSWORD, LiveApp, live_app
+from tests.conftest import CHROMIUM
 
-pytestmark = pytest.mark.browser
+# WebGL in software: the page renders the sphere with SwiftShader. One database backend
+# is enough here (the websocket tests run on both).
+pytestmark = [pytest.mark.browser,
+              pytest.mark.parametrize("backend", ["sqlite"], scope="session")]
 
-CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 ARTIFACTS = Path(__file__).resolve().parents[2] / "var" / "test-artifacts"
 
 
-def _require_browser() -> None:
-    if os.path.exists(CHROMIUM) or shutil.which("chromium"):
-        return
-    if os.environ.get("HIPSTRESS_REQUIRE_BROWSER"):
-        pytest.fail("chromium is required (HIPSTRESS_REQUIRE_BROWSER) but missing; "
-                    "run scripts/system-deps.sh")
-    pytest.skip("chromium is not installed")
+@pytest.fixture(scope="module")
+def live(live_server: Any) -> LiveApp:
+    return live_app(live_server)
 
 
 @pytest.fixture(scope="module")
-def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveApp]:
-    _require_browser()
-    yield from run_app(tmp_path_factory.mktemp("viewer-browser"))
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Any]:
-    _require_browser()
-    sync_api = pytest.importorskip("playwright.sync_api")
-    with sync_api.sync_playwright() as pw:
-        b = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)
-        try:
-            yield b
-        finally:
-            b.close()
+def browser(chromium_browser: Any) -> Iterator[Any]:
+    """A second chromium with WebGL flags, from the session's Playwright instance (the
+    conftest's ``chromium_browser`` skips, or fails when required, without chromium)."""
+    b = chromium_browser.browser_type.launch(executable_path=CHROMIUM, args=ARGS)
+    try:
+        yield b
+    finally:
+        b.close()
 
 
 def viridis_fraction(png: bytes) -> tuple[float, float, float]:

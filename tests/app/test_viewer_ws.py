@@ -5,7 +5,6 @@ from __future__ import annotations
 import asyncio
 import json
 import struct
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -20,8 +19,9 @@ from tests.app.viewer_support import (
     camera_message,
     cookie_header,
     decode_frame,
+    live_app,
     login,
-    run_app,
+    run_async,
 )
 
 pytest.importorskip("msgpack")
@@ -40,8 +40,9 @@ EXPECTED_CONTROLS = {"Show", "Mesh resolution", "Colour scale", "Labels", "Force
 
 
 @pytest.fixture(scope="module")
-def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveApp]:
-    yield from run_app(tmp_path_factory.mktemp("viewer-ws"))
+def live(live_server: Any) -> LiveApp:
+    """The session's ``hipstress serve`` (SQLite and PostgreSQL) with viewer records."""
+    return live_app(live_server)
 
 
 async def _collect(url: str, headers: dict[str, str], *, until: set[tuple[str, str]],
@@ -110,7 +111,7 @@ def test_clinician_receives_the_stress_scene(live: LiveApp) -> None:
     assert page.status_code == 200 and "Viser" in page.text
 
     url = f"{live.ws_url}/viewer/analyses/{live.analysis_id}"
-    messages = asyncio.run(_collect(url, {"Cookie": cookie_header(http)},
+    messages = run_async(_collect(url, {"Cookie": cookie_header(http)},
                                     until=EXPECTED_NODES))
     seen = {(m["type"], m.get("name")) for m in messages}
     assert EXPECTED_NODES <= seen
@@ -161,7 +162,7 @@ def test_refused_connections_get_nothing(live: LiveApp, who: str, suffix: str) -
             await ws.recv()
 
     with pytest.raises(websockets.InvalidStatus) as info:
-        asyncio.run(attempt())
+        run_async(attempt())
     assert info.value.response.status_code == 403
 
 
@@ -172,7 +173,7 @@ def test_muscle_scene_arrives_for_the_clinician(live: LiveApp) -> None:
     url = f"{live.ws_url}/viewer/analyses/{live.analysis_id}/muscles"
     expected = {("LineSegmentsMessage", f"/muscles/m{i:02d}") for i in range(9)} | {
         ("ArrowMessage", "/muscles/R"), ("IcosphereMessage", "/muscles/head")}
-    messages = asyncio.run(_collect(url, {"Cookie": cookie_header(http)}, until=expected,
+    messages = run_async(_collect(url, {"Cookie": cookie_header(http)}, until=expected,
                                     controls={"Muscle model", "Criterion", "Labels"}))
     seen = {(m["type"], m.get("name")) for m in messages}
     assert expected <= seen
@@ -212,7 +213,7 @@ def test_wrong_viser_version_is_told_why(live: LiveApp) -> None:
                 return exc
         raise AssertionError("connection was not closed")
 
-    closed = asyncio.run(attempt())
+    closed = run_async(attempt())
     assert closed.rcvd is not None and closed.rcvd.code == 1002
     assert "Version mismatch" in closed.rcvd.reason
 
@@ -235,7 +236,7 @@ def test_service_gives_nothing_without_a_ticket(tmp_path: Path) -> None:
     service.start()
     try:
         url = f"ws://127.0.0.1:{service.port}/hipstress/forged-ticket"
-        messages = asyncio.run(_collect(url, {}, until=EXPECTED_NODES, seconds=3.0))
+        messages = run_async(_collect(url, {}, until=EXPECTED_NODES, seconds=3.0))
         names = {m.get("name") for m in messages}
         assert "/hip/sphere" not in names and "/hip/pole" not in names
         assert service.active_views() == 0
@@ -302,7 +303,7 @@ def test_controls_switch_to_necrosis_and_change_the_mesh(live: LiveApp) -> None:
             _, c2 = _glb_colours(coarse)
             return c0, c1, len(c2)
 
-    intact, necrotic, coarse_vertices = asyncio.run(session())
+    intact, necrotic, coarse_vertices = run_async(session())
     assert not (intact == cap).all(axis=1).any()
     assert (necrotic == cap).all(axis=1).sum() > 50
     assert len(necrotic) == len(intact) == 2 * 49 * 192

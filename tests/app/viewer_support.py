@@ -1,56 +1,48 @@
-"""Helpers of the viewer tests: a real app under uvicorn, form login, viser frame decoding."""
+"""Helpers of the viewer tests: records on the live server, form login, viser frames.
+
+The server itself is the conftest's ``live_server`` (``hipstress serve`` in a subprocess,
+SQLite or PostgreSQL); these helpers add the analyses the viewer tests look at.
+"""
 
 from __future__ import annotations
 
-import re
-import socket
-import threading
-import time
-from collections.abc import Iterator
+import secrets
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import httpx
 
+from tests.conftest import HIP_A_NECROSIS, PASSWORD, csrf_from
+
 VISER_SUBPROTOCOL = "viser-v1.1.1"
 
-HIP_A = {
-    "l_mm": 199.1, "c_mm": 60.9, "h_mm": 143.1, "z_mm": 60.6, "x_mm": 17.4,
-    "r_mm": 22.5, "ce_deg": 32.0, "weight_kg": 70.0,
-    "necrosis": {"theta_deg": 4.0, "phi_deg": 180.0, "size_deg": 28.0},
-}
-PASSWORD = "correct horse battery"
+HIP_A = dict(HIP_A_NECROSIS)
 
 
 @dataclass
 class LiveApp:
+    """The session's live server (``hipstress serve``) and the viewer's test records."""
+
     base_url: str
     ws_url: str
-    analysis_id: int
+    analysis_id: int  # hip A with necrosis, of a patient (clinician's)
     own_analysis_id: int  # an anonymous analysis of the researcher (no patient)
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def seed(database_url: str) -> tuple[int, int]:
-    """Users clinician/researcher, one patient with hip A, one anonymous analysis."""
+    """One patient with hip A (by ``clin``) and one anonymous analysis (by ``res``)."""
     from app.core.db import Database
     from app.schemas.inputs import HipInputs
     from app.services.analyses import create_analysis
     from app.services.patients import PatientData, create_patient
-    from app.services.users import create_user
+    from app.services.users import get_user
 
     db = Database(database_url)
-    db.migrate()
     with db.session() as session:
-        clin, _ = create_user(session, username="clin", role="clinician", password=PASSWORD)
-        res, _ = create_user(session, username="res", role="researcher", password=PASSWORD)
-        patient = create_patient(session, PatientData(identifier="MRN-VIEW-1"), user=clin)
+        clin = get_user(session, "clin")
+        res = get_user(session, "res")
+        patient = create_patient(
+            session, PatientData(identifier=f"VIEW-{secrets.token_hex(6)}"), user=clin)
         a = create_analysis(session, HipInputs(**HIP_A), user=clin, patient_id=patient.id)
         anon = {k: v for k, v in HIP_A.items() if k != "necrosis"}
         b = create_analysis(session, HipInputs(**anon), user=res)
@@ -60,35 +52,10 @@ def seed(database_url: str) -> tuple[int, int]:
     return ids
 
 
-def run_app(tmp: Path) -> Iterator[LiveApp]:
-    """Start the real application with uvicorn on a free loopback port."""
-    import uvicorn
-
-    from app.core.config import Settings
-    from app.main import create_app
-
-    url = f"sqlite:///{tmp / 'viewer.db'}"
-    analysis_id, own_id = seed(url)
-    settings = Settings(database_url=url, data_dir=tmp, secret_key="x" * 40,
-                        environment="test", log_json=False)
-    app = create_app(settings)
-    port = free_port()
-    config = uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning",
-                            lifespan="on")
-    server = uvicorn.Server(config)
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 30
-    while not server.started:
-        if time.monotonic() > deadline or not thread.is_alive():
-            raise RuntimeError("uvicorn did not start")
-        time.sleep(0.05)
-    try:
-        yield LiveApp(f"http://127.0.0.1:{port}", f"ws://127.0.0.1:{port}", analysis_id,
-                      own_id)
-    finally:
-        server.should_exit = True
-        thread.join(timeout=15)
+def live_app(server: Any) -> LiveApp:
+    """Viewer records on the database of the conftest's ``live_server``."""
+    analysis_id, own_id = seed(server.database_url)
+    return LiveApp(server.url, server.url.replace("http://", "ws://"), analysis_id, own_id)
 
 
 def login(base_url: str, username: str, password: str = PASSWORD) -> httpx.Client:
@@ -96,12 +63,9 @@ def login(base_url: str, username: str, password: str = PASSWORD) -> httpx.Clien
     client = httpx.Client(base_url=base_url, follow_redirects=False, timeout=20)
     page = client.get("/login")
     page.raise_for_status()
-    match = re.search(r'name="csrf_token"\s+value="([^"]+)"', page.text) or re.search(
-        r'value="([^"]+)"\s+name="csrf_token"', page.text)
-    assert match, "login page has no CSRF token"
     r = client.post("/login", data={"username": username, "password": password,
-                                     "csrf_token": match.group(1), "next": "/"})
-    assert r.status_code in (302, 303), r.text[:300]
+                                     "csrf_token": csrf_from(page.text), "next": "/"})
+    assert r.status_code == 303, r.text[:300]
     return client
 
 
@@ -152,3 +116,13 @@ def decode_frame(frame: bytes) -> list[dict[str, Any]]:
         return obj
 
     return [fill(m) for m in data["messages"]]
+
+
+def run_async(coro: Any) -> Any:
+    """``asyncio.run`` in a fresh thread: Playwright's sync API (the session's chromium)
+    keeps an event loop running in the main thread, where asyncio.run would refuse."""
+    import asyncio
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        return pool.submit(asyncio.run, coro).result()
