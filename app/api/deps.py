@@ -16,7 +16,7 @@ from fastapi.requests import HTTPConnection
 from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
-from app.core.db import get_session
+from app.core.db import get_database, get_session
 from app.models import User
 from app.services.users import user_for_api_key
 
@@ -87,7 +87,7 @@ def _remember(conn: HTTPConnection, user: User) -> User:
     return user
 
 
-def get_current_user(
+async def get_current_user(
     request: Request,
     session: SessionDep,
     api_key: Annotated[str | None, Security(_api_key_header)] = None,
@@ -95,24 +95,28 @@ def get_current_user(
 ) -> User:
     """The authenticated caller of an API route (raises :class:`NotAuthenticated`)."""
     key = api_key or (bearer.credentials if bearer is not None else None)
-    user = user_for_api_key(session, key) if key else _session_user(request, session)
+    db = get_database(request)
+    if key:
+        user = await db.run(user_for_api_key, session, key)
+    else:
+        user = await db.run(_session_user, request, session)
     if user is None:
         raise NotAuthenticated()
     return _remember(request, user)
 
 
-def get_page_user(request: Request, session: SessionDep) -> User:
+async def get_page_user(request: Request, session: SessionDep) -> User:
     """The logged-in user of a page (raises :class:`LoginRequired`)."""
-    user = _session_user(request, session)
+    user = await get_database(request).run(_session_user, request, session)
     if user is None:
         target = request.url.path + (f"?{request.url.query}" if request.url.query else "")
         raise LoginRequired(target)
     return _remember(request, user)
 
 
-def get_optional_page_user(request: Request, session: SessionDep) -> User | None:
+async def get_optional_page_user(request: Request, session: SessionDep) -> User | None:
     """The logged-in user of a page, or ``None``."""
-    user = _session_user(request, session)
+    user = await get_database(request).run(_session_user, request, session)
     return _remember(request, user) if user is not None else None
 
 

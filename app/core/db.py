@@ -9,16 +9,19 @@ used as is. The schema is owned by the Alembic migrations in :mod:`app.migration
 from __future__ import annotations
 
 import threading
-from collections.abc import Iterator
+from collections.abc import AsyncIterator, Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from fastapi.requests import HTTPConnection
 from sqlalchemy import Engine, create_engine, event, text
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
+from starlette.concurrency import run_in_threadpool
 
 __all__ = ["Database", "get_session", "get_database", "migrations_dir", "alembic_config"]
+
+T = TypeVar("T")
 
 
 def migrations_dir() -> Path:
@@ -34,6 +37,60 @@ def alembic_config(url: str) -> Any:
     cfg.set_main_option("script_location", str(migrations_dir()))
     cfg.set_main_option("sqlalchemy.url", url.replace("%", "%%"))
     return cfg
+
+
+class _SerialWriteSession(Session):
+    """A session that takes the database's write lock from its first flush to the end of
+    its transaction (SQLite only).
+
+    SQLite allows one writer at a time; a second writer gets ``SQLITE_BUSY`` and its busy
+    handler sleeps in steps of up to 100 ms, which under concurrent load gives latency
+    tails of seconds. Queueing the writers of this process on a lock instead lets each
+    start the moment the previous one commits. (Python's sqlite3 opens the transaction
+    only at the first write, so readers are never blocked.)
+    """
+
+    write_lock: threading.Lock
+
+    def _has_writes(self) -> bool:
+        return bool(self.new or self.dirty or self.deleted)
+
+    def _take(self) -> None:
+        if not self.info.get("_holds_write_lock"):
+            if not self.write_lock.acquire(timeout=30):
+                raise TimeoutError("database write lock not obtained within 30 s")
+            self.info["_holds_write_lock"] = True
+
+    def _release(self) -> None:
+        if self.info.pop("_holds_write_lock", False):
+            self.write_lock.release()
+
+    def flush(self, objects: Any = None) -> None:
+        if self._has_writes():
+            self._take()
+        try:
+            super().flush(objects)
+        except BaseException:
+            self.rollback()
+            raise
+
+    def commit(self) -> None:
+        try:
+            super().commit()
+        finally:
+            self._release()
+
+    def rollback(self) -> None:
+        try:
+            super().rollback()
+        finally:
+            self._release()
+
+    def close(self) -> None:
+        try:
+            super().close()
+        finally:
+            self._release()
 
 
 def _sqlite_pragmas(dbapi_conn: Any, _record: Any) -> None:
@@ -72,7 +129,14 @@ class Database:
         self.engine: Engine = create_engine(url, **kwargs)
         if self.is_sqlite:
             event.listen(self.engine, "connect", _sqlite_pragmas)
-        self.session_factory = sessionmaker(self.engine, expire_on_commit=False)
+        self.session_factory: sessionmaker[Session]
+        if self.is_sqlite:
+            cls = type("SerialWriteSession", (_SerialWriteSession,),
+                       {"write_lock": threading.Lock()})
+            self.session_factory = sessionmaker(self.engine, class_=cls,
+                                                expire_on_commit=False)
+        else:
+            self.session_factory = sessionmaker(self.engine, expire_on_commit=False)
         self._migrated = False
         self._lock = threading.Lock()
 
@@ -100,6 +164,17 @@ class Database:
             self.migrate()
         return self.session_factory()
 
+    async def run(self, fn: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+        """Run blocking database work from async code.
+
+        SQLite calls take microseconds on a local file, and handing them to worker
+        threads costs more (thread wake-ups, GIL hand-overs) than it saves, so they run
+        inline; PostgreSQL work, which waits on the network, goes to the thread pool.
+        """
+        if self.is_sqlite:
+            return fn(*args, **kwargs)
+        return await run_in_threadpool(fn, *args, **kwargs)
+
     def ping(self) -> bool:
         """Whether the database answers a trivial query."""
         try:
@@ -120,11 +195,18 @@ def get_database(conn: HTTPConnection) -> Database:
     return db
 
 
-def get_session(conn: HTTPConnection) -> Iterator[Session]:
+async def get_session(conn: HTTPConnection) -> AsyncIterator[Session]:
     """FastAPI dependency: one ORM session per request, closed afterwards.
 
     Routes commit explicitly (through the services); anything uncommitted is rolled
-    back when the request ends.
+    back when the request ends. Creating a session does no I/O (the connection is taken
+    at the first query), so only the close may go through :meth:`Database.run`.
     """
-    with get_database(conn).session() as session:
+    db = get_database(conn)
+    if not db.is_migrated:
+        await run_in_threadpool(db.migrate)
+    session = db.session_factory()
+    try:
         yield session
+    finally:
+        await db.run(session.close)

@@ -10,6 +10,7 @@ from fastapi.responses import Response
 from app.api.deps import CurrentUser, SessionDep
 from app.api.errors import responses
 from app.api.schemas import AnalysisCreate, AnalysisPublic, Page
+from app.core.db import get_database
 from app.services import analyses as analyses_service
 from app.services import reports
 
@@ -23,32 +24,36 @@ AnalysisId = Annotated[int, Path(ge=1, le=2**31 - 1, description="analysis id")]
 @router.post("", response_model=AnalysisPublic, status_code=status.HTTP_201_CREATED,
              responses=responses(401, 403, 404, 422),
              summary="Compute and store an analysis without a patient")
-def create_anonymous(body: AnalysisCreate, user: CurrentUser, session: SessionDep) -> Any:
+async def create_anonymous(request: Request, body: AnalysisCreate, user: CurrentUser,
+                           session: SessionDep) -> Any:
     """Store an analysis not attached to a patient (e.g. research); with ``previous_id``
     it inherits that analysis's patient."""
-    a = analyses_service.create_analysis(session, body.hip_inputs(), user=user,
-                                         previous_id=body.previous_id, channel="api")
+    a = await get_database(request).run(
+        analyses_service.create_analysis, session, body.hip_inputs(), user=user,
+        previous_id=body.previous_id, channel="api")
     return analyses_service.analysis_public(a)
 
 
 @router.get("", response_model=Page[AnalysisPublic], responses=responses(401, 422),
             summary="List the analyses visible to the caller")
-def list_analyses(user: CurrentUser, session: SessionDep,
+async def list_analyses(request: Request, user: CurrentUser, session: SessionDep,
                   limit: Annotated[int, Query(ge=1, le=100)] = 20,
                   offset: Annotated[int, Query(ge=0, le=2**31 - 1)] = 0) -> Any:
     """Newest first."""
-    items, total = analyses_service.list_analyses_for_user(session, user, limit=limit,
-                                                           offset=offset)
+    items, total = await get_database(request).run(
+        analyses_service.list_analyses_for_user, session, user, limit=limit, offset=offset)
     return {"items": [analyses_service.analysis_public(a) for a in items], "total": total,
             "limit": limit, "offset": offset}
 
 
 @router.get("/{analysis_id}", response_model=AnalysisPublic,
             responses=responses(401, 404, 422), summary="Read a stored analysis")
-def read_analysis(analysis_id: AnalysisId, user: CurrentUser, session: SessionDep) -> Any:
+async def read_analysis(request: Request, analysis_id: AnalysisId, user: CurrentUser,
+                        session: SessionDep) -> Any:
     """``{id, patient_id, created_at, created_by, inputs, results, model_version}``."""
-    return analyses_service.analysis_public(
-        analyses_service.get_analysis_for_user(session, analysis_id, user))
+    a = await get_database(request).run(
+        analyses_service.get_analysis_for_user, session, analysis_id, user)
+    return analyses_service.analysis_public(a)
 
 
 @router.get(

@@ -23,7 +23,7 @@ router = APIRouter(prefix="/api/v1", tags=["compute"])
     responses=responses(401, 422),
     summary="Compute force and contact stress without storing anything",
 )
-def compute_endpoint(inputs: HipInputs, user: CurrentUser) -> dict[str, Any]:
+async def compute_endpoint(inputs: HipInputs, user: CurrentUser) -> dict[str, Any]:
     """Run the reduction model and the contact-stress model for one hip.
 
     Returns the validated inputs and the results (``force.R_bw``, ``stress.pmax_bw`` ...,
@@ -31,4 +31,5 @@ def compute_endpoint(inputs: HipInputs, user: CurrentUser) -> dict[str, Any]:
     a field out of its range (unit and allowed range in ``msg``); 422 with
     ``detail: {reason, message}`` says that the hip lies outside the model's validity.
     """
+    # Pure CPU work of about a millisecond: a worker thread would only add hand-overs.
     return {"inputs": inputs.model_dump(mode="json"), "results": compute_only(inputs)}

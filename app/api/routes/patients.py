@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Path, Query, status
+from fastapi import APIRouter, Path, Query, Request, status
 
 from app.api.deps import CurrentUser, SessionDep
 from app.api.errors import responses
 from app.api.schemas import AnalysisCreate, AnalysisPublic, Page, PatientPublic
+from app.core.db import get_database
 from app.services import analyses as analyses_service
 from app.services import patients as patients_service
 from app.services.patients import PatientData
@@ -24,14 +25,17 @@ Offset = Annotated[int, Query(ge=0, le=2**31 - 1, description="records to skip")
 
 @router.post("", response_model=PatientPublic, status_code=status.HTTP_201_CREATED,
              responses=responses(401, 403, 409, 422), summary="Create a patient")
-def create_patient(data: PatientData, user: CurrentUser, session: SessionDep) -> Any:
+async def create_patient(request: Request, data: PatientData, user: CurrentUser,
+                         session: SessionDep) -> Any:
     """Create a patient record. The identifier (MRN) must be unique (409 otherwise)."""
-    return patients_service.create_patient(session, data, user=user, channel="api")
+    return await get_database(request).run(
+        patients_service.create_patient, session, data, user=user, channel="api")
 
 
 @router.get("", response_model=Page[PatientPublic], responses=responses(401, 403, 422),
             summary="Search patients")
-def search_patients(
+async def search_patients(
+    request: Request,
     user: CurrentUser,
     session: SessionDep,
     query: Annotated[str | None, Query(max_length=200,
@@ -41,41 +45,45 @@ def search_patients(
     offset: Offset = 0,
 ) -> Any:
     """Patients whose identifier starts with, or whose name contains, ``query``."""
-    items, total = patients_service.search_patients(session, user, query=query, limit=limit,
-                                                    offset=offset)
+    items, total = await get_database(request).run(
+        patients_service.search_patients, session, user, query=query, limit=limit,
+        offset=offset)
     return {"items": items, "total": total, "limit": limit, "offset": offset}
 
 
 @router.get("/{patient_id}", response_model=PatientPublic,
             responses=responses(401, 403, 404, 422), summary="Read a patient")
-def read_patient(patient_id: PatientId, user: CurrentUser, session: SessionDep) -> Any:
+async def read_patient(request: Request, patient_id: PatientId, user: CurrentUser,
+                       session: SessionDep) -> Any:
     """One patient record."""
-    return patients_service.get_patient_for_user(session, patient_id, user)
+    return await get_database(request).run(
+        patients_service.get_patient_for_user, session, patient_id, user)
 
 
 @router.post("/{patient_id}/analyses", response_model=AnalysisPublic,
              status_code=status.HTTP_201_CREATED,
              responses=responses(401, 403, 404, 422),
              summary="Compute and store an analysis for a patient")
-def create_analysis(patient_id: PatientId, body: AnalysisCreate, user: CurrentUser,
-                    session: SessionDep) -> Any:
+async def create_analysis(request: Request, patient_id: PatientId, body: AnalysisCreate,
+                          user: CurrentUser, session: SessionDep) -> Any:
     """Compute (same as ``/compute``) and store an analysis of this patient.
 
     With ``previous_id`` the new analysis is recorded as a correction of that earlier one,
     which stays unchanged.
     """
-    a = analyses_service.create_analysis(
-        session, body.hip_inputs(), user=user, patient_id=patient_id,
-        previous_id=body.previous_id, channel="api")
+    a = await get_database(request).run(
+        analyses_service.create_analysis, session, body.hip_inputs(), user=user,
+        patient_id=patient_id, previous_id=body.previous_id, channel="api")
     return analyses_service.analysis_public(a)
 
 
 @router.get("/{patient_id}/analyses", response_model=Page[AnalysisPublic],
             responses=responses(401, 403, 404, 422), summary="List a patient's analyses")
-def list_analyses(patient_id: PatientId, user: CurrentUser, session: SessionDep,
-                  limit: Limit = 20, offset: Offset = 0) -> Any:
+async def list_analyses(request: Request, patient_id: PatientId, user: CurrentUser,
+                        session: SessionDep, limit: Limit = 20, offset: Offset = 0) -> Any:
     """The analyses of one patient, newest first."""
-    items, total = analyses_service.list_patient_analyses(session, patient_id, user,
-                                                          limit=limit, offset=offset)
+    items, total = await get_database(request).run(
+        analyses_service.list_patient_analyses, session, patient_id, user, limit=limit,
+        offset=offset)
     return {"items": [analyses_service.analysis_public(a) for a in items], "total": total,
             "limit": limit, "offset": offset}
