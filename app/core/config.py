@@ -58,7 +58,7 @@ class Settings(BaseSettings):
         """The cookie signing key: the configured one, else one generated on first use
         and stored (mode 0600) in ``data_dir/secret_key`` so sessions survive a restart.
 
-        Outside development a configured key of at least 32 characters is required.
+        In production a configured key of at least 32 characters is required.
         """
         if self.secret_key:
             if self.environment == "production" and len(self.secret_key) < 32:
