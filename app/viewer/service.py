@@ -533,6 +533,10 @@ class _ClientView:
             except ValueError as exc:
                 self.gui["status"].content = f"Cannot show this view: {exc}"
                 return
+            except Exception:  # noqa: BLE001 - a bad record must not kill the viewer
+                log.exception("stress scene failed", extra={"analysis": self.request.analysis_id})
+                self.gui["status"].content = "This analysis cannot be shown in 3D."
+                return
             self.options = options
             self._draw(built.scene, built.glb)
             self.gui["legend"].content = built.scene.legend_html
@@ -624,6 +628,10 @@ class _MuscleView:
                     self.request, str(g["model"].value), str(g["criterion"].value))
             except (KeyError, ValueError, ModelDomainError) as exc:
                 g["status"].content = f"No solution: {exc}"
+                return
+            except Exception:  # noqa: BLE001 - a bad record must not kill the viewer
+                log.exception("muscle scene failed", extra={"analysis": self.request.analysis_id})
+                g["status"].content = "The muscle model cannot be shown for this analysis."
                 return
             self._draw(scene)
             g["legend"].content = scene.legend_html

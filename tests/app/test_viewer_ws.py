@@ -108,7 +108,7 @@ def _glb_colours(glb: bytes) -> tuple[dict[str, Any], np.ndarray]:
 def test_clinician_receives_the_stress_scene(live: LiveApp) -> None:
     http = login(live.base_url, "clin")
     page = http.get(f"/viewer/analyses/{live.analysis_id}")
-    assert page.status_code == 200 and "Viser" in page.text
+    assert page.status_code == 200 and "<title>HIPSTRESS 3D viewer</title>" in page.text
 
     url = f"{live.ws_url}/viewer/analyses/{live.analysis_id}"
     messages = run_async(_collect(url, {"Cookie": cookie_header(http)},

@@ -53,14 +53,16 @@ _MAX_FRAME = 64 * 1024 * 1024  # renders for "save image" are a few MB
 _POLICY = 1008
 _VERSION_MISMATCH = 1002  # the viser client shows "version mismatch" for this one
 _UNAVAILABLE = 1011
+_RECHECK_S = 30.0  # interval of the access re-check of an open viewer connection [s]
 
 
 @lru_cache(maxsize=1)
 def client_html() -> bytes:
-    """viser's bundled single-file client (``viser/client/build/index.html``)."""
+    """viser's bundled single-file client (``viser/client/build/index.html``), titled."""
     import viser
 
-    return (Path(viser.__file__).parent / "client" / "build" / "index.html").read_bytes()
+    page = (Path(viser.__file__).parent / "client" / "build" / "index.html").read_bytes()
+    return page.replace(b"<title>Viser</title>", b"<title>HIPSTRESS 3D viewer</title>", 1)
 
 
 @lru_cache(maxsize=1)
@@ -266,7 +268,16 @@ async def _relay(websocket: WebSocket, analysis_id: int, kind: str) -> None:
             if not _blocked(data):
                 await upstream.send(data)
 
-    tasks = [asyncio.create_task(downstream()), asyncio.create_task(upstream_pump())]
+    async def recheck() -> None:
+        # The session cookie stays valid while the socket is open; re-check the user and
+        # the access right now and then (deactivated account, deleted patient, role).
+        while True:
+            await asyncio.sleep(_RECHECK_S)
+            if await run_in_threadpool(_authorise, websocket, analysis_id, kind) is None:
+                return
+
+    tasks = [asyncio.create_task(downstream()), asyncio.create_task(upstream_pump()),
+             asyncio.create_task(recheck())]
     try:
         await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
     finally:
