@@ -27,6 +27,7 @@ __all__ = [
     "OptionalPageUser",
     "NotAuthenticated",
     "LoginRequired",
+    "PasswordChangeRequired",
     "user_from_connection",
     "SESSION_USER_KEY",
 ]
@@ -36,6 +37,9 @@ SESSION_USER_KEY = "uid"
 
 SessionDep = Annotated[Session, Depends(get_session)]
 
+#: Pages a user with a one-time password may still open.
+_PASSWORD_PATHS = ("/account/password", "/logout")
+
 _api_key_header = APIKeyHeader(name="X-API-Key", auto_error=False,
                                description="API key created by an administrator")
 _bearer = HTTPBearer(auto_error=False, description="API key sent as a Bearer token")
@@ -43,6 +47,10 @@ _bearer = HTTPBearer(auto_error=False, description="API key sent as a Bearer tok
 
 class NotAuthenticated(Exception):
     """No valid credentials on an API route (→ 401 with ``WWW-Authenticate``)."""
+
+
+class PasswordChangeRequired(Exception):
+    """The user logged in with a one-time password (→ redirect to the change page)."""
 
 
 class LoginRequired(Exception):
@@ -111,6 +119,8 @@ async def get_page_user(request: Request, session: SessionDep) -> User:
     if user is None:
         target = request.url.path + (f"?{request.url.query}" if request.url.query else "")
         raise LoginRequired(target)
+    if user.must_change_password and request.url.path not in _PASSWORD_PATHS:
+        raise PasswordChangeRequired()
     return _remember(request, user)
 
 

@@ -9,7 +9,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, RedirectResponse, Response
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from app.api.deps import LoginRequired, NotAuthenticated
+from app.api.deps import LoginRequired, NotAuthenticated, PasswordChangeRequired
 from app.api.schemas import (
     ErrorResponse,
     ModelDomainErrorResponse,
@@ -62,6 +62,10 @@ def install_exception_handlers(app: FastAPI) -> None:
 
         return RedirectResponse(f"/login?next={quote(exc.next_url, safe='/')}",
                                 status_code=303)
+
+    @app.exception_handler(PasswordChangeRequired)
+    async def _password(request: Request, exc: PasswordChangeRequired) -> Response:
+        return RedirectResponse("/account/password", status_code=303)
 
     @app.exception_handler(ModelDomainError)
     async def _domain_model(request: Request, exc: ModelDomainError) -> Response:

@@ -7,7 +7,7 @@ from sqlalchemy.orm import Session
 
 from app.models import AuditEvent, User
 
-__all__ = ["record", "recent"]
+__all__ = ["record", "record_access", "recent"]
 
 
 def record(session: Session, *, user: User | None, action: str, entity: str | None = None,
@@ -29,6 +29,14 @@ def record(session: Session, *, user: User | None, action: str, entity: str | No
         actor=actor or (user.username if user is not None else "system"),
         action=action, entity=entity, entity_id=entity_id, channel=channel,
     ))
+
+
+def record_access(session: Session, *, user: User, action: str, entity: str,
+                  entity_id: int, channel: str = "web") -> None:
+    """Audit a read of a record (view, report, export) and commit at once."""
+    record(session, user=user, action=action, entity=entity, entity_id=entity_id,
+           channel=channel)
+    session.commit()
 
 
 def recent(session: Session, *, limit: int = 200, offset: int = 0) -> list[AuditEvent]:

@@ -22,6 +22,7 @@ from app.services.errors import Conflict, InvalidInput, NotFound
 __all__ = [
     "create_user",
     "authenticate",
+    "change_password",
     "reset_password",
     "list_users",
     "get_user",
@@ -104,6 +105,30 @@ def reset_password(session: Session, *, username: str, password: str | None = No
                  entity_id=user.id, channel=channel)
     session.commit()
     return pw
+
+
+def change_password(session: Session, user: User, *, current: str, new: str,
+                    channel: str = "web") -> None:
+    """Replace the user's password after checking the current one.
+
+    Raises
+    ------
+    InvalidInput
+        Wrong current password, a new one shorter than 8 characters or equal to the old.
+    """
+    if not verify_password(user.password_hash, current):
+        raise InvalidInput("the current password is wrong", field="current_password")
+    if len(new) < 8:
+        raise InvalidInput("the new password must have at least 8 characters",
+                           field="new_password")
+    if new == current:
+        raise InvalidInput("the new password must differ from the current one",
+                           field="new_password")
+    user.password_hash = hash_password(new)
+    user.must_change_password = False
+    audit.record(session, user=user, action="user.change_password", entity="user",
+                 entity_id=user.id, channel=channel)
+    session.commit()
 
 
 def authenticate(session: Session, username: str, password: str) -> User | None:

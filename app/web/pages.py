@@ -22,9 +22,9 @@ from app.schemas.inputs import HipInputs
 from app.services import analyses as analyses_service
 from app.services import audit, reports
 from app.services import patients as patients_service
-from app.services.errors import DomainError, Forbidden
+from app.services.errors import DomainError, Forbidden, InvalidInput
 from app.services.patients import PatientData
-from app.services.users import authenticate
+from app.services.users import authenticate, change_password
 from app.web.render import check_csrf, render
 from hipmodel.validation import PARAMETERS, ModelDomainError
 
@@ -114,6 +114,30 @@ def logout(request: Request, user: PageUser, session: SessionDep, form: FormData
     return _redirect("/login")
 
 
+@router.get("/account/password")
+def password_page(request: Request, user: PageUser) -> Response:
+    return render(request, "account_password.html", {"errors": {}, "done": False})
+
+
+@router.post("/account/password")
+def password_change(request: Request, user: PageUser, session: SessionDep,
+                    form: FormData) -> Response:
+    check_csrf(request, form.get("csrf_token"))
+    new = form.get("new_password", "")[:1000]
+    if new != form.get("new_password_again", "")[:1000]:
+        return render(request, "account_password.html",
+                      {"errors": {"new_password_again": "the two new passwords differ"},
+                       "done": False}, 422)
+    try:
+        change_password(session, user, current=form.get("current_password", "")[:1000],
+                        new=new)
+    except InvalidInput as exc:
+        return render(request, "account_password.html",
+                      {"errors": {exc.field or "new_password": exc.message}, "done": False},
+                      422)
+    return render(request, "account_password.html", {"errors": {}, "done": True})
+
+
 @router.get("/")
 def home(user: PageUser) -> Response:
     return _redirect("/patients" if user.may_see_patients else "/analyses")
@@ -191,6 +215,8 @@ def patient_create(request: Request, user: PageUser, session: SessionDep,
 def patient_page(request: Request, patient_id: Id, user: PageUser,
                  session: SessionDep) -> Response:
     p = patients_service.get_patient_for_user(session, patient_id, user)
+    audit.record_access(session, user=user, action="patient.read", entity="patient",
+                        entity_id=p.id)
     items, _ = analyses_service.list_patient_analyses(session, p.id, user, limit=500)
     replaced = {a.previous_id for a in items if a.previous_id is not None}
     return render(request, "patient.html", {"patient": p, "analyses": items,
@@ -366,10 +392,15 @@ def analysis_create(request: Request, user: PageUser, session: SessionDep,
     return _redirect(f"/analyses/{a.id}")
 
 
+def _audit_read(session: Any, user: Any, a: Analysis, action: str) -> None:
+    audit.record_access(session, user=user, action=action, entity="analysis", entity_id=a.id)
+
+
 @router.get("/analyses/{analysis_id}")
 def analysis_page(request: Request, analysis_id: Id, user: PageUser,
                   session: SessionDep) -> Response:
     a = analyses_service.get_analysis_for_user(session, analysis_id, user)
+    _audit_read(session, user, a, "analysis.read")
     ctx = reports.report_context(session, a, user, pngs=False)
     ctx["history"] = analyses_service.history(session, a, user)
     ctx["replaced_by"] = list(session.scalars(
@@ -381,6 +412,7 @@ def analysis_page(request: Request, analysis_id: Id, user: PageUser,
 def analysis_report(request: Request, analysis_id: Id, user: PageUser,
                     session: SessionDep) -> Response:
     a = analyses_service.get_analysis_for_user(session, analysis_id, user)
+    _audit_read(session, user, a, "analysis.report")
     return render(request, "report.html", {**reports.report_context(session, a, user),
                                            "for_pdf": False})
 
@@ -389,6 +421,7 @@ def analysis_report(request: Request, analysis_id: Id, user: PageUser,
 def analysis_report_pdf(request: Request, analysis_id: Id, user: PageUser,
                         session: SessionDep) -> Response:
     a = analyses_service.get_analysis_for_user(session, analysis_id, user)
+    _audit_read(session, user, a, "analysis.report_pdf")
     pdf = reports.report_pdf(request.app.state.templates.env, session, a, user,
                              base_dir=request.app.state.settings.static_dir.parent)
     return Response(pdf, media_type="application/pdf", headers={
@@ -398,6 +431,7 @@ def analysis_report_pdf(request: Request, analysis_id: Id, user: PageUser,
 @router.get("/analyses/{analysis_id}/export.json")
 def analysis_json(analysis_id: Id, user: PageUser, session: SessionDep) -> Response:
     a = analyses_service.get_analysis_for_user(session, analysis_id, user)
+    _audit_read(session, user, a, "analysis.export_json")
     body = reports.export_json(analyses_service.analysis_public(a))
     return Response(body, media_type="application/json", headers={
         "Content-Disposition": f'attachment; filename="hipstress-analysis-{a.id}.json"'})
@@ -406,6 +440,7 @@ def analysis_json(analysis_id: Id, user: PageUser, session: SessionDep) -> Respo
 @router.get("/analyses/{analysis_id}/export.csv")
 def analysis_csv(analysis_id: Id, user: PageUser, session: SessionDep) -> Response:
     a = analyses_service.get_analysis_for_user(session, analysis_id, user)
+    _audit_read(session, user, a, "analysis.export_csv")
     body = reports.export_csv(analyses_service.analysis_public(a))
     return Response(body, media_type="text/csv; charset=utf-8", headers={
         "Content-Disposition": f'attachment; filename="hipstress-analysis-{a.id}.csv"'})

@@ -101,6 +101,15 @@ def test_first_start_prints_one_time_admin_password(tmp_path: Path) -> None:
             r = c.post("/login", data={"username": "admin", "password": m.group(1),
                                        "csrf_token": token})
             assert r.status_code == 303
+            # a one-time password must be replaced before anything else
+            page = c.get("/admin/audit")
+            assert page.status_code == 303 and page.headers["location"] == "/account/password"
+            form = c.get("/account/password").text
+            assert "one-time password" in form
+            r = c.post("/account/password", data={
+                "current_password": m.group(1), "new_password": "my-own-password",
+                "new_password_again": "my-own-password", "csrf_token": csrf_from(form)})
+            assert r.status_code == 200 and "password was changed" in r.text
             assert c.get("/admin/audit").status_code == 200
     finally:
         proc.terminate()

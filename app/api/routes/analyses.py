@@ -12,7 +12,7 @@ from app.api.errors import responses
 from app.api.schemas import AnalysisCreate, AnalysisPublic, Page
 from app.core.db import get_database
 from app.services import analyses as analyses_service
-from app.services import reports
+from app.services import audit, reports
 
 __all__ = ["router"]
 
@@ -51,8 +51,10 @@ async def list_analyses(request: Request, user: CurrentUser, session: SessionDep
 async def read_analysis(request: Request, analysis_id: AnalysisId, user: CurrentUser,
                         session: SessionDep) -> Any:
     """``{id, patient_id, created_at, created_by, inputs, results, model_version}``."""
-    a = await get_database(request).run(
-        analyses_service.get_analysis_for_user, session, analysis_id, user)
+    db = get_database(request)
+    a = await db.run(analyses_service.get_analysis_for_user, session, analysis_id, user)
+    await db.run(audit.record_access, session, user=user, action="analysis.read",
+                 entity="analysis", entity_id=a.id, channel="api")
     return analyses_service.analysis_public(a)
 
 
@@ -67,6 +69,8 @@ def report_pdf(analysis_id: AnalysisId, request: Request, user: CurrentUser,
                session: SessionDep) -> Response:
     """One A4 page: patient header, inputs, results, drawing, reading, model version."""
     a = analyses_service.get_analysis_for_user(session, analysis_id, user)
+    audit.record_access(session, user=user, action="analysis.report_pdf", entity="analysis",
+                        entity_id=a.id, channel="api")
     pdf = reports.report_pdf(request.app.state.templates.env, session, a, user,
                              base_dir=request.app.state.settings.static_dir.parent)
     return Response(pdf, media_type="application/pdf", headers={

@@ -11,6 +11,7 @@ from app.api.errors import responses
 from app.api.schemas import AnalysisCreate, AnalysisPublic, Page, PatientPublic
 from app.core.db import get_database
 from app.services import analyses as analyses_service
+from app.services import audit
 from app.services import patients as patients_service
 from app.services.patients import PatientData
 
@@ -56,8 +57,11 @@ async def search_patients(
 async def read_patient(request: Request, patient_id: PatientId, user: CurrentUser,
                        session: SessionDep) -> Any:
     """One patient record."""
-    return await get_database(request).run(
-        patients_service.get_patient_for_user, session, patient_id, user)
+    db = get_database(request)
+    p = await db.run(patients_service.get_patient_for_user, session, patient_id, user)
+    await db.run(audit.record_access, session, user=user, action="patient.read",
+                 entity="patient", entity_id=p.id, channel="api")
+    return p
 
 
 @router.post("/{patient_id}/analyses", response_model=AnalysisPublic,

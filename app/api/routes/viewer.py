@@ -30,10 +30,12 @@ import websockets
 from fastapi import APIRouter, Request, WebSocket
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
+from sqlalchemy.orm import Session
 from starlette.websockets import WebSocketDisconnect
 
 from app.api.deps import PageUser, SessionDep, user_from_connection
 from app.core.db import get_database
+from app.models import Analysis, User
 from app.services.analyses import get_analysis_for_user
 from app.services.errors import NotFound
 from app.viewer.service import SUBPROTOCOL, SceneRequest, service_for
@@ -81,6 +83,29 @@ def _has_muscles(inputs: Any) -> bool:
     return isinstance(inputs, dict) and all(k in inputs for k in keys)
 
 
+_NOTHING_TO_SHOW = {
+    "stress": "this analysis has no contact stress to show",
+    "muscles": "this analysis has no pelvic geometry for the muscle model",
+}
+
+
+def _viewable(session: Session, analysis_id: int, user: User, kind: str) -> Analysis:
+    """The analysis if ``user`` may see it and it has what scene ``kind`` needs
+    (raises :class:`NotFound` otherwise, alike for both cases)."""
+    analysis = get_analysis_for_user(session, analysis_id, user)
+    usable = _has_muscles(analysis.inputs) if kind == "muscles" else _has_scene(
+        analysis.results)
+    if not usable:
+        raise NotFound(_NOTHING_TO_SHOW[kind])
+    return analysis
+
+
+def _scene_request(analysis: Analysis, kind: str) -> SceneRequest:
+    return SceneRequest(analysis_id=analysis.id, inputs=dict(analysis.inputs),
+                        results=dict(analysis.results), title=f"Analysis {analysis.id}",
+                        kind=kind)
+
+
 def _client_page(request: Request) -> HTMLResponse:
     gzipped = "gzip" in request.headers.get("accept-encoding", "")
     body = _client_html_gzip() if gzipped else client_html()
@@ -104,9 +129,7 @@ def viewer_page(
     request: Request, analysis_id: int, user: PageUser, session: SessionDep
 ) -> HTMLResponse:
     """The 3D stress map of one analysis (viser's client, talking to the relay below)."""
-    analysis = get_analysis_for_user(session, analysis_id, user)
-    if not _has_scene(analysis.results):
-        raise NotFound("this analysis has no contact stress to show")
+    _viewable(session, analysis_id, user, "stress")
     return _client_page(request)
 
 
@@ -116,9 +139,7 @@ def viewer_muscles_page(
     request: Request, analysis_id: int, user: PageUser, session: SessionDep
 ) -> HTMLResponse:
     """The muscle-model scene of one analysis' pelvis (static optimisation)."""
-    analysis = get_analysis_for_user(session, analysis_id, user)
-    if not _has_muscles(analysis.inputs):
-        raise NotFound("this analysis has no pelvic geometry for the muscle model")
+    _viewable(session, analysis_id, user, "muscles")
     return _client_page(request)
 
 
@@ -128,12 +149,8 @@ def viewer_scene_file(
 ) -> Response:
     """The stress scene as a static ``.viser`` file (with Content-Length, as viser's
     playback client requires), for ``/viewer/analyses/{id}/static`` or archiving."""
-    analysis = get_analysis_for_user(session, analysis_id, user)
-    if not _has_scene(analysis.results):
-        raise NotFound("this analysis has no contact stress to show")
-    scene = SceneRequest(analysis_id=analysis.id, inputs=dict(analysis.inputs),
-                         results=dict(analysis.results))
-    data = service_for(request.app).export_scene(scene)
+    analysis = _viewable(session, analysis_id, user, "stress")
+    data = service_for(request.app).export_scene(_scene_request(analysis, "stress"))
     return Response(
         data, media_type="application/octet-stream",
         headers={"Cache-Control": "private, max-age=300",
@@ -147,9 +164,7 @@ def viewer_static_page(
     request: Request, analysis_id: int, user: PageUser, session: SessionDep
 ) -> Response:
     """viser's client playing the static scene file (no websocket, no controls)."""
-    analysis = get_analysis_for_user(session, analysis_id, user)
-    if not _has_scene(analysis.results):
-        raise NotFound("this analysis has no contact stress to show")
+    analysis = _viewable(session, analysis_id, user, "stress")
     scene_path = f"/viewer/analyses/{analysis.id}/scene.viser"
     # Only our own scene file: a crafted playbackPath could show someone else's picture.
     if request.query_params.get("playbackPath") != scene_path or len(request.query_params) != 1:
@@ -165,20 +180,9 @@ def _authorise(conn: WebSocket, analysis_id: int, kind: str) -> SceneRequest | N
         if user is None:
             return None
         try:
-            analysis = get_analysis_for_user(session, analysis_id, user)
+            return _scene_request(_viewable(session, analysis_id, user, kind), kind)
         except NotFound:
             return None
-        usable = _has_muscles(analysis.inputs) if kind == "muscles" else _has_scene(
-            analysis.results)
-        if not usable:
-            return None
-        return SceneRequest(
-            analysis_id=analysis.id,
-            inputs=dict(analysis.inputs),
-            results=dict(analysis.results),
-            title=f"Analysis {analysis.id}",
-            kind=kind,
-        )
 
 
 def _same_origin(conn: WebSocket) -> bool:
