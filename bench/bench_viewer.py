@@ -95,8 +95,8 @@ def main() -> None:
 
     service = ViewerService()
     request = SceneRequest(analysis_id=1, inputs=inputs, results=results)
-    service.cache.get(request, SceneOptions())
-    c_med, _ = timed(lambda: service.cache.get(request, SceneOptions()), args.repeat)
+    service.cache.scene(request, SceneOptions())
+    c_med, _ = timed(lambda: service.cache.scene(request, SceneOptions()), args.repeat)
     print(f"cached scene lookup: {c_med * 1e3:.1f} µs")
 
     service.start()

@@ -26,8 +26,8 @@ import secrets
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Callable, Hashable, Mapping
+from typing import Any, Generic, TypeVar
 
 import numpy as np
 
@@ -101,65 +101,58 @@ class _Built:
     build_s: float
 
 
-class _SceneCache:
-    """Thread-safe LRU of built scenes keyed by (analysis id, options)."""
+K = TypeVar("K", bound=Hashable)
+V = TypeVar("V")
+
+
+class _LRU(Generic[K, V]):
+    """Thread-safe least-recently-used cache; values are built outside the lock."""
 
     def __init__(self, size: int) -> None:
         self._size = size
-        self._items: OrderedDict[tuple[int, SceneOptions], _Built] = OrderedDict()
+        self._items: OrderedDict[K, V] = OrderedDict()
         self._lock = threading.Lock()
         self.hits = 0
         self.misses = 0
 
-    def get(self, request: SceneRequest, options: SceneOptions) -> _Built:
-        key = (request.analysis_id, options)
+    def get(self, key: K, build: Callable[[], V]) -> V:
         with self._lock:
-            built = self._items.get(key)
-            if built is not None:
+            if key in self._items:
                 self._items.move_to_end(key)
                 self.hits += 1
-                return built
-        t0 = time.perf_counter()
-        scene = build_stress_scene(request.inputs, request.results, options)
-        glb = scene.glb()
-        built = _Built(scene, glb, time.perf_counter() - t0)
+                return self._items[key]
+        value = build()  # concurrent misses of one key build twice; both are equal
         with self._lock:
             self.misses += 1
-            self._items[key] = built
+            self._items[key] = value
             while len(self._items) > self._size:
                 self._items.popitem(last=False)
-        return built
+        return value
 
     def clear(self) -> None:
         with self._lock:
             self._items.clear()
 
 
-class _MuscleCache:
-    """Thread-safe LRU of muscle scenes keyed by (analysis id, model, criterion)."""
+class _SceneCache(_LRU[tuple[int, SceneOptions], _Built]):
+    """Built stress scenes (description and glTF) by (analysis id, options)."""
 
-    def __init__(self, size: int) -> None:
-        self._size = size
-        self._items: OrderedDict[tuple[int, str, str], MuscleScene] = OrderedDict()
-        self._lock = threading.Lock()
+    def scene(self, request: SceneRequest, options: SceneOptions) -> _Built:
+        def build() -> _Built:
+            t0 = time.perf_counter()
+            scene = build_stress_scene(request.inputs, request.results, options)
+            return _Built(scene, scene.glb(), time.perf_counter() - t0)
 
-    def get(self, request: SceneRequest, model: str, criterion: str) -> MuscleScene:
-        key = (request.analysis_id, model, criterion)
-        with self._lock:
-            scene = self._items.get(key)
-            if scene is not None:
-                self._items.move_to_end(key)
-                return scene
-        scene = build_muscle_scene(request.inputs, model=model, criterion=criterion)
-        with self._lock:
-            self._items[key] = scene
-            while len(self._items) > self._size:
-                self._items.popitem(last=False)
-        return scene
+        return self.get((request.analysis_id, options), build)
 
-    def clear(self) -> None:
-        with self._lock:
-            self._items.clear()
+
+class _MuscleCache(_LRU[tuple[int, str, str], MuscleScene]):
+    """Muscle scenes (one optimisation each) by (analysis id, model, criterion)."""
+
+    def scene(self, request: SceneRequest, model: str, criterion: str) -> MuscleScene:
+        return self.get(
+            (request.analysis_id, model, criterion),
+            lambda: build_muscle_scene(request.inputs, model=model, criterion=criterion))
 
 
 class ViewerService:
@@ -189,8 +182,7 @@ class ViewerService:
         self._views: dict[int, _ClientView | _MuscleView] = {}
         self._export_server: Any = None
         self._export_lock = threading.Lock()
-        self._exports: OrderedDict[tuple[int, SceneOptions], bytes] = OrderedDict()
-        self._export_cache_size = 16
+        self._exports: _LRU[tuple[int, SceneOptions], bytes] = _LRU(16)
 
     # -- life cycle -------------------------------------------------------------------
     @property
@@ -248,17 +240,16 @@ class ViewerService:
         (viser does not record GUI elements); a legend label replaces the colour bar.
         """
         options = options or SceneOptions()
-        key = (request.analysis_id, options)
-        with self._export_lock:
-            data = self._exports.get(key)
-            if data is not None:
-                self._exports.move_to_end(key)
-                return data
+        return self._exports.get((request.analysis_id, options),
+                                 lambda: self._serialise(request, options))
+
+    def _serialise(self, request: SceneRequest, options: SceneOptions) -> bytes:
+        with self._export_lock:  # one scene at a time on the export server
             server = self._export_server
             if server is None:
                 server = self._export_server = _new_private_server(self.host)
                 server.scene.configure_environment_map(hdri=None)
-            built = self.cache.get(request, options)
+            built = self.cache.scene(request, options)
             s = built.scene
             server.scene.reset()
             server.scene.add_light_ambient("/light/ambient", intensity=AMBIENT_INTENSITY)
@@ -269,11 +260,8 @@ class ViewerService:
                 f"contact stress [{s.unit}]: viridis {lo:.3g} (purple) … {hi:.3g} (yellow);"
                 " grey: no contact",
                 position=(0.0, -1.6, -1.3), anchor="top-center")
-            data = server.get_scene_serializer().serialize()
+            data: bytes = server.get_scene_serializer().serialize()
             server.scene.reset()
-            self._exports[key] = data
-            while len(self._exports) > self._export_cache_size:
-                self._exports.popitem(last=False)
             return data
 
     # -- tickets ----------------------------------------------------------------------
@@ -529,7 +517,7 @@ class _ClientView:
         with self._lock:
             try:
                 options = self._options_from_gui()
-                built = self.service.cache.get(self.request, options)
+                built = self.service.cache.scene(self.request, options)
             except ValueError as exc:
                 self.gui["status"].content = f"Cannot show this view: {exc}"
                 return
@@ -624,7 +612,7 @@ class _MuscleView:
         g = self.gui
         with self._lock:
             try:
-                scene = self.service.muscle_cache.get(
+                scene = self.service.muscle_cache.scene(
                     self.request, str(g["model"].value), str(g["criterion"].value))
             except (KeyError, ValueError, ModelDomainError) as exc:
                 g["status"].content = f"No solution: {exc}"

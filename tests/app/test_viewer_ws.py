@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import asyncio
 import json
 import struct
 from pathlib import Path
@@ -18,9 +17,9 @@ from tests.app.viewer_support import (
     LiveApp,
     camera_message,
     cookie_header,
-    decode_frame,
     live_app,
     login,
+    messages_from,
     run_async,
 )
 
@@ -48,7 +47,8 @@ def live(live_server: Any) -> LiveApp:
 async def _collect(url: str, headers: dict[str, str], *, until: set[tuple[str, str]],
                    seconds: float = 20.0,
                    controls: set[str] = EXPECTED_CONTROLS) -> list[dict[str, Any]]:
-    """Connect as viser's client does, send the camera, gather messages."""
+    """Connect as viser's client does, send the camera, gather messages until the
+    expected nodes and controls are there (then one more quiet second)."""
     messages: list[dict[str, Any]] = []
     async with websockets.connect(
         url, subprotocols=[websockets.Subprotocol(VISER_SUBPROTOCOL)],
@@ -56,26 +56,13 @@ async def _collect(url: str, headers: dict[str, str], *, until: set[tuple[str, s
     ) as ws:
         assert ws.subprotocol == VISER_SUBPROTOCOL
         await ws.send(camera_message())
-        loop = asyncio.get_running_loop()
-        deadline = loop.time() + seconds
-        while loop.time() < deadline:
-            try:
-                frame = await asyncio.wait_for(ws.recv(), timeout=1.0)
-            except TimeoutError:
-                continue
-            assert isinstance(frame, bytes)
-            messages.extend(decode_frame(frame))
+        async for batch in messages_from(ws, seconds):
+            messages.extend(batch)
             seen = {(m["type"], m.get("name")) for m in messages}
             if until <= seen and _gui_labels(messages) >= controls:
-                # one more quiet second so the legend/status updates arrive too
-                with_more = True
-                while with_more:
-                    try:
-                        frame = await asyncio.wait_for(ws.recv(), timeout=1.0)
-                        messages.extend(decode_frame(frame))
-                    except TimeoutError:
-                        with_more = False
                 break
+        async for batch in messages_from(ws, 1.0):  # the legend/status updates follow
+            messages.extend(batch)
     return messages
 
 
@@ -253,14 +240,8 @@ def test_controls_switch_to_necrosis_and_change_the_mesh(live: LiveApp) -> None:
     cap = tuple(int(v) for v in srgb_to_linear(np.array([CAP_COLOUR]))[0])
 
     async def next_glb(ws: Any, seconds: float = 20.0) -> bytes:
-        loop = asyncio.get_running_loop()
-        deadline = loop.time() + seconds
-        while loop.time() < deadline:
-            try:
-                frame = await asyncio.wait_for(ws.recv(), timeout=1.0)
-            except TimeoutError:
-                continue
-            for m in decode_frame(frame):
+        async for batch in messages_from(ws, seconds):
+            for m in batch:
                 if m["type"] == "GlbMessage" and m.get("name") == "/hip/sphere":
                     glb = m["props"]["glb_data"]
                     return bytes(glb["bytes"] if isinstance(glb, dict) else glb)
@@ -275,21 +256,16 @@ def test_controls_switch_to_necrosis_and_change_the_mesh(live: LiveApp) -> None:
             await ws.send(camera_message())
             uuids: dict[str, str] = {}
             first = b""
-            loop = asyncio.get_running_loop()
-            deadline = loop.time() + 20
-            while (not first or {"Show", "Mesh resolution"} - set(uuids)) \
-                    and loop.time() < deadline:
-                try:
-                    frame = await asyncio.wait_for(ws.recv(), timeout=1.0)
-                except TimeoutError:
-                    continue
-                for m in decode_frame(frame):
+            async for batch in messages_from(ws, 20.0):
+                for m in batch:
                     props = m.get("props") if isinstance(m.get("props"), dict) else {}
                     if m["type"].startswith("Gui") and "label" in props:
                         uuids[props["label"]] = m["uuid"]
                     if m["type"] == "GlbMessage":
                         glb = m["props"]["glb_data"]
                         first = bytes(glb["bytes"] if isinstance(glb, dict) else glb)
+                if first and {"Show", "Mesh resolution"} <= set(uuids):
+                    break
             assert first and {"Show", "Mesh resolution"} <= set(uuids)
             await ws.send(msgpack.packb({"type": "GuiUpdateMessage", "uuid": uuids["Show"],
                                          "updates": {"value": "with necrosis"}}))

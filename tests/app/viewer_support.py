@@ -126,3 +126,20 @@ def run_async(coro: Any) -> Any:
 
     with ThreadPoolExecutor(max_workers=1) as pool:
         return pool.submit(asyncio.run, coro).result()
+
+
+async def messages_from(ws: Any, seconds: float, quiet: float = 1.0) -> Any:
+    """Yield the decoded messages of a viser websocket, one frame's list at a time, for
+    up to ``seconds`` [s], checking the clock every ``quiet`` seconds when nothing
+    arrives."""
+    import asyncio
+
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + seconds
+    while loop.time() < deadline:
+        try:
+            frame = await asyncio.wait_for(ws.recv(), timeout=quiet)
+        except TimeoutError:
+            continue
+        assert isinstance(frame, bytes)
+        yield decode_frame(frame)
