@@ -66,7 +66,7 @@ def result_rows(results: dict[str, Any], key: str = "stress") -> list[ResultRow]
     s = results.get(key) or {}
     rows = [
         ResultRow("R_bw", "R/W_B", "hip joint resultant force", _fmt(f["R_bw"], 2), ""),
-        ResultRow("theta_R_deg", "ϑR", "inclination of R from the vertical",
+        ResultRow("theta_R_deg", "ϑ_R", "inclination of R from the vertical",
                   _fmt(f["theta_R_deg"], 1), "°"),
         ResultRow("pole_theta_deg", "Θ", "position of the stress pole (from the vertical)",
                   _fmt(s.get("pole_theta_deg"), 1), "°"),
@@ -93,7 +93,7 @@ _INPUT_LABELS = [
     ("x_mm", "x", "greater trochanter, vertical", "mm"),
     ("l_mm", "l", "interhip distance", "mm"),
     ("r_mm", "r", "femoral head radius", "mm"),
-    ("ce_deg", "ϑCE", "centre-edge angle", "°"),
+    ("ce_deg", "ϑ_CE", "centre-edge angle", "°"),
     ("weight_kg", "m", "body mass", "kg"),
 ]
 
@@ -105,11 +105,11 @@ def input_rows(inputs: dict[str, Any]) -> list[ResultRow]:
     n = inputs.get("necrosis")
     if n:
         rows += [
-            ResultRow("necrosis_theta_deg", "ϑN", "necrosis centre, polar angle",
+            ResultRow("necrosis_theta_deg", "ϑ_N", "necrosis centre, polar angle",
                       _fmt(n["theta_deg"], 1), "°"),
-            ResultRow("necrosis_phi_deg", "φN", "necrosis centre, azimuth",
+            ResultRow("necrosis_phi_deg", "φ_N", "necrosis centre, azimuth",
                       _fmt(n["phi_deg"], 1), "°"),
-            ResultRow("necrosis_size_deg", "ϑ0", "necrosis angular radius",
+            ResultRow("necrosis_size_deg", "ϑ_0", "necrosis angular radius",
                       _fmt(n["size_deg"], 1), "°"),
         ]
     return rows

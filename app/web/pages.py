@@ -40,14 +40,14 @@ HIP_FIELDS = [
     ("x_mm", "x", "Greater trochanter, vertical"),
     ("l_mm", "l", "Interhip distance"),
     ("r_mm", "r", "Femoral head radius"),
-    ("ce_deg", "ϑCE", "Centre-edge angle"),
+    ("ce_deg", "ϑ_CE", "Centre-edge angle"),
 ]
 #: Optional fields: body mass and the necrotic cap.
 OPTIONAL_FIELDS = [
     ("weight_kg", "m", "Body mass"),
-    ("necrosis_theta_deg", "ϑN", "Necrosis centre, polar angle"),
-    ("necrosis_phi_deg", "φN", "Necrosis centre, azimuth (0 medial, 180 lateral)"),
-    ("necrosis_size_deg", "ϑ0", "Necrosis angular radius"),
+    ("necrosis_theta_deg", "ϑ_N", "Necrosis centre, polar angle"),
+    ("necrosis_phi_deg", "φ_N", "Necrosis centre, azimuth (0 medial, 180 lateral)"),
+    ("necrosis_size_deg", "ϑ_0", "Necrosis angular radius"),
 ]
 _REQUIRED = {n for n, _, _ in HIP_FIELDS}
 _NECROSIS = ("necrosis_theta_deg", "necrosis_phi_deg", "necrosis_size_deg")

@@ -2,24 +2,34 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 from fastapi import Request
 from fastapi.responses import HTMLResponse, Response
 from fastapi.templating import Jinja2Templates
+from markupsafe import Markup, escape
 
 from app.core.security import csrf_matches, new_csrf_token
 from app.services.errors import Forbidden
 
-__all__ = ["make_templates", "render", "error_page", "csrf_token", "check_csrf"]
+__all__ = ["symbol", "make_templates", "render", "error_page", "csrf_token", "check_csrf"]
 
 _CSRF_KEY = "csrf"
+_SUB = re.compile(r"_([A-Za-z0-9]+)")
+
+
+def symbol(text: str) -> Markup:
+    """A formula symbol with subscripts: ``p_max/W_B`` → ``p<sub>max</sub>/W<sub>B</sub>``
+    (escaped first, so it is safe for any text)."""
+    return Markup(_SUB.sub(r"<sub>\1</sub>", str(escape(text))))
 
 
 def make_templates(directory: str) -> Jinja2Templates:
     """The Jinja2 environment of the pages (autoescaping on for ``.html``)."""
     t = Jinja2Templates(directory=directory)
     t.env.globals["csrf_token"] = csrf_token
+    t.env.filters["symbol"] = symbol
     t.env.trim_blocks = True
     t.env.lstrip_blocks = True
     return t

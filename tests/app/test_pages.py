@@ -105,7 +105,7 @@ def test_full_flow_result_report_exports(live_server: LiveServer) -> None:
         aid = int(url.rsplit("/", 1)[1])
         page = c.get(url).text
         assert mrn in page and "Janez Kranjc" in page
-        for expected in ("2.77", "3582", "2.46", "MPa", "7781", "m⁻²", "m⁻³", "ϑ_F",
+        for expected in ("2.77", "3582", "2.46", "MPa", "7781", "m⁻²", "m⁻³", "ϑ<sub>F</sub>", "p<sub>max</sub>/W<sub>B</sub>",
                          "Clinical reading", "at risk", "p_max &gt; 2 MPa"):
             assert expected in page, expected
         assert 'id="drawing-intact"' in page and 'id="drawing-necrosis"' in page
@@ -213,3 +213,30 @@ def test_bad_inputs_never_500(live_server: LiveServer) -> None:
                      {"l_mm": "\x00"}, {"birth_date": "0000-00-00", "identifier": "z"}):
             r = c.post("/analyses/new", data={**_form(HIP_A, token), **data})
             assert r.status_code in (303, 404, 422), (data, r.status_code)
+
+
+_FORM_FIELDS = ["c_mm", "h_mm", "z_mm", "x_mm", "l_mm", "r_mm", "ce_deg", "weight_kg",
+                "necrosis_theta_deg", "necrosis_phi_deg", "necrosis_size_deg", "identifier",
+                "birth_date", "sex", "side", "patient_id", "previous_id"]
+
+
+def test_random_form_input_never_500(live_server: LiveServer) -> None:
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    text = st.one_of(
+        st.text(st.characters(exclude_categories=("Cs",)), max_size=12),
+        st.floats(allow_nan=True, allow_infinity=True).map(str),
+        st.integers(-10**20, 10**20).map(str),
+    )
+    with live_server.browser_client() as c:
+        token = csrf_from(c.get("/analyses/new").text)
+
+        @settings(max_examples=40, deadline=None, database=None)
+        @given(st.dictionaries(st.sampled_from(_FORM_FIELDS), text, max_size=8))
+        def post(changes: dict[str, str]) -> None:
+            data = {**_form(HIP_A, token), **changes}
+            r = c.post("/analyses/new", data=data)
+            assert r.status_code in (303, 404, 422), (changes, r.status_code, r.text[-300:])
+
+        post()
