@@ -105,8 +105,9 @@ def test_full_flow_result_report_exports(live_server: LiveServer) -> None:
         aid = int(url.rsplit("/", 1)[1])
         page = c.get(url).text
         assert mrn in page and "Janez Kranjc" in page
-        for expected in ("2.77", "3582", "2.46", "MPa", "7781", "m⁻²", "m⁻³", "ϑ<sub>F</sub>", "p<sub>max</sub>/W<sub>B</sub>",
-                         "Clinical reading", "at risk", "p_max &gt; 2 MPa"):
+        for expected in ("2.77", "3582", "2.46", "MPa", "7781", "m⁻²", "m⁻³", "ϑ<sub>F</sub>",
+                         "p<sub>max</sub>/W<sub>B</sub>", "Clinical reading", "at risk",
+                         "p_max &gt; 2 MPa"):
             assert expected in page, expected
         assert 'id="drawing-intact"' in page and 'id="drawing-necrosis"' in page
         report = c.get(f"/analyses/{aid}/report")
