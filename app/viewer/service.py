@@ -358,7 +358,7 @@ def _new_private_server(host: str) -> Any:
 
 
 def _nice_ceiling(x: float) -> float:
-    """Round up to 1, 2 or 5 × a power of ten."""
+    """Round ``x`` up to a "nice" number (1, 1.5, 2, 3, 4, 5, 6 or 8 × a power of ten)."""
     if x <= 0:
         return 1.0
     e = math.floor(math.log10(x))
@@ -490,10 +490,8 @@ class _ClientView:
         for key in ("state", "resolution", "scale_mode", "scale_min", "scale_max"):
             if key in g:
                 g[key].on_update(lambda _event: self.rebuild())
-        g["labels"].on_update(lambda _e: self._set_visible("labels"))
-        g["force"].on_update(lambda _e: self._set_visible("force"))
-        g["axes"].on_update(lambda _e: self._set_visible("axes"))
-        g["acetabulum"].on_update(lambda _e: self._set_visible("acetabulum"))
+        for key in ("labels", "force", "axes", "acetabulum"):
+            g[key].on_update(lambda _event: self._apply_visibility())
         g["save"].on_click(lambda _e: self.save_image())
         self.rebuild()
 
@@ -542,7 +540,7 @@ class _ClientView:
             draw_stress_scene(self.client.scene, s, glb, self._visibility())
         self.scene = s
 
-    def _set_visible(self, what: str) -> None:
+    def _apply_visibility(self) -> None:
         sc = self.client.scene
         with self._lock, self.client.atomic():
             for name, visible in self._visibility().by_node().items():

@@ -264,9 +264,9 @@ def test_controls_switch_to_necrosis_and_change_the_mesh(live: LiveApp) -> None:
                     if m["type"] == "GlbMessage":
                         glb = m["props"]["glb_data"]
                         first = bytes(glb["bytes"] if isinstance(glb, dict) else glb)
-                if first and {"Show", "Mesh resolution"} <= set(uuids):
+                if first and {"Show", "Mesh resolution", "Force arrow R"} <= set(uuids):
                     break
-            assert first and {"Show", "Mesh resolution"} <= set(uuids)
+            assert first and {"Show", "Mesh resolution", "Force arrow R"} <= set(uuids)
             await ws.send(msgpack.packb({"type": "GuiUpdateMessage", "uuid": uuids["Show"],
                                          "updates": {"value": "with necrosis"}}))
             necrotic = await next_glb(ws)
@@ -274,6 +274,20 @@ def test_controls_switch_to_necrosis_and_change_the_mesh(live: LiveApp) -> None:
                                          "uuid": uuids["Mesh resolution"],
                                          "updates": {"value": 24}}))
             coarse = await next_glb(ws)
+            # Hiding the force arrow hides it and its label, nothing else.
+            await ws.send(msgpack.packb({"type": "GuiUpdateMessage",
+                                         "uuid": uuids["Force arrow R"],
+                                         "updates": {"value": False}}))
+            hidden: dict[str, bool] = {}
+            async for batch in messages_from(ws, 10.0):
+                hidden.update({m["name"]: m["visible"] for m in batch
+                               if m["type"] == "SetSceneNodeVisibilityMessage"})
+                if "/hip/force" in hidden:
+                    break
+            assert hidden.get("/hip/force") is False
+            assert hidden.get("/hip/force_label", False) is False
+            assert all(v for k, v in hidden.items()
+                       if not k.startswith("/hip/force") and k != "/hip/acetabulum")
             _, c0 = _glb_colours(first)
             _, c1 = _glb_colours(necrotic)
             _, c2 = _glb_colours(coarse)
