@@ -18,6 +18,11 @@ normal of each vertex: p/W_B [m⁻²], or p [MPa] when the body weight is known.
 vertices take a perceptually uniform colour map (viridis), unloaded ones (outside the
 acetabular hemisphere or the cosine lobe) a neutral grey, and the necrotic cap, when the
 "with necrosis" state is shown, a red that the colour map never produces.
+
+Muscles. :func:`build_muscle_scene` describes the second scene kind (the old OpenDX
+view): the muscles of the 9- or 27-muscle model as tubes between their attachment
+points scaled to the patient's pelvis, width ∝ PCSA, colour ∝ the force of a static
+optimisation criterion (:mod:`hipmodel.optimisation`).
 """
 
 from __future__ import annotations

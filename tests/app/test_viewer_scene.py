@@ -26,7 +26,7 @@ from app.viewer.scene import (
     stress_unit,
 )
 from hipmodel.geometry import acetabular_frame, anatomical_to_model, unit_from_angles
-from tests.app.viewer_support import HIP_A
+from tests.app.viewer_support import HIP_A, glb_colours
 
 
 @pytest.fixture(scope="module")
@@ -202,6 +202,11 @@ def test_glb_round_trips_with_colours_and_a_matte_material(hip_a: Any) -> None:
     assert_allclose(np.asarray(loaded.vertices), s.vertices, atol=1e-6)
     material = loaded.visual.material
     assert getattr(material, "metallicFactor", None) == 0.0
+    # the same linear-RGB vertex colours as the trimesh form of the scene
+    ref = s.trimesh()
+    assert_allclose(np.asarray(ref.vertices), s.vertices, atol=1e-7)
+    _, colours = glb_colours(s.glb())
+    assert (colours == np.asarray(ref.visual.vertex_colors)).all()
 
 
 @pytest.mark.parametrize("model", ["9", "27"])

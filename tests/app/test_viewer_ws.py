@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import struct
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +16,7 @@ from tests.app.viewer_support import (
     LiveApp,
     camera_message,
     cookie_header,
+    glb_colours,
     live_app,
     login,
     messages_from,
@@ -72,26 +72,6 @@ def _gui_labels(messages: list[dict[str, Any]]) -> set[str]:
             and isinstance(m["props"].get("label"), str)}
 
 
-def _glb_colours(glb: bytes) -> tuple[dict[str, Any], np.ndarray]:
-    """JSON of a binary glTF and the RGBA uint8 COLOR_0 of its first primitive."""
-    magic, _version, _length = struct.unpack_from("<4sII", glb, 0)
-    assert magic == b"glTF"
-    json_len, json_type = struct.unpack_from("<I4s", glb, 12)
-    assert json_type == b"JSON"
-    doc = json.loads(glb[20:20 + json_len])
-    bin_start = 20 + json_len
-    bin_len, bin_type = struct.unpack_from("<I4s", glb, bin_start)
-    assert bin_type == b"BIN\x00"
-    binary = glb[bin_start + 8: bin_start + 8 + bin_len]
-    attrs = doc["meshes"][0]["primitives"][0]["attributes"]
-    acc = doc["accessors"][attrs["COLOR_0"]]
-    view = doc["bufferViews"][acc["bufferView"]]
-    assert acc["componentType"] == 5121 and acc["type"] == "VEC4"  # uint8 RGBA
-    start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
-    colours = np.frombuffer(binary, np.uint8, count=acc["count"] * 4, offset=start)
-    return doc, colours.reshape(-1, 4)
-
-
 def test_clinician_receives_the_stress_scene(live: LiveApp) -> None:
     http = login(live.base_url, "clin")
     page = http.get(f"/viewer/analyses/{live.analysis_id}")
@@ -109,7 +89,7 @@ def test_clinician_receives_the_stress_scene(live: LiveApp) -> None:
     glb_msg = next(m for m in messages if m["type"] == "GlbMessage")
     glb = glb_msg["props"]["glb_data"]
     glb = glb["bytes"] if isinstance(glb, dict) else glb
-    doc, colours = _glb_colours(bytes(glb))
+    doc, colours = glb_colours(bytes(glb))
     assert "NORMAL" in doc["meshes"][0]["primitives"][0]["attributes"]
     unique = {tuple(int(v) for v in c) for c in colours}
     # glTF vertex colours are linear RGB
@@ -288,9 +268,9 @@ def test_controls_switch_to_necrosis_and_change_the_mesh(live: LiveApp) -> None:
             assert hidden.get("/hip/force_label", False) is False
             assert all(v for k, v in hidden.items()
                        if not k.startswith("/hip/force") and k != "/hip/acetabulum")
-            _, c0 = _glb_colours(first)
-            _, c1 = _glb_colours(necrotic)
-            _, c2 = _glb_colours(coarse)
+            _, c0 = glb_colours(first)
+            _, c1 = glb_colours(necrotic)
+            _, c2 = glb_colours(coarse)
             return c0, c1, len(c2)
 
     intact, necrotic, coarse_vertices = run_async(session())

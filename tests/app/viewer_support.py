@@ -6,11 +6,14 @@ SQLite or PostgreSQL); these helpers add the analyses the viewer tests look at.
 
 from __future__ import annotations
 
+import json
 import secrets
+import struct
 from dataclasses import dataclass
 from typing import Any
 
 import httpx
+import numpy as np
 
 from tests.conftest import HIP_A_NECROSIS, PASSWORD, csrf_from
 
@@ -143,3 +146,23 @@ async def messages_from(ws: Any, seconds: float, quiet: float = 1.0) -> Any:
             continue
         assert isinstance(frame, bytes)
         yield decode_frame(frame)
+
+
+def glb_colours(glb: bytes) -> tuple[dict[str, Any], np.ndarray]:
+    """JSON of a binary glTF and the RGBA uint8 COLOR_0 of its first primitive."""
+    magic, _version, _length = struct.unpack_from("<4sII", glb, 0)
+    assert magic == b"glTF"
+    json_len, json_type = struct.unpack_from("<I4s", glb, 12)
+    assert json_type == b"JSON"
+    doc = json.loads(glb[20:20 + json_len])
+    bin_start = 20 + json_len
+    bin_len, bin_type = struct.unpack_from("<I4s", glb, bin_start)
+    assert bin_type == b"BIN\x00"
+    binary = glb[bin_start + 8: bin_start + 8 + bin_len]
+    attrs = doc["meshes"][0]["primitives"][0]["attributes"]
+    acc = doc["accessors"][attrs["COLOR_0"]]
+    view = doc["bufferViews"][acc["bufferView"]]
+    assert acc["componentType"] == 5121 and acc["type"] == "VEC4"  # uint8 RGBA
+    start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+    colours = np.frombuffer(binary, np.uint8, count=acc["count"] * 4, offset=start)
+    return doc, colours.reshape(-1, 4)
