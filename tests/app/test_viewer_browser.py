@@ -9,6 +9,7 @@ from __future__ import annotations
 import io
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -92,23 +93,35 @@ def _wait_for_sphere(shoot: Any, page: Any, name: str) -> tuple[bytes, tuple[flo
     return shot, fractions
 
 
-def test_viewer_page_shows_the_coloured_sphere(live: LiveApp, browser: Any) -> None:
-    context = browser.new_context(viewport={"width": 1100, "height": 800},
-                                  accept_downloads=True)
-    page = context.new_page()
-    errors: list[str] = []
-    page.on("pageerror", lambda exc: errors.append(str(exc)))
+@contextmanager
+def _logged_in_page(browser: Any, live: LiveApp, **context_args: Any) -> Iterator[Any]:
+    """A page of a fresh browser context, logged in as the clinician."""
+    context = browser.new_context(**context_args)
     try:
+        page = context.new_page()
         _login(page, live.base_url)
+        yield page
+    finally:
+        context.close()
+
+
+def _assert_graded_map(fractions: tuple[float, ...]) -> None:
+    total, yellow_green, blue_teal = fractions
+    assert total > 0.03, f"no coloured sphere on screen: {fractions}"
+    assert yellow_green > 0.005 and blue_teal > 0.005, f"not a graded map: {fractions}"
+
+
+def test_viewer_page_shows_the_coloured_sphere(live: LiveApp, browser: Any) -> None:
+    with _logged_in_page(browser, live, viewport={"width": 1100, "height": 800},
+                         accept_downloads=True) as page:
+        errors: list[str] = []
+        page.on("pageerror", lambda exc: errors.append(str(exc)))
         page.goto(f"{live.base_url}/viewer/analyses/{live.analysis_id}")
         page.wait_for_selector("canvas", timeout=60_000)
         # The scene arrives over the relay after the page; wait until the controls are
         # there and the sphere is drawn (WebGL in software can take a few seconds).
         page.get_by_text("Mesh resolution").first.wait_for(timeout=60_000)
-        _, fractions = _wait_for_sphere(page.screenshot, page, "viewer-sphere.png")
-        total, yellow_green, blue_teal = fractions
-        assert total > 0.03, f"no coloured sphere on screen: {fractions}"
-        assert yellow_green > 0.005 and blue_teal > 0.005, f"not a graded map: {fractions}"
+        _assert_graded_map(_wait_for_sphere(page.screenshot, page, "viewer-sphere.png")[1])
         assert not errors, errors
 
         # "Save image" renders the view in the browser and downloads a PNG.
@@ -121,15 +134,10 @@ def test_viewer_page_shows_the_coloured_sphere(live: LiveApp, browser: Any) -> N
         assert data[:8] == b"\x89PNG\r\n\x1a\n"
         assert download.suggested_filename.endswith(".png")
         assert viridis_fraction(data)[0] > 0.03
-    finally:
-        context.close()
 
 
 def test_result_page_embeds_the_viewer(live: LiveApp, browser: Any) -> None:
-    context = browser.new_context(viewport={"width": 1200, "height": 1000})
-    page = context.new_page()
-    try:
-        _login(page, live.base_url)
+    with _logged_in_page(browser, live, viewport={"width": 1200, "height": 1000}) as page:
         page.goto(f"{live.base_url}/analyses/{live.analysis_id}")
         frame_el = page.locator("iframe#viewer-frame")
         frame_el.scroll_into_view_if_needed()
@@ -138,26 +146,16 @@ def test_result_page_embeds_the_viewer(live: LiveApp, browser: Any) -> None:
         frame.get_by_text("Mesh resolution").first.wait_for(timeout=60_000)
         # the necrosis toggle is offered for this hip
         frame.get_by_text("Show", exact=True).first.wait_for(timeout=10_000)
-        _, (total, yellow_green, blue_teal) = _wait_for_sphere(
-            frame_el.screenshot, page, "result-page-viewer.png")
-        assert total > 0.03 and yellow_green > 0.005 and blue_teal > 0.005
-    finally:
-        context.close()
+        _assert_graded_map(
+            _wait_for_sphere(frame_el.screenshot, page, "result-page-viewer.png")[1])
 
 
 def test_static_scene_file_plays_in_the_bundled_client(live: LiveApp, browser: Any) -> None:
-    context = browser.new_context(viewport={"width": 1000, "height": 750})
-    page = context.new_page()
-    try:
-        _login(page, live.base_url)
+    with _logged_in_page(browser, live, viewport={"width": 1000, "height": 750}) as page:
         page.goto(f"{live.base_url}/viewer/analyses/{live.analysis_id}/static")
         assert "playbackPath=" in page.url
         page.wait_for_selector("canvas", timeout=60_000)
-        _, (total, yellow_green, blue_teal) = _wait_for_sphere(
-            page.screenshot, page, "static-scene.png")
-        assert total > 0.03 and yellow_green > 0.005 and blue_teal > 0.005
-    finally:
-        context.close()
+        _assert_graded_map(_wait_for_sphere(page.screenshot, page, "static-scene.png")[1])
 
 
 def test_viewer_page_without_login_shows_no_scene(live: LiveApp, browser: Any) -> None:
