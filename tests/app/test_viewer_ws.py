@@ -309,3 +309,28 @@ def test_static_scene_file_for_playback(live: LiveApp) -> None:
     assert crafted.status_code == 303
     res = login(live.base_url, "res")
     assert res.get(f"/viewer/analyses/{live.analysis_id}/scene.viser").status_code == 404
+
+
+def test_lifespan_starts_and_stops_the_viewer_service(tmp_path: Path) -> None:
+    import httpx
+
+    from app.core.config import Settings
+    from app.main import create_app
+    from app.viewer.service import ViewerService
+
+    settings = Settings(database_url=f"sqlite:///{tmp_path / 'v.db'}", data_dir=tmp_path,
+                        secret_key="s" * 40, environment="test")
+    app = create_app(settings)
+
+    async def during_lifespan() -> tuple[Any, bool, int]:
+        async with app.router.lifespan_context(app):
+            service = app.state.viewer
+            transport = httpx.ASGITransport(app=app)
+            async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+                r = await c.get("/viewer/analyses/1", follow_redirects=False)
+            return service, service.running, r.status_code
+
+    service, running, status = run_async(during_lifespan())
+    assert isinstance(service, ViewerService) and running
+    assert status == 303  # a page of the app: login first
+    assert not service.running

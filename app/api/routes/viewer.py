@@ -237,7 +237,12 @@ async def _relay(websocket: WebSocket, analysis_id: int, kind: str) -> None:
         return
 
     service = service_for(websocket.app)
-    ticket = await run_in_threadpool(service.issue_ticket, request)
+    try:
+        ticket = await run_in_threadpool(service.issue_ticket, request)
+    except Exception:  # noqa: BLE001 - viser could not start: refuse, do not crash
+        log.exception("viewer service unavailable")
+        await websocket.close(code=_POLICY)
+        return
     try:
         upstream = await websockets.connect(
             service.upstream_url(ticket),
