@@ -79,14 +79,12 @@ class HipAnalysis:
 
 
 def _finish(R, theta_R, force, r, theta_ce, body_mass, cap, R_model=None):
-    check_range("r_mm", r)
-    check_range("ce_deg", theta_ce)
     weight = None
     if body_mass is not None:
         check_range("weight_kg", body_mass)
         weight = float(body_mass) * GRAVITY
     if R_model is not None:  # frontal-plane force of the reduction model
-        stress = contact_stress_frontal(float(np.linalg.norm(R)), theta_R, theta_ce, r)
+        stress = contact_stress_frontal(float(force.magnitude), theta_R, theta_ce, r)
     else:
         stress = contact_stress(R, theta_ce, r)
     nec = None

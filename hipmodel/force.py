@@ -190,13 +190,16 @@ def resultant_force(
     shape = arrays[0].shape
     flat = [a.ravel() for a in arrays]
     n = flat[0].size
-    R = np.empty((n, 3))
-    sigma = np.empty((n, 3))
-    forces = np.empty((n, 9))
-    valid = np.empty(n, dtype=bool)
-    for s in range(0, n, chunk):
-        sl = slice(s, s + chunk)
-        R[sl], sigma[sl], forces[sl], valid[sl] = _solve_flat(*(f[sl] for f in flat))
+    if n <= chunk:  # one block: no copies
+        R, sigma, forces, valid = _solve_flat(*flat)
+    else:
+        R = np.empty((n, 3))
+        sigma = np.empty((n, 3))
+        forces = np.empty((n, 9))
+        valid = np.empty(n, dtype=bool)
+        for s in range(0, n, chunk):
+            sl = slice(s, s + chunk)
+            R[sl], sigma[sl], forces[sl], valid[sl] = _solve_flat(*(f[sl] for f in flat))
     if strict and not valid.all():
         i = int(np.flatnonzero(~valid)[0])
         raise ModelDomainError(
@@ -206,10 +209,11 @@ def resultant_force(
             f"σ/W_B = {np.array2string(sigma[i], precision=1)} m⁻²)"
             + (f" for hip {i}" if n > 1 else ""),
         )
-    R[~valid] = np.nan
-    sigma[~valid] = np.nan
-    forces[~valid] = np.nan
-    mag = np.sqrt(np.einsum("ni,ni->n", R, R))
+    if not valid.all():
+        R[~valid] = np.nan
+        sigma[~valid] = np.nan
+        forces[~valid] = np.nan
+    mag = np.sqrt(R[:, 0] ** 2 + R[:, 1] ** 2 + R[:, 2] ** 2)
     theta = np.arctan2(-R[:, 2], R[:, 0])
     return ForceResult(
         R=R.reshape(shape + (3,)),
