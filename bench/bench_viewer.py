@@ -4,7 +4,9 @@ Prints, for hip A of the spec (with necrosis) at several mesh resolutions:
 (a) the pure scene description (mesh, stress field, colours, geometry, legend),
 (b) its glTF export (what ``add_mesh_trimesh`` sends), and (c) a cached lookup through
 the service's scene cache. Then (d) the time from a websocket connection to the private
-viser server until the sphere mesh has arrived (scene built per client, not cached).
+viser server until the sphere mesh has arrived, (e) the ``.viser`` file export, and
+(f) the same connection through the whole application (uvicorn, login cookie, access
+check, ticket, relay) on a temporary SQLite database.
 
 Run: ``.venv/bin/python bench/bench_viewer.py [--repeat 20]``
 """
@@ -46,7 +48,7 @@ def _names(frame: bytes) -> list[str]:
     return [m.get("name", "") for m in msgspec.msgpack.decode(inner)["messages"]]
 
 
-async def first_mesh(url: str) -> float:
+async def first_mesh(url: str, headers: dict[str, str] | None = None) -> float:
     """Seconds from connecting until the sphere's glTF message arrives."""
     import msgspec
     import websockets
@@ -58,6 +60,7 @@ async def first_mesh(url: str) -> float:
         "up_direction": [0.0, 0.0, 1.0]})
     t0 = time.perf_counter()
     async with websockets.connect(url, subprotocols=[websockets.Subprotocol(SUBPROTOCOL)],
+                                  additional_headers=headers or {},
                                   max_size=64 * 1024 * 1024) as ws:
         await ws.send(camera)
         while True:
@@ -107,8 +110,73 @@ def main() -> None:
             latencies.append(asyncio.run(first_mesh(url)) * 1e3)
         print(f"connect → sphere mesh received (private server, default resolution): "
               f"median {statistics.median(latencies):.0f} ms, best {min(latencies):.0f} ms")
+        t0 = time.perf_counter()
+        service.export_scene(request)
+        first = (time.perf_counter() - t0) * 1e3
+        e_med, _ = timed(lambda: service.export_scene(request), args.repeat)
+        print(f".viser scene file: first {first:.0f} ms, cached {e_med * 1e3:.0f} µs, "
+              f"{len(service.export_scene(request)) / 1024:.0f} KiB")
     finally:
         service.stop()
+
+    relay_latency(inputs)
+
+
+def relay_latency(inputs: dict) -> None:  # type: ignore[type-arg]
+    """Connect → sphere mesh through the whole app: uvicorn, login cookie, access check,
+    ticket, relay (SQLite in a temporary directory)."""
+    import re
+    import socket
+    import tempfile
+    import threading
+    from pathlib import Path
+
+    import httpx
+    import uvicorn
+
+    from app.core.config import Settings
+    from app.core.db import Database
+    from app.main import create_app
+    from app.services.analyses import create_analysis
+    from app.services.users import create_user
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench-viewer-"))
+    url = f"sqlite:///{tmp / 'bench.db'}"
+    db = Database(url)
+    db.migrate()
+    with db.session() as session:
+        user, _ = create_user(session, username="bench", role="clinician",
+                              password="bench-password")
+        analysis_id = create_analysis(session, HIP_A, user=user).id
+        session.commit()
+    db.dispose()
+    app = create_app(Settings(database_url=url, data_dir=tmp, secret_key="b" * 40,
+                              environment="test"))
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port,
+                                           log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    while not server.started:
+        time.sleep(0.05)
+    try:
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}") as http:
+            token = re.search(r'name="csrf_token" value="([^"]+)"', http.get("/login").text)
+            assert token is not None
+            http.post("/login", data={"username": "bench", "password": "bench-password",
+                                      "csrf_token": token.group(1), "next": "/"})
+            cookie = "; ".join(f"{c.name}={c.value}" for c in http.cookies.jar)
+        ws_url = f"ws://127.0.0.1:{port}/viewer/analyses/{analysis_id}"
+        latencies = [asyncio.run(first_mesh(ws_url, {"Cookie": cookie})) * 1e3
+                     for _ in range(5)]
+        print(f"connect → sphere mesh through the app's relay (login, access check, "
+              f"ticket): median {statistics.median(latencies):.0f} ms, "
+              f"best {min(latencies):.0f} ms, first {latencies[0]:.0f} ms")
+    finally:
+        server.should_exit = True
+        thread.join(timeout=15)
 
 
 if __name__ == "__main__":
