@@ -46,6 +46,15 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
+def _cpu_seconds(pid: int) -> float | None:
+    """User + system CPU time of a process [s] (Linux /proc; None elsewhere)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def _seed(url: str) -> str:
     sys.path.insert(0, str(ROOT))
     from app.core.db import Database
@@ -96,6 +105,18 @@ class _Conn:
             self.writer.close()
 
 
+def _measure(server_pid: int, port: int, key: str, path: str, body: bytes, clients: int,
+             requests: int, seconds: float, expect: int) -> dict[str, Any]:
+    """One load phase, with the server's CPU time per request (robust to other load on
+    the machine, unlike requests/s)."""
+    cpu0 = _cpu_seconds(server_pid)
+    out = asyncio.run(_load(port, key, path, body, clients, requests, seconds, expect))
+    cpu1 = _cpu_seconds(server_pid)
+    if cpu0 is not None and cpu1 is not None:
+        out["server_cpu_ms_per_request"] = round((cpu1 - cpu0) / out["requests"] * 1e3, 3)
+    return out
+
+
 async def _load(port: int, key: str, path: str, body: bytes, clients: int, requests: int,
                 seconds: float, expect: int) -> dict[str, Any]:
     latencies: list[float] = []
@@ -141,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = ap.parse_args(argv)
 
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     tmp = Path(tempfile.mkdtemp(prefix="hipstress-bench-"))
     url = f"sqlite:///{tmp / 'bench.db'}"
     key = _seed(url)
@@ -151,7 +173,8 @@ def main(argv: list[str] | None = None) -> int:
     exe = str(Path(sys.executable).with_name("hipstress"))
     server = subprocess.Popen([exe, "serve", "--port", str(port)], env=env, cwd=tmp,
                               stdout=subprocess.DEVNULL, stderr=open(tmp / "server.log", "wb"))
-    out: dict[str, Any] = {"store": [], "compute": [], "pdf": {}}
+    out: dict[str, Any] = {"load_average_before": load, "store": [], "compute": [],
+                           "pdf": {}}
     try:
         base = f"http://127.0.0.1:{port}"
         for _ in range(300):
@@ -169,12 +192,11 @@ def main(argv: list[str] | None = None) -> int:
         store_path = f"/api/v1/patients/{pid}/analyses"
         asyncio.run(_load(port, key, store_path, body, 8, 200, 5, 201))  # warm-up
         for c in args.clients:
-            out["store"].append(asyncio.run(
-                _load(port, key, store_path, body, c, args.requests, args.seconds, 201)))
+            out["store"].append(_measure(server.pid, port, key, store_path, body, c,
+                                         args.requests, args.seconds, 201))
         for c in args.clients:
-            out["compute"].append(asyncio.run(
-                _load(port, key, "/api/v1/compute", body, c, args.requests, args.seconds,
-                      200)))
+            out["compute"].append(_measure(server.pid, port, key, "/api/v1/compute", body, c,
+                                           args.requests, args.seconds, 200))
         time.sleep(2)  # let the start-up warm-up of the PDF renderer finish
         first, cached = [], []
         with httpx.Client(base_url=base, headers=h, timeout=60) as c:
@@ -202,7 +224,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
-    print(f"HIPSTRESS API on loopback, SQLite, 1 uvicorn worker, {os.cpu_count()} CPUs")
+    print(f"HIPSTRESS API on loopback, SQLite, 1 uvicorn worker, {os.cpu_count()} CPUs, "
+          f"load average before the run {load:.2f}")
     for title, rows in (("compute and store  POST /api/v1/patients/{id}/analyses",
                          out["store"]), ("compute only       POST /api/v1/compute",
                                          out["compute"])):
@@ -210,7 +233,8 @@ def main(argv: list[str] | None = None) -> int:
         for r in rows:
             print(f"  {r['clients']:>3} clients: {r['per_s']:8.1f} req/s  p50 {r['p50_ms']:7.2f}"
                   f" ms  p99 {r['p99_ms']:7.2f} ms  ({r['requests']} requests, "
-                  f"{r['errors']} errors)")
+                  f"{r['errors']} errors; server CPU "
+                  f"{r.get('server_cpu_ms_per_request', float('nan')):.2f} ms/request)")
     p = out["pdf"]
     print(f"report PDF: first request {p['first_median_ms']} ms (median of "
           f"{len(p['first_ms'])}: {p['first_ms']}), cached {p['cached_median_ms']} ms, "

@@ -74,6 +74,11 @@ class _SerialWriteSession(Session):
             self.rollback()
             raise
 
+    def execute(self, statement: Any, *args: Any, **kwargs: Any) -> Any:
+        if getattr(statement, "is_dml", False):  # INSERT/UPDATE/DELETE outside a flush
+            self._take()
+        return super().execute(statement, *args, **kwargs)
+
     def commit(self) -> None:
         try:
             super().commit()

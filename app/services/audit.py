@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
-from sqlalchemy import select
+from typing import cast
+
+from sqlalchemy import Table, insert, select
 from sqlalchemy.orm import Session
 
-from app.models import AuditEvent, User
+from app.models import AuditEvent, User, utcnow
 
 __all__ = ["record", "record_access", "recent"]
+
+_TABLE = cast(Table, AuditEvent.__table__)
 
 
 def record(session: Session, *, user: User | None, action: str, entity: str | None = None,
@@ -24,7 +28,10 @@ def record(session: Session, *, user: User | None, action: str, entity: str | No
     channel : str
         ``"web"``, ``"api"`` or ``"cli"``.
     """
-    session.add(AuditEvent(
+    # A plain INSERT in the caller's transaction: audit rows are never read back in the
+    # same request, so they need none of the ORM's bookkeeping (a second flush).
+    session.execute(insert(_TABLE).values(
+        at=utcnow(),
         user_id=user.id if user is not None else None,
         actor=actor or (user.username if user is not None else "system"),
         action=action, entity=entity, entity_id=entity_id, channel=channel,
