@@ -334,3 +334,14 @@ def test_lifespan_starts_and_stops_the_viewer_service(tmp_path: Path) -> None:
     assert isinstance(service, ViewerService) and running
     assert status == 303  # a page of the app: login first
     assert not service.running
+
+
+def test_same_origin_behind_a_proxy_is_accepted(live: LiveApp) -> None:
+    """A reverse proxy that rewrites Host still passes the public name on."""
+    http = login(live.base_url, "clin")
+    url = f"{live.ws_url}/viewer/analyses/{live.analysis_id}"
+    headers = {"Cookie": cookie_header(http), "Origin": "https://hip.example",
+               "X-Forwarded-Host": "hip.example"}
+    messages = run_async(_collect(url, headers, until={("GlbMessage", "/hip/sphere")},
+                                  controls=set()))
+    assert any(m.get("name") == "/hip/sphere" for m in messages)

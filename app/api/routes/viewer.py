@@ -190,7 +190,11 @@ def _same_origin(conn: WebSocket) -> bool:
     origin = conn.headers.get("origin")
     if origin is None:  # non-browser clients (API keys, tests)
         return True
-    return urlsplit(origin).netloc.lower() == conn.headers.get("host", "").lower()
+    # Behind a reverse proxy that rewrites Host, the public name is X-Forwarded-Host. A
+    # page cannot set either header on a browser's websocket handshake, so accepting
+    # both keeps cross-site pages out.
+    hosts = {conn.headers.get("host", ""), conn.headers.get("x-forwarded-host", "")}
+    return urlsplit(origin).netloc.lower() in {h.lower() for h in hosts if h}
 
 
 def _blocked(data: bytes) -> bool:
