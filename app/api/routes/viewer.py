@@ -255,7 +255,7 @@ async def _relay(websocket: WebSocket, analysis_id: int, kind: str) -> None:
             compression=None,
             open_timeout=10,
         )
-    except (OSError, websockets.InvalidHandshake, TimeoutError):
+    except (OSError, websockets.WebSocketException, TimeoutError):
         service.revoke(ticket)
         log.exception("viewer upstream unavailable")
         await websocket.close(code=_UNAVAILABLE)
