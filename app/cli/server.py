@@ -96,16 +96,26 @@ def _serve(args: argparse.Namespace) -> int:
     return 0
 
 
-def _users_add(args: argparse.Namespace) -> int:
+def _call(fn: Any, **kwargs: Any) -> tuple[Any, int]:
+    """Run a service function in a session: ``(result, 0)``, or ``(None, 2)`` after
+    printing the domain error (duplicate name, unknown user, short password ...)."""
     from app.services.errors import DomainError
-    from app.services.users import create_user
 
     with _database().session() as session:
         try:
-            user, pw = create_user(session, username=args.username, role=args.role,
-                                   password=_password(args))
+            return fn(session, **kwargs), 0
         except DomainError as exc:
-            return _fail(exc)
+            return None, _fail(exc)
+
+
+def _users_add(args: argparse.Namespace) -> int:
+    from app.services.users import create_user
+
+    made, code = _call(create_user, username=args.username, role=args.role,
+                       password=_password(args))
+    if code:
+        return code
+    user, pw = made
     print(f"created {user.role} {user.username!r}")
     if not args.password_stdin:
         print(f"password: {pw}")
@@ -113,14 +123,11 @@ def _users_add(args: argparse.Namespace) -> int:
 
 
 def _users_reset(args: argparse.Namespace) -> int:
-    from app.services.errors import DomainError
     from app.services.users import reset_password
 
-    with _database().session() as session:
-        try:
-            pw = reset_password(session, username=args.username, password=_password(args))
-        except DomainError as exc:
-            return _fail(exc)
+    pw, code = _call(reset_password, username=args.username, password=_password(args))
+    if code:
+        return code
     print(f"password of {args.username!r} reset")
     if not args.password_stdin:
         print(f"password: {pw}")
@@ -139,28 +146,22 @@ def _users_list(args: argparse.Namespace) -> int:
 
 
 def _keys_create(args: argparse.Namespace) -> int:
-    from app.services.errors import DomainError
     from app.services.users import create_api_key
 
-    with _database().session() as session:
-        try:
-            k = create_api_key(session, name=args.name, role=args.role)
-        except DomainError as exc:
-            return _fail(exc)
+    k, code = _call(create_api_key, name=args.name, role=args.role)
+    if code:
+        return code
     print(f"API key {k.name!r} ({k.role}); it is shown only once:", file=sys.stderr)
     print(k.key)
     return 0
 
 
 def _keys_revoke(args: argparse.Namespace) -> int:
-    from app.services.errors import DomainError
     from app.services.users import revoke_api_key
 
-    with _database().session() as session:
-        try:
-            revoke_api_key(session, name=args.name)
-        except DomainError as exc:
-            return _fail(exc)
+    _, code = _call(revoke_api_key, name=args.name)
+    if code:
+        return code
     print(f"API key {args.name!r} revoked")
     return 0
 

@@ -8,7 +8,7 @@ message beside each field (status 422), never an error page.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 from urllib.parse import urlencode
 
 from fastapi import APIRouter, Depends, Path, Query, Request
@@ -25,7 +25,7 @@ from app.services import patients as patients_service
 from app.services.errors import DomainError, Forbidden, InvalidInput
 from app.services.patients import PatientData
 from app.services.users import authenticate, change_password
-from app.web.render import check_csrf, render
+from app.web.render import attachment, check_csrf, render
 from hipmodel.validation import PARAMETERS, ModelDomainError
 
 __all__ = ["router", "HIP_FIELDS", "OPTIONAL_FIELDS", "parse_analysis_form"]
@@ -424,26 +424,23 @@ def analysis_report_pdf(request: Request, analysis_id: Id, user: PageUser,
     _audit_read(session, user, a, "analysis.report_pdf")
     pdf = reports.report_pdf(request.app.state.templates.env, session, a, user,
                              base_dir=request.app.state.settings.static_dir.parent)
-    return Response(pdf, media_type="application/pdf", headers={
-        "Content-Disposition": f'attachment; filename="hipstress-analysis-{a.id}.pdf"'})
+    return attachment(pdf, "application/pdf", f"hipstress-analysis-{a.id}.pdf")
 
 
-@router.get("/analyses/{analysis_id}/export.json")
-def analysis_json(analysis_id: Id, user: PageUser, session: SessionDep) -> Response:
+_EXPORTS = {"json": (reports.export_json, "application/json"),
+            "csv": (reports.export_csv, "text/csv; charset=utf-8")}
+
+
+@router.get("/analyses/{analysis_id}/export.{fmt}")
+def analysis_export(analysis_id: Id, fmt: Literal["json", "csv"], user: PageUser,
+                    session: SessionDep) -> Response:
+    """The stored analysis as a file other programs read (JSON, or CSV rows
+    ``quantity,value,unit``)."""
     a = analyses_service.get_analysis_for_user(session, analysis_id, user)
-    _audit_read(session, user, a, "analysis.export_json")
-    body = reports.export_json(analyses_service.analysis_public(a))
-    return Response(body, media_type="application/json", headers={
-        "Content-Disposition": f'attachment; filename="hipstress-analysis-{a.id}.json"'})
-
-
-@router.get("/analyses/{analysis_id}/export.csv")
-def analysis_csv(analysis_id: Id, user: PageUser, session: SessionDep) -> Response:
-    a = analyses_service.get_analysis_for_user(session, analysis_id, user)
-    _audit_read(session, user, a, "analysis.export_csv")
-    body = reports.export_csv(analyses_service.analysis_public(a))
-    return Response(body, media_type="text/csv; charset=utf-8", headers={
-        "Content-Disposition": f'attachment; filename="hipstress-analysis-{a.id}.csv"'})
+    _audit_read(session, user, a, f"analysis.export_{fmt}")
+    writer, media_type = _EXPORTS[fmt]
+    body = writer(analyses_service.analysis_public(a))
+    return attachment(body.encode(), media_type, f"hipstress-analysis-{a.id}.{fmt}")
 
 
 # --- administration ------------------------------------------------------------------

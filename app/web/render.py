@@ -13,7 +13,8 @@ from markupsafe import Markup, escape
 from app.core.security import csrf_matches, new_csrf_token
 from app.services.errors import Forbidden
 
-__all__ = ["symbol", "make_templates", "render", "error_page", "csrf_token", "check_csrf"]
+__all__ = ["attachment", "symbol", "make_templates", "render", "error_page", "csrf_token",
+           "check_csrf"]
 
 _CSRF_KEY = "csrf"
 _SUB = re.compile(r"_([A-Za-z0-9]+)")
@@ -58,6 +59,12 @@ def render(request: Request, name: str, context: dict[str, Any] | None = None,
     ctx.setdefault("user", getattr(request.state, "page_user", None))
     templates: Jinja2Templates = request.app.state.templates
     return templates.TemplateResponse(request, name, ctx, status_code=status_code)
+
+
+def attachment(body: bytes, media_type: str, filename: str) -> Response:
+    """A file download (``Content-Disposition: attachment``)."""
+    return Response(body, media_type=media_type,
+                    headers={"Content-Disposition": f'attachment; filename="{filename}"'})
 
 
 def error_page(request: Request, status_code: int, message: str) -> Response:

@@ -199,6 +199,9 @@ def test_researcher_pages(live_server: LiveServer) -> None:
         assert r.status_code == 303
         data = json.loads(c.get(r.headers["location"] + "/export.json").text)
         assert data["patient_id"] is None
+        listing = c.get("/analyses")
+        assert listing.status_code == 200 and f'href="/analyses/{data["id"]}"' in listing.text
+        assert c.get(r.headers["location"] + "/export.xml").status_code == 422
 
 
 def test_bad_inputs_never_500(live_server: LiveServer) -> None:

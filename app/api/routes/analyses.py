@@ -13,6 +13,7 @@ from app.api.schemas import AnalysisCreate, AnalysisPublic, Page
 from app.core.db import get_database
 from app.services import analyses as analyses_service
 from app.services import audit, reports
+from app.web.render import attachment
 
 __all__ = ["router"]
 
@@ -73,5 +74,4 @@ def report_pdf(analysis_id: AnalysisId, request: Request, user: CurrentUser,
                         entity_id=a.id, channel="api")
     pdf = reports.report_pdf(request.app.state.templates.env, session, a, user,
                              base_dir=request.app.state.settings.static_dir.parent)
-    return Response(pdf, media_type="application/pdf", headers={
-        "Content-Disposition": f'attachment; filename="hipstress-analysis-{a.id}.pdf"'})
+    return attachment(pdf, "application/pdf", f"hipstress-analysis-{a.id}.pdf")
