@@ -345,3 +345,32 @@ def test_same_origin_behind_a_proxy_is_accepted(live: LiveApp) -> None:
     messages = run_async(_collect(url, headers, until={("GlbMessage", "/hip/sphere")},
                                   controls=set()))
     assert any(m.get("name") == "/hip/sphere" for m in messages)
+
+
+def test_each_connection_gets_the_analysis_it_asked_for(live: LiveApp) -> None:
+    """Two browsers at once, two analyses: each scene matches its own stored result."""
+    import asyncio
+
+    http = login(live.base_url, "clin")
+    headers = {"Cookie": cookie_header(http)}
+    until = {("LabelMessage", "/hip/pole_label"), ("GlbMessage", "/hip/sphere")}
+    ids = (live.analysis_id, live.other_analysis_id)
+
+    async def both() -> list[list[dict[str, Any]]]:
+        return list(await asyncio.gather(*(
+            _collect(f"{live.ws_url}/viewer/analyses/{i}", headers, until=until,
+                     controls={"Mesh resolution"}) for i in ids)))
+
+    scenes = run_async(both())
+    for analysis_id, messages in zip(ids, scenes, strict=True):
+        stored = http.get(f"/api/v1/analyses/{analysis_id}").json()["results"]
+        label = next(m for m in messages if m.get("name") == "/hip/pole_label")
+        assert f"p_max = {stored['stress']['pmax_mpa']:.2f} MPa" in label["props"]["text"]
+        title = [m["props"].get("_markdown", "") for m in messages
+                 if m["type"] == "GuiMarkdownMessage"]
+        updates = [json.dumps(m.get("updates", {})) for m in messages
+                   if m["type"] == "GuiUpdateMessage"]
+        assert any(f"Analysis {analysis_id}" in t for t in title + updates)
+    labels = [next(m for m in s if m.get("name") == "/hip/pole_label")["props"]["text"]
+              for s in scenes]
+    assert labels[0] != labels[1]

@@ -30,10 +30,12 @@ class LiveApp:
     ws_url: str
     analysis_id: int  # hip A with necrosis, of a patient (clinician's)
     own_analysis_id: int  # an anonymous analysis of the researcher (no patient)
+    other_analysis_id: int  # the same patient's hip with ϑCE = 24° (clinician's)
 
 
-def seed(database_url: str) -> tuple[int, int]:
-    """One patient with hip A (by ``clin``) and one anonymous analysis (by ``res``)."""
+def seed(database_url: str) -> tuple[int, int, int]:
+    """One patient with hip A and a second hip (by ``clin``), and one anonymous analysis
+    (by ``res``)."""
     from app.core.db import Database
     from app.schemas.inputs import HipInputs
     from app.services.analyses import create_analysis
@@ -49,16 +51,19 @@ def seed(database_url: str) -> tuple[int, int]:
         a = create_analysis(session, HipInputs(**HIP_A), user=clin, patient_id=patient.id)
         anon = {k: v for k, v in HIP_A.items() if k != "necrosis"}
         b = create_analysis(session, HipInputs(**anon), user=res)
+        c = create_analysis(session, HipInputs(**{**anon, "ce_deg": 24.0}), user=clin,
+                            patient_id=patient.id)
         session.commit()
-        ids = (a.id, b.id)
+        ids = (a.id, b.id, c.id)
     db.dispose()
     return ids
 
 
 def live_app(server: Any) -> LiveApp:
     """Viewer records on the database of the conftest's ``live_server``."""
-    analysis_id, own_id = seed(server.database_url)
-    return LiveApp(server.url, server.url.replace("http://", "ws://"), analysis_id, own_id)
+    analysis_id, own_id, other_id = seed(server.database_url)
+    return LiveApp(server.url, server.url.replace("http://", "ws://"), analysis_id, own_id,
+                   other_id)
 
 
 def login(base_url: str, username: str, password: str = PASSWORD) -> httpx.Client:
