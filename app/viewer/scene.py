@@ -295,7 +295,8 @@ class StressScene:
     acetabular_axis : ndarray (1, 2, 3) float32
         Segment along the acetabular axis of symmetry.
     axes : tuple of AxisArrow
-        Anatomical axes superior, lateral, anterior (the pelvic frame).
+        Anatomical axes superior, lateral, anterior, labelled with the pelvic (model)
+        frame axes they are the negatives of (x down, y posterior, z medial).
     camera_position, camera_look_at, camera_up : ndarray (3,)
         Initial view from above.
     legend_html : str
@@ -580,9 +581,10 @@ def build_stress_scene(
     axes = tuple(
         AxisArrow(name, label, np.array([[np.zeros(3), d * 1.7]], dtype=np.float32), colour)
         for name, label, d, colour in (
-            ("lateral", "lateral", np.array([1.0, 0.0, 0.0]), (200, 40, 40)),
-            ("anterior", "anterior", np.array([0.0, 1.0, 0.0]), (30, 150, 60)),
-            ("superior", "superior", np.array([0.0, 0.0, 1.0]), (40, 80, 210)),
+            # labelled with the pelvic (model) frame axis each one is the negative of
+            ("lateral", "lateral (−z)", np.array([1.0, 0.0, 0.0]), (200, 40, 40)),
+            ("anterior", "anterior (−y)", np.array([0.0, 1.0, 0.0]), (30, 150, 60)),
+            ("superior", "superior (−x)", np.array([0.0, 0.0, 1.0]), (40, 80, 210)),
         )
     )
 

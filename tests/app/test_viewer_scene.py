@@ -163,6 +163,11 @@ def test_rim_lies_on_the_acetabular_great_circle(hip_a: Any) -> None:
     pts = s.rim.reshape(-1, 3).astype(float)
     assert_allclose(pts @ _world_axis(inputs), 0.0, atol=1e-5)
     assert {a.name for a in s.axes} == {"superior", "lateral", "anterior"}
+    for a in s.axes:  # each label names the model axis it is the negative of
+        tip = a.points[0, 1].astype(float)
+        axis = "xyz"[int(np.argmax(np.abs(MODEL_TO_WORLD.T @ tip)))]
+        assert a.label.endswith(f"(−{axis})")
+        assert_allclose(model_to_world(-np.eye(3)["xyz".index(axis)]) * 1.7, tip, atol=1e-6)
 
 
 def test_units_without_weight_and_pole_outside_the_weight_bearing_area(
