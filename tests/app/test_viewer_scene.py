@@ -251,3 +251,17 @@ def test_muscle_scene_refuses_an_unknown_criterion(hip_a: Any) -> None:
 
     with pytest.raises(KeyError, match="F3"):
         build_muscle_scene(hip_a[0], criterion="no-such-criterion")
+
+
+def test_public_surface_is_explicit() -> None:
+    import app.api.routes.viewer as routes
+    import app.viewer as viewer
+    import app.viewer.scene as scene
+    import app.viewer.service as service
+
+    for module in (viewer, scene, service, routes):
+        names = module.__all__
+        assert len(names) == len(set(names)), module.__name__
+        missing = [n for n in names if not hasattr(module, n)]
+        assert not missing, (module.__name__, missing)
+    assert callable(viewer.lifespan_hooks)
