@@ -81,6 +81,10 @@ def _serve(args: argparse.Namespace) -> int:
     from app.services.users import ensure_admin
 
     settings = get_settings()
+    try:
+        settings.resolved_secret_key()
+    except ValueError as exc:  # production without a proper HIPSTRESS_SECRET_KEY
+        return _fail(exc)
     configure_logging(settings.log_level, json_lines=settings.log_json)
     db = _database()
     with db.session() as session:

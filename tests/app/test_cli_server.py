@@ -117,3 +117,10 @@ def test_first_start_prints_one_time_admin_password(tmp_path: Path) -> None:
     # a second start creates no second administrator and prints no password
     out = _run(tmp_path, "users", "list").stdout
     assert out.count("\tadmin\t") == 1
+
+
+def test_production_refuses_to_start_without_secret_key(tmp_path: Path) -> None:
+    env = _env(tmp_path) | {"HIPSTRESS_ENVIRONMENT": "production"}
+    r = subprocess.run([HIPSTRESS, "serve", "--port", str(free_port())], env=env,
+                       cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "HIPSTRESS_SECRET_KEY" in r.stderr
