@@ -84,9 +84,10 @@ CAP_COLOUR = (215, 48, 39, 255)
 RESOLUTIONS = (12, 120)
 
 #: Initial view (world frame, units of r): from above like the published top views,
-#: tilted 25° towards posterior so the sphere still reads as 3D; anterior is up on the
-#: screen. Every scene is normalised, so one view serves all.
-CAMERA_POSITION = 6.0 * np.array([0.0, -math.cos(math.radians(65)), math.sin(math.radians(65))])
+#: tilted 25° towards anterior so the sphere still reads as 3D; as on the report's top
+#: map (app.figures), posterior is up and lateral left on the screen. Every scene is
+#: normalised, so one view serves all.
+CAMERA_POSITION = 6.0 * np.array([0.0, math.cos(math.radians(65)), math.sin(math.radians(65))])
 CAMERA_LOOK_AT = np.array([0.0, 0.0, 0.3])
 CAMERA_UP = np.array([0.0, 0.0, 1.0])
 CAMERA_FOV = math.radians(45.0)

@@ -259,7 +259,7 @@ class ViewerService:
                 "/legend",
                 f"contact stress [{s.unit}]: viridis {lo:.3g} (purple) … {hi:.3g} (yellow);"
                 " grey: no contact",
-                position=(0.0, -1.6, -1.3), anchor="top-center")
+                position=(0.0, 1.6, -1.3), anchor="top-center")
             data: bytes = server.get_scene_serializer().serialize()
             server.scene.reset()
             return data
