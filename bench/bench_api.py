@@ -109,7 +109,7 @@ def _measure(server_pid: int, port: int, key: str, path: str, body: bytes, clien
              requests: int, seconds: float, expect: int) -> dict[str, Any]:
     """One load phase, with the server's CPU time per request (robust to other load on
     the machine, unlike requests/s)."""
-    cpu0 = _cpu_seconds(server_pid)
+    cpu0 = _cpu_seconds(server_pid) if server_pid else None
     out = asyncio.run(_load(port, key, path, body, clients, requests, seconds, expect))
     cpu1 = _cpu_seconds(server_pid)
     if cpu0 is not None and cpu1 is not None:
@@ -159,6 +159,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=20.0, help="max seconds per phase")
     ap.add_argument("--clients", type=int, nargs="+", default=[1, 32])
     ap.add_argument("--pdfs", type=int, default=5, help="analyses whose PDF is timed")
+    ap.add_argument("--workers", type=int, default=1,
+                    help="uvicorn worker processes (server CPU is then not measured)")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = ap.parse_args(argv)
 
@@ -171,7 +173,8 @@ def main(argv: list[str] | None = None) -> int:
     env.update({"HIPSTRESS_DATABASE_URL": url, "HIPSTRESS_DATA_DIR": str(tmp),
                 "HIPSTRESS_LOG_LEVEL": "WARNING", "HIPSTRESS_SECRET_KEY": "b" * 40})
     exe = str(Path(sys.executable).with_name("hipstress"))
-    server = subprocess.Popen([exe, "serve", "--port", str(port)], env=env, cwd=tmp,
+    server = subprocess.Popen([exe, "serve", "--port", str(port), "--workers",
+                               str(args.workers)], env=env, cwd=tmp,
                               stdout=subprocess.DEVNULL, stderr=open(tmp / "server.log", "wb"))
     out: dict[str, Any] = {"load_average_before": load, "store": [], "compute": [],
                            "pdf": {}}
@@ -186,16 +189,17 @@ def main(argv: list[str] | None = None) -> int:
         else:
             raise SystemExit("server did not start")
         h = {"X-API-Key": key}
+        pid_for_cpu = server.pid if args.workers == 1 else 0
         pid = httpx.post(base + "/api/v1/patients", json={"identifier": "BENCH-1"},
                          headers=h).json()["id"]
         body = json.dumps(HIP_A).encode()
         store_path = f"/api/v1/patients/{pid}/analyses"
         asyncio.run(_load(port, key, store_path, body, 8, 200, 5, 201))  # warm-up
         for c in args.clients:
-            out["store"].append(_measure(server.pid, port, key, store_path, body, c,
+            out["store"].append(_measure(pid_for_cpu, port, key, store_path, body, c,
                                          args.requests, args.seconds, 201))
         for c in args.clients:
-            out["compute"].append(_measure(server.pid, port, key, "/api/v1/compute", body, c,
+            out["compute"].append(_measure(pid_for_cpu, port, key, "/api/v1/compute", body, c,
                                            args.requests, args.seconds, 200))
         time.sleep(2)  # let the start-up warm-up of the PDF renderer finish
         first, cached = [], []
@@ -224,7 +228,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
-    print(f"HIPSTRESS API on loopback, SQLite, 1 uvicorn worker, {os.cpu_count()} CPUs, "
+    print(f"HIPSTRESS API on loopback, SQLite, {args.workers} uvicorn worker(s), "
+          f"{os.cpu_count()} CPUs, "
           f"load average before the run {load:.2f}")
     for title, rows in (("compute and store  POST /api/v1/patients/{id}/analyses",
                          out["store"]), ("compute only       POST /api/v1/compute",
