@@ -23,6 +23,7 @@ from app.api.errors import install_exception_handlers
 from app.api.routes import analyses, compute, health, patients
 from app.core.config import Settings, get_settings
 from app.core.db import Database
+from app.core.headers import SecurityHeadersMiddleware
 from app.core.logging import RequestLogMiddleware
 from app.services import reports
 from app.web.pages import router as pages_router
@@ -103,6 +104,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         same_site="lax",
         https_only=settings.cookie_secure,
     )
+    app.add_middleware(SecurityHeadersMiddleware)
     app.add_middleware(RequestLogMiddleware)
     install_exception_handlers(app)
 

@@ -217,3 +217,17 @@ def test_openapi_documents_paths(live_server: LiveServer) -> None:
     created = paths["/api/v1/patients"]["post"]["responses"]
     assert {"401", "403", "409", "422", "201"} <= set(created)
     assert "R_bw" in spec["components"]["schemas"]["ForceResult"]["properties"]
+
+
+def test_security_headers(live_server: LiveServer) -> None:
+    import httpx
+
+    with live_server.api() as c:
+        r = c.get("/api/v1/patients")
+    assert r.headers["cache-control"] == "no-store"
+    assert r.headers["x-content-type-options"] == "nosniff"
+    assert r.headers["x-frame-options"] == "SAMEORIGIN"
+    page = httpx.get(live_server.url + "/login")
+    assert page.headers["cache-control"] == "no-store"
+    css = httpx.get(live_server.url + "/static/css/app.css")
+    assert css.status_code == 200 and css.headers.get("cache-control") != "no-store"
