@@ -244,3 +244,14 @@ def test_random_form_input_never_500(live_server: LiveServer) -> None:
             assert r.status_code in (303, 404, 422), (changes, r.status_code, r.text[-300:])
 
         post()
+
+
+def test_necrosis_outside_model_is_explained(live_server: LiveServer) -> None:
+    with live_server.browser_client() as c:
+        r = _new_analysis(c, {**HIP_A, "necrosis": {"theta_deg": 22, "phi_deg": 180,
+                                                    "size_deg": 28}})
+        assert r.status_code == 303
+        page = c.get(r.headers["location"]).text
+        assert 'id="necrosis-invalid"' in page and "beyond the acetabular rim" in page
+        assert "3582" in page  # the intact results are still given
+        assert 'id="drawing-necrosis"' not in page
