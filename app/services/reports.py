@@ -14,6 +14,7 @@ import json
 import logging
 import threading
 from collections import OrderedDict
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,6 +35,7 @@ __all__ = [
     "export_json",
     "export_csv",
     "flatten",
+    "prefetch_figures",
     "warm_up",
 ]
 
@@ -150,12 +152,17 @@ def _figures_module() -> Any:
     return figures
 
 
+def _figure_key(a: Analysis, pngs: bool) -> tuple[Any, ...]:
+    # The pictures follow from the inputs and the model version alone.
+    return (json.dumps(a.inputs, sort_keys=True), a.model_version, pngs)
+
+
 def figures_for(a: Analysis, *, pngs: bool = False) -> dict[str, Any]:
     """Frontal-plane drawings (inline SVG; intact and, with necrosis, necrotic) and, with
     ``pngs``, the top and frontal stress maps as ``data:`` URIs. Missing pieces are
     ``None`` (the page says so) rather than an error."""
-    key = (a.id, a.model_version, pngs)
-    cached = _figure_cache.get(key) if a.id is not None else None
+    key = _figure_key(a, pngs)
+    cached = _figure_cache.get(key)
     if cached is not None:
         return dict(cached)
     out: dict[str, Any] = {"svg": None, "svg_necrosis": None, "png_top": None,
@@ -180,6 +187,36 @@ def figures_for(a: Analysis, *, pngs: bool = False) -> dict[str, Any]:
         _log.exception("figure rendering failed", extra={"analysis_id": a.id})
     _figure_cache.put(key, dict(out))
     return out
+
+
+_prefetcher = ThreadPoolExecutor(max_workers=1, thread_name_prefix="figure-prefetch")
+_pending: set[int] = set()
+_pending_lock = threading.Lock()
+
+
+def prefetch_figures(a: Analysis) -> bool:
+    """Render the stress-map pictures of ``a`` in the background, so that its report and
+    PDF, likely asked for next, come quickly. At most two analyses wait; beyond that the
+    call does nothing (returns False), so a burst of views cannot pile up work."""
+    if a.id is None or _figure_cache.get(_figure_key(a, True)) is not None:
+        return False
+    with _pending_lock:
+        if a.id in _pending or len(_pending) >= 2:
+            return False
+        _pending.add(a.id)
+    # A detached copy: the request's session may be closed while the picture is drawn.
+    copy = Analysis(id=a.id, inputs=dict(a.inputs), results=dict(a.results),
+                    model_version=a.model_version)
+
+    def run() -> None:
+        try:
+            figures_for(copy, pngs=True)
+        finally:
+            with _pending_lock:
+                _pending.discard(copy.id)
+
+    _prefetcher.submit(run)
+    return True
 
 
 def report_context(session: Session, a: Analysis, user: User, *,
@@ -213,7 +250,10 @@ def report_pdf(env: Environment, session: Session, a: Analysis, user: User, *,
     ``base_dir`` is the directory holding ``static/``: WeasyPrint reads the stylesheet
     from disk instead of requesting it from this server.
     """
-    key = (a.id, user.may_see_patients)
+    # Per database and record (tests run several databases in one process). Patient
+    # records are never edited, so a cached PDF stays right.
+    bind = session.get_bind()
+    key = (str(bind.engine.url), a.id, user.may_see_patients)
     cached = _pdf_cache.get(key)
     if cached is not None:
         return bytes(cached)

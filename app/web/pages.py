@@ -401,6 +401,7 @@ def analysis_page(request: Request, analysis_id: Id, user: PageUser,
                   session: SessionDep) -> Response:
     a = analyses_service.get_analysis_for_user(session, analysis_id, user)
     _audit_read(session, user, a, "analysis.read")
+    reports.prefetch_figures(a)  # the report and PDF are the likely next clicks
     ctx = reports.report_context(session, a, user, pngs=False)
     ctx["history"] = analyses_service.history(session, a, user)
     ctx["replaced_by"] = list(session.scalars(

@@ -220,3 +220,25 @@ def test_settings(tmp_path: Path) -> None:
         Settings(environment="production", data_dir=tmp_path / "new").resolved_secret_key()
     with pytest.raises(ValueError, match="32"):
         Settings(environment="production", secret_key="short").resolved_secret_key()
+
+
+def test_figure_prefetch_fills_the_cache(db: Database) -> None:
+    import time
+
+    with db.session() as s:
+        u = _people(s)
+        # inputs of their own, so that no other test has drawn these pictures already
+        a = analyses.create_analysis(s, HipInputs(**{**HIP_A_NECROSIS, "x_mm": 17.3}),
+                                     user=u["clinician"])
+    reports._figure_cache.data.clear()
+    if reports._figures_module() is None:
+        pytest.skip("app.figures not available")
+    assert reports.prefetch_figures(a) is True
+    assert reports.prefetch_figures(a) is False  # already queued
+    for _ in range(600):  # wait for the background thread (not a timing assertion)
+        if reports._figure_cache.get(reports._figure_key(a, True)) is not None:
+            break
+        time.sleep(0.05)
+    figs = reports.figures_for(a, pngs=True)
+    assert figs["png_top"].startswith("data:image/png;base64,")
+    assert reports.prefetch_figures(a) is False  # cached now
