@@ -20,7 +20,7 @@ from app.models import Analysis, Patient, User
 from app.schemas.inputs import HipInputs
 from app.services import audit
 from app.services.compute import compute
-from app.services.errors import Forbidden, InvalidInput, NotFound
+from app.services.errors import Conflict, Forbidden, InvalidInput, NotFound
 from app.services.patients import get_patient_for_user
 
 __all__ = [
@@ -84,9 +84,9 @@ def create_analysis(session: Session, inputs: HipInputs, *, user: User,
     ------
     hipmodel.ModelDomainError
         When the hip is outside the model's validity (nothing is stored).
-    NotFound, Forbidden, InvalidInput
-        For an invisible patient / previous analysis, a role without patient access, or
-        a previous analysis of another patient.
+    NotFound, Forbidden, InvalidInput, Conflict
+        For an invisible patient / previous analysis, a role without patient access,
+        a previous analysis of another patient, or a deleted patient (administrators).
     """
     if previous_id is not None:
         prev = get_analysis_for_user(session, previous_id, user)
@@ -98,7 +98,8 @@ def create_analysis(session: Session, inputs: HipInputs, *, user: User,
     if patient_id is not None:
         if not user.may_see_patients:
             raise Forbidden("your role does not give access to patient records")
-        get_patient_for_user(session, patient_id, user)
+        if get_patient_for_user(session, patient_id, user).is_deleted:
+            raise Conflict("the patient record is deleted; restore it before adding analyses")
     results = compute(inputs)
     a = Analysis(
         patient_id=patient_id,

@@ -79,6 +79,9 @@ def test_visibility_rules(db: Database) -> None:
         listed, total = patients.search_patients(s, u["admin"], include_deleted=True)
         assert total == 1 and listed[0].id == p.id
         assert patients.search_patients(s, u["admin"])[1] == 0
+        with pytest.raises(Conflict):  # no new analyses on a deleted record
+            analyses.create_analysis(s, HipInputs(**HIP_A), user=u["admin"],
+                                     previous_id=a.id)
         with pytest.raises(Forbidden):
             patients.restore_patient(s, p.id, user=other)
         patients.restore_patient(s, p.id, user=u["admin"])

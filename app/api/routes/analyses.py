@@ -23,7 +23,7 @@ AnalysisId = Annotated[int, Path(ge=1, le=2**31 - 1, description="analysis id")]
 
 
 @router.post("", response_model=AnalysisPublic, status_code=status.HTTP_201_CREATED,
-             responses=responses(401, 403, 404, 422),
+             responses=responses(401, 403, 404, 409, 422),
              summary="Compute and store an analysis without a patient")
 async def create_anonymous(request: Request, body: AnalysisCreate, user: CurrentUser,
                            session: SessionDep) -> Any:

@@ -66,7 +66,7 @@ async def read_patient(request: Request, patient_id: PatientId, user: CurrentUse
 
 @router.post("/{patient_id}/analyses", response_model=AnalysisPublic,
              status_code=status.HTTP_201_CREATED,
-             responses=responses(401, 403, 404, 422),
+             responses=responses(401, 403, 404, 409, 422),
              summary="Compute and store an analysis for a patient")
 async def create_analysis(request: Request, patient_id: PatientId, body: AnalysisCreate,
                           user: CurrentUser, session: SessionDep) -> Any:
