@@ -34,6 +34,8 @@ __all__ = [
 
 #: Key of the user id in the signed session cookie.
 SESSION_USER_KEY = "uid"
+#: Session key of the user's session epoch at login (see ``User.session_epoch``).
+SESSION_EPOCH_KEY = "epoch"
 
 SessionDep = Annotated[Session, Depends(get_session)]
 
@@ -70,6 +72,8 @@ def _session_user(conn: HTTPConnection, session: Session) -> User | None:
     user = session.get(User, uid)
     if user is None or not user.is_active or user.is_service:
         return None
+    if conn.session.get(SESSION_EPOCH_KEY) != user.session_epoch:
+        return None  # logged out (or password changed) since this cookie was issued
     return user
 
 

@@ -101,6 +101,7 @@ def reset_password(session: Session, *, username: str, password: str | None = No
     user.password_hash = hash_password(pw)
     user.must_change_password = password is None
     user.is_active = True
+    user.session_epoch += 1  # sessions opened with the old password end
     audit.record(session, user=actor, action="user.reset_password", entity="user",
                  entity_id=user.id, channel=channel)
     session.commit()
@@ -126,6 +127,7 @@ def change_password(session: Session, user: User, *, current: str, new: str,
                            field="new_password")
     user.password_hash = hash_password(new)
     user.must_change_password = False
+    user.session_epoch += 1  # other sessions opened with the old password end
     audit.record(session, user=user, action="user.change_password", entity="user",
                  entity_id=user.id, channel=channel)
     session.commit()

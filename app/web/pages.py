@@ -16,7 +16,13 @@ from fastapi.responses import RedirectResponse, Response
 from pydantic import ValidationError
 from sqlalchemy import select
 
-from app.api.deps import SESSION_USER_KEY, OptionalPageUser, PageUser, SessionDep
+from app.api.deps import (
+    SESSION_EPOCH_KEY,
+    SESSION_USER_KEY,
+    OptionalPageUser,
+    PageUser,
+    SessionDep,
+)
 from app.models import Analysis, Patient
 from app.schemas.inputs import HipInputs
 from app.services import analyses as analyses_service
@@ -102,6 +108,7 @@ def login(request: Request, session: SessionDep, form: FormData) -> Response:
                       401)
     request.session.clear()  # a fresh session (and CSRF token) after login
     request.session[SESSION_USER_KEY] = user.id
+    request.session[SESSION_EPOCH_KEY] = user.session_epoch
     return _redirect(nxt)
 
 
@@ -109,6 +116,7 @@ def login(request: Request, session: SessionDep, form: FormData) -> Response:
 def logout(request: Request, user: PageUser, session: SessionDep, form: FormData) -> Response:
     check_csrf(request, form.get("csrf_token"))
     audit.record(session, user=user, action="user.logout", entity="user", entity_id=user.id)
+    user.session_epoch += 1  # copies of this cookie stop working too
     session.commit()
     request.session.clear()
     return _redirect("/login")
@@ -135,6 +143,8 @@ def password_change(request: Request, user: PageUser, session: SessionDep,
         return render(request, "account_password.html",
                       {"errors": {exc.field or "new_password": exc.message}, "done": False},
                       422)
+    # change_password ended the user's other sessions; this one continues.
+    request.session[SESSION_EPOCH_KEY] = user.session_epoch
     return render(request, "account_password.html", {"errors": {}, "done": True})
 
 

@@ -53,6 +53,22 @@ def test_login_wrong_password_and_csrf(live_server: LiveServer) -> None:
         assert c.get("/patients").status_code == 303
 
 
+def test_logout_ends_the_session_on_the_server(live_server: LiveServer) -> None:
+    with live_server.browser_client() as c:
+        assert c.get("/patients").status_code == 200
+        stolen = dict(c.cookies)
+        r = c.post("/logout", data={"csrf_token": csrf_from(c.get("/patients").text)})
+        assert r.status_code == 303
+    # A copy of the cookie taken before the logout no longer opens anything.
+    with httpx.Client(base_url=live_server.url, cookies=stolen, follow_redirects=False) as c:
+        r = c.get("/patients")
+        assert r.status_code == 303 and r.headers["location"].startswith("/login")
+        assert c.get("/api/v1/patients").status_code == 401
+    # Logging in again works, with a new session.
+    with live_server.browser_client() as c:
+        assert c.get("/patients").status_code == 200
+
+
 def test_form_shows_three_parts_and_schematic(live_server: LiveServer) -> None:
     with live_server.browser_client() as c:
         html = c.get("/analyses/new").text
