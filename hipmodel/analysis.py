@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from hipmodel._scalar import contact_stress_frontal_scalar, resultant_force_scalar
 from hipmodel.force import ForceResult, resultant_force
 from hipmodel.indices import GRAVITY, Classification, classify
 from hipmodel.necrosis import NecrosisResult, necrosis_stress
@@ -78,17 +79,26 @@ class HipAnalysis:
     theta_ce: float
 
 
-def _finish(R, theta_R, force, r, theta_ce, body_mass, cap, R_model=None):
+def _finish(R, theta_R, force, r, theta_ce, body_mass, cap, R_model=None, fast=False):
     weight = None
     if body_mass is not None:
         check_range("weight_kg", body_mass)
         weight = float(body_mass) * GRAVITY
+    stress = None
     if R_model is not None:  # frontal-plane force of the reduction model
-        stress = contact_stress_frontal(float(force.magnitude), theta_R, theta_ce, r)
+        if fast:
+            check_range("ce_deg", theta_ce)
+            check_range("r_mm", r)
+            stress = contact_stress_frontal_scalar(float(force.magnitude), theta_R,
+                                                   theta_ce, r)
+        if stress is None:  # the vectorised code explains an invalid case
+            stress = contact_stress_frontal(float(force.magnitude), theta_R, theta_ce, r)
     else:
         stress = contact_stress(R, theta_ce, r)
     nec = None
     if cap is not None:
+        if R is None:
+            R = frontal_force(float(force.magnitude), theta_R)
         nec = necrosis_stress(R, theta_ce, r, cap.theta, cap.phi, cap.radius)
     p_max_pa = float(stress.p_max) * weight if weight is not None else None
     reading = classify(float(np.degrees(theta_ce)), float(stress.gradient_index), p_max_pa)
@@ -141,13 +151,24 @@ def analyse_hip(
     >>> round(float(a.force.magnitude), 2)
     2.77
     """
-    force = resultant_force(l, C, H, z, x)
+    # One hip of plain numbers takes the float fast path (~10× faster, the same bits);
+    # anything else, and every invalid case, the vectorised code.
+    fast = all(isinstance(v, float | int) for v in (l, C, H, z, x, r, theta_ce))
+    force = None
+    if fast:
+        for name, v in zip(("l_mm", "c_mm", "h_mm", "z_mm", "x_mm"), (l, C, H, z, x),
+                           strict=True):
+            check_range(name, v)
+        force = resultant_force_scalar(float(l), float(C), float(H), float(z), float(x))
+        r, theta_ce = float(r), float(theta_ce)
+    if force is None:
+        force = resultant_force(l, C, H, z, x)
     # HIPSTRESS applies the cosine model in the frontal plane: |R| inclined by ϑR. The
     # small posterior part R_y (≈3 % of |R|) is not carried over, as in the published
-    # method; this is what reproduces Θ of Tab. 5.5 within 0.1°.
-    R_frontal = frontal_force(float(force.magnitude), float(force.theta_R))
-    return _finish(R_frontal, float(force.theta_R), force, r, theta_ce, body_mass, cap,
-                   force.R)
+    # method; this is what reproduces Θ of Tab. 5.5 within 0.1°. The frontal force
+    # vector is built by _finish when the necrosis model needs it.
+    return _finish(None, float(force.theta_R), force, r, theta_ce, body_mass, cap,
+                   force.R, fast)
 
 
 def analyse_force(

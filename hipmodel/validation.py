@@ -131,8 +131,14 @@ def check_range(name: str, value: ArrayLike, *, si: bool = True) -> None:
     r_mm (femoral head radius r) must be between 15 and 40 mm; 225 mm was given
     """
     p = PARAMETERS[name]
+    if isinstance(value, float | int):  # one hip: plain float comparisons, no array
+        c = float(value) / p.si_factor if si else float(value)
+        slack = 1e-9 * max(abs(p.minimum), abs(p.maximum), 1.0)
+        if p.minimum - slack <= c <= p.maximum + slack:
+            return
+        raise InputRangeError(name, p.message(c))
     v = np.asarray(value, dtype=float)
-    if v.size == 1:  # fast path for one hip: plain float comparisons
+    if v.size == 1:
         c = float(v.flat[0]) / p.si_factor if si else float(v.flat[0])
         slack = 1e-9 * max(abs(p.minimum), abs(p.maximum), 1.0)
         if p.minimum - slack <= c <= p.maximum + slack:
