@@ -49,7 +49,10 @@ def configure_logging(level: str = "INFO", *, json_lines: bool = True) -> None:
         lg = logging.getLogger(name)
         lg.handlers[:] = []
         lg.propagate = True
-    logging.getLogger("alembic").setLevel(logging.WARNING)
+    # Libraries that narrate their work at INFO (migrations, each PDF's layout steps and
+    # font subsetting) would drown the request log.
+    for name in ("alembic", "weasyprint", "fontTools"):
+        logging.getLogger(name).setLevel(logging.WARNING)
     # uvicorn's access log prints the full path with the query string: replaced below.
     logging.getLogger("uvicorn.access").disabled = True
 

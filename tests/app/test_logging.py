@@ -15,7 +15,9 @@ def test_logs_are_json_without_patient_data(live_server: LiveServer) -> None:
     with live_server.api() as c:
         pid = c.post("/api/v1/patients", json={"identifier": mrn, "name": name}).json()["id"]
         c.get("/api/v1/patients", params={"query": name})
-        c.post(f"/api/v1/patients/{pid}/analyses", json=HIP_A).raise_for_status()
+        made = c.post(f"/api/v1/patients/{pid}/analyses", json=HIP_A)
+        made.raise_for_status()
+        c.get(f"/api/v1/analyses/{made.json()['id']}/report.pdf").raise_for_status()
     with live_server.browser_client() as web:
         web.get("/patients", params={"q": mrn})
     # the request line is written just after the response is sent: wait for it
@@ -31,3 +33,7 @@ def test_logs_are_json_without_patient_data(live_server: LiveServer) -> None:
     assert "/api/v1/patients/{patient_id}/analyses" in routes and "/patients" in routes
     assert all({"ts", "level", "status", "duration_ms", "request_id"} <= set(r)
                for r in requests)
+    # The PDF was made, but WeasyPrint's step-by-step INFO lines stay out of the log.
+    assert "/api/v1/analyses/{analysis_id}/report.pdf" in routes
+    assert not [r for r in records if r.get("logger", "").startswith(("weasyprint", "fontTools"))
+                and r.get("level") == "info"]
