@@ -25,9 +25,18 @@ from hipmodel.force import (
     _TROCHANTERIC,
     LEG_WEIGHT_FRACTION,
     ForceResult,
+    _cofactors,
 )
 from hipmodel.muscles import FEMUR_LENGTH_M, REFERENCE_PELVIS_M
-from hipmodel.stress import _TABLE_D, _TABLE_H, _TABLE_N, _TABLE_Y, StressResult
+from hipmodel.stress import (
+    _TABLE_D,
+    _TABLE_H,
+    _TABLE_N,
+    _TABLE_Y,
+    StressResult,
+    _g_dg,
+    _hermite,
+)
 
 _sin, _cos, _arctan2 = np.sin, np.cos, np.arctan2
 _sqrt = math.sqrt
@@ -81,11 +90,7 @@ def resultant_force_scalar(l: float, C: float, H: float, z: float, x: float
             g[comp][grp] = acc + parts[idx[0]][comp]
     w = 1.0 - LEG_WEIGHT_FRACTION
     rhs_y = -(0.5 * l - LEG_WEIGHT_FRACTION * 0.24 * l)
-    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = g[3], g[4], g[5]
-    c10 = a02 * a21 - a01 * a22
-    c11 = a00 * a22 - a02 * a20
-    c12 = a01 * a20 - a00 * a21
-    det = a10 * c10 + a11 * c11 + a12 * c12
+    c10, c11, c12, det = _cofactors(g[3], g[4], g[5])
     if not abs(det) > 1e-18:
         return None
     inv = rhs_y / det
@@ -111,20 +116,13 @@ def _pole_angle(t: float, tol: float = 1e-10, max_iter: int = 60) -> float:
     st, ct = float(_sin(t)), float(_cos(t))
     k = min(int(t * _INV_H), _TABLE_N - 1)
     u = t * _INV_H - k
-    y0, y1, d0, d1 = _TY[k], _TY[k + 1], _TD[k], _TD[k + 1]
-    u2 = u * u
-    x0 = y0 + u * d0 + u2 * (3 * (y1 - y0) - 2 * d0 - d1) + u2 * u * (2 * (y0 - y1) + d0 + d1)
+    x0 = _hermite(u, _TY[k], _TY[k + 1], _TD[k], _TD[k + 1])
     lo, hi = t, t + _HALF_PI
     x = x0
     step = math.inf
     it = -1  # the first step is not counted against max_iter, as in pole_angle
     while it < max_iter and step >= tol:
-        s, c = float(_sin(x)), float(_cos(x))
-        s_d = s * ct - c * st
-        c_d = c * ct + s * st
-        d = _PI - x + s * c
-        gv = s_d * d - s * s * c_d
-        dg = c_d * (d - 2 * s * c) - s * s * s_d
+        gv, dg = _g_dg(x, float(_sin(x)), float(_cos(x)), st, ct)
         if gv < 0:
             lo = x
         else:

@@ -94,6 +94,17 @@ def _geometry(l, C, H, z, x):
 _GROUP_INDEX = [np.flatnonzero(_GROUP_OF == g).tolist() for g in range(3)]
 
 
+def _cofactors(row0, row1, row2):
+    """Cramer's rule for G σ = (0, rhs_y, 0), G[row = moment component, column = group]:
+    σ_g = rhs_y · cofactor(1, g) / det G. Returns the three cofactors and det G; plain
+    arithmetic, so floats (one hip) and arrays give the same bits."""
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = row0, row1, row2
+    c10 = a02 * a21 - a01 * a22
+    c11 = a00 * a22 - a02 * a20
+    c12 = a01 * a20 - a00 * a21
+    return c10, c11, c12, a10 * c10 + a11 * c11 + a12 * c12
+
+
 def _solve_flat(l, C, H, z, x):
     (px, py, pz), (fx, fy, fz) = _geometry(l, C, H, z, x)
     dx, dy, dz = fx - px, fy - py, fz - pz  # dy is (9, 1): y is never scaled
@@ -109,13 +120,7 @@ def _solve_flat(l, C, H, z, x):
     # equation G σ = −(a × W) has only a y component, −a w.
     w = 1.0 - LEG_WEIGHT_FRACTION
     rhs_y = -(0.5 * l - LEG_WEIGHT_FRACTION * 0.24 * l)
-    # Cramer's rule with G[row = moment component, column = group]:
-    # σ_g = rhs_y · cofactor(1, g) / det G.
-    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = g[3], g[4], g[5]
-    c10 = a02 * a21 - a01 * a22
-    c11 = a00 * a22 - a02 * a20
-    c12 = a01 * a20 - a00 * a21
-    det = a10 * c10 + a11 * c11 + a12 * c12
+    c10, c11, c12, det = _cofactors(g[3], g[4], g[5])
     ok = np.abs(det) > 1e-18
     inv = rhs_y / np.where(ok, det, 1.0)
     sigma = np.stack([c10 * inv, c11 * inv, c12 * inv])  # (3 groups, N)

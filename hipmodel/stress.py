@@ -92,20 +92,27 @@ _TABLE_D[0] = 2 * (_TABLE_Y[1] - _TABLE_Y[0]) - _TABLE_D[1]  # one-sided at ϑ_R
 def _table(t):
     k = np.minimum((t * (1.0 / _TABLE_H)).astype(np.intp), _TABLE_N - 1)
     u = t * (1.0 / _TABLE_H) - k
-    y0, y1 = _TABLE_Y[k], _TABLE_Y[k + 1]
-    d0, d1 = _TABLE_D[k], _TABLE_D[k + 1]
+    return _hermite(u, _TABLE_Y[k], _TABLE_Y[k + 1], _TABLE_D[k], _TABLE_D[k + 1])
+
+
+def _hermite(u, y0, y1, d0, d1):
+    """Cubic Hermite interpolation at u ∈ [0, 1] (plain arithmetic: floats or arrays)."""
     u2 = u * u
     return y0 + u * d0 + u2 * (3 * (y1 - y0) - 2 * d0 - d1) + u2 * u * (2 * (y0 - y1) + d0 + d1)
 
 
-def _newton(x, t, st, ct, lo, hi):
-    """One safeguarded Newton step of g on the bracket (lo, hi); sin/cos of ϑ_Ra given."""
-    s, c = np.sin(x), np.cos(x)
+def _g_dg(x, s, c, st, ct):
+    """g of :func:`_g` and its derivative at x, from s, c = sin x, cos x and st, ct =
+    sin ϑ_Ra, cos ϑ_Ra (plain arithmetic: floats or arrays)."""
     s_d = s * ct - c * st  # sin(Θ − ϑ_Ra)
     c_d = c * ct + s * st  # cos(Θ − ϑ_Ra)
     d = np.pi - x + s * c
-    g = s_d * d - s * s * c_d
-    dg = c_d * (d - 2 * s * c) - s * s * s_d
+    return s_d * d - s * s * c_d, c_d * (d - 2 * s * c) - s * s * s_d
+
+
+def _newton(x, t, st, ct, lo, hi):
+    """One safeguarded Newton step of g on the bracket (lo, hi); sin/cos of ϑ_Ra given."""
+    g, dg = _g_dg(x, np.sin(x), np.cos(x), st, ct)
     neg = g < 0
     lo = np.where(neg, x, lo)
     hi = np.where(neg, hi, x)
