@@ -57,6 +57,8 @@ __all__ = [
     "ce_sweep_figure",
     "gradient_sweep_figure",
     "figure_bytes",
+    "optimisation_figure",
+    "optimisation_svg",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -940,3 +942,103 @@ def _zero_crossing(x: FloatArray, y: FloatArray) -> float | None:
         return None
     i = int(idx[0])
     return float(x[i] - y[i] * (x[i + 1] - x[i]) / (y[i + 1] - y[i]))
+
+
+# ------------------------------------------------------------ static optimisation
+
+
+def optimisation_figure(
+    labels: Sequence[str],
+    R_bw: Sequence[float],
+    activations: Any,
+    muscle_names: Sequence[str],
+    *,
+    published_R_bw: Sequence[float | None] | None = None,
+    highlight: int | None = None,
+    title: str = "",
+    dpi: int = 100,
+) -> Figure:
+    """Hip force and muscle activation pattern of every optimisation criterion.
+
+    Parameters
+    ----------
+    labels : sequence of str
+        Criterion names, one per row.
+    R_bw : sequence of float
+        |R|/W_B per criterion [1]; NaN where the solve failed.
+    activations : array_like, shape (criteria, muscles)
+        σ_i/σ_max [1]; NaN rows for failed solves.
+    muscle_names : sequence of str
+    published_R_bw : sequence, optional
+        Published |R|/W_B per criterion (None where there is none), drawn as markers.
+    highlight : int, optional
+        Row to mark (the criterion shown in detail).
+    title : str, optional
+    dpi : int, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Left: bars of |R|/W_B; right: activation heat map (criteria × muscles).
+    """
+    act = np.asarray(activations, dtype=float)
+    n, m = act.shape
+    R = np.asarray(R_bw, dtype=float)
+    height = 1.2 + 0.24 * n
+    width = 4.0 + max(4.0, 0.26 * m)
+    fig = Figure(figsize=(width, height + 1.2), dpi=dpi, facecolor="white",
+                 layout="constrained")
+    FigureCanvasAgg(fig)
+    gs = fig.add_gridspec(1, 3, width_ratios=[3.0, max(4.0, 0.26 * m), 0.15])
+    ax_r = fig.add_subplot(gs[0, 0])
+    ax_a = fig.add_subplot(gs[0, 1], sharey=ax_r)
+    cax = fig.add_subplot(gs[0, 2])
+    y = np.arange(n)
+    colours = [colormaps[COLORMAP](0.35)] * n
+    if highlight is not None and 0 <= highlight < n:
+        colours[highlight] = colormaps[COLORMAP](0.85)
+    # A criterion far off the others (My(F/Mmax) on 27 muscles gives ~40 W_B) would
+    # flatten every other bar: the axis stops at 6 W_B and longer bars carry their value.
+    finite = R[np.isfinite(R)]
+    xmax = min(6.0, max(3.0, float(finite.max()) * 1.12)) if finite.size else 3.0
+    ax_r.barh(y, np.clip(np.nan_to_num(R), 0.0, xmax), color=colours, height=0.7)
+    for i, v in enumerate(R):
+        if not np.isfinite(v):
+            ax_r.text(0.05, i, "no solution", va="center", fontsize=7, color="#b2182b")
+        elif v > xmax:
+            ax_r.text(xmax * 0.98, i, f"{v:.1f} ▸", va="center", ha="right", fontsize=7,
+                      color="white")
+        else:
+            ax_r.text(v + xmax * 0.01, i, f"{v:.2f}", va="center", fontsize=6.5,
+                      color="#333")
+    if published_R_bw is not None:
+        pub = [(i, v) for i, v in enumerate(published_R_bw) if v is not None]
+        if pub:
+            ax_r.plot([v for _, v in pub], [i for i, _ in pub], "k|", markersize=11,
+                      markeredgewidth=2, label="published (Daniel 2004)")
+            ax_r.legend(fontsize=7, loc="upper right")
+    ax_r.set_yticks(y, list(labels), fontsize=8)
+    ax_r.invert_yaxis()
+    ax_r.set_xlim(0, xmax)
+    ax_r.set_xlabel("$|R|/W_\\mathrm{B}$ [1]", fontsize=9)
+    ax_r.grid(True, axis="x", alpha=0.3)
+    ax_r.tick_params(axis="x", labelsize=8)
+    cmap = colormaps[COLORMAP].copy()
+    cmap.set_bad(ZERO_STRESS_COLOUR)
+    im = ax_a.imshow(np.ma.masked_invalid(act), aspect="auto", cmap=cmap, vmin=0.0, vmax=1.0,
+                     interpolation="nearest")
+    ax_a.set_xticks(np.arange(m), list(muscle_names), rotation=90, fontsize=7)
+    ax_a.tick_params(axis="y", labelleft=False)
+    cb = fig.colorbar(im, cax=cax)
+    cb.set_label("activation σ/σ_max [1]", fontsize=8)
+    cb.ax.tick_params(labelsize=7)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def optimisation_svg(*args: Any, **kwargs: Any) -> str:
+    """:func:`optimisation_figure` as an SVG document string."""
+    with _RENDER_LOCK:
+        fig = optimisation_figure(*args, **kwargs)
+    return figure_bytes(fig, "svg").decode("utf-8")

@@ -34,6 +34,7 @@ import numpy as np  # noqa: E402
 from hipmodel.optimisation import (  # noqa: E402
     CRITERIA,
     MODELS,
+    PUBLISHED_TABLE_5_1,
     OptimisationResult,
     equilibrium_problem,
     optimise,
@@ -42,12 +43,7 @@ from hipmodel.optimisation import (  # noqa: E402
 LINEAR_TARGET_S = 0.020
 TOTAL_TARGET_S = 3.0
 
-# Daniel 2004, Tab. 5.1 rows quoted in hip-models.md §9: R/W_B (x, y, z), |R|/W_B, S.
-PUBLISHED = {
-    ("9", "F1"): (2.24, 0.12, -0.27, 2.26, 0.77),
-    ("9", "sigma2"): (2.35, 0.09, -0.34, 2.38, 3.71),
-    ("27", "F1"): (2.49, 0.24, -0.28, 2.51, 0.89),
-}
+PUBLISHED = PUBLISHED_TABLE_5_1  # Daniel 2004, Tab. 5.1 rows quoted in hip-models.md §9
 
 
 def one_pass() -> tuple[list[OptimisationResult], list[float], float]:

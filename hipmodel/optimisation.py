@@ -61,6 +61,7 @@ __all__ = [
     "BODY_WEIGHT_N",
     "CRITERIA",
     "MODELS",
+    "PUBLISHED_TABLE_5_1",
     "RESIDUAL_TOLERANCE",
     "SIGMA_MAX_PA",
     "Criterion",
@@ -81,6 +82,14 @@ FloatArray = NDArray[np.float64]
 MODELS = ("9", "27")
 #: Maximal muscle stress σ_max bounding every force, F_i ≤ σ_max A_i [Pa].
 SIGMA_MAX_PA = 1.0e6
+#: Rows of Daniel (2004), Tab. 5.1 quoted in hip-models.md §9, by (model, criterion):
+#: R/W_B components (x, y, z) and magnitude [1], synergism index S [1].
+PUBLISHED_TABLE_5_1: dict[tuple[str, str], tuple[float, float, float, float, float]] = {
+    ("9", "F1"): (2.24, 0.12, -0.27, 2.26, 0.77),
+    ("9", "sigma2"): (2.35, 0.09, -0.34, 2.38, 3.71),
+    ("27", "F1"): (2.49, 0.24, -0.28, 2.51, 0.89),
+}
+
 #: Body weight of the published scripts W_B [N].
 BODY_WEIGHT_N = 800.0
 #: Horizontal distance from the loaded hip to the centre of gravity, c = 0.505 l [1].
