@@ -45,6 +45,9 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 _EPS = 1e-9
+#: Beyond this [rad] the coarse quadrature's pole (error ~0.1°) decides that the cap crosses
+#: the border of the loaded area; closer to it the closed form is tried again.
+_ROUGH_MARGIN = np.radians(1.0)
 
 
 @dataclass(frozen=True)
@@ -195,6 +198,15 @@ def _invalid(reason: str, message: str, strict: bool) -> NecrosisResult:
     return NecrosisResult(None, False, reason, message)
 
 
+def _crosses_border(strict: bool) -> NecrosisResult:
+    return _invalid(
+        "cap_crosses_medial_border",
+        "outside the necrosis model's validity: the necrotic cap crosses the border of "
+        "the loaded area (part of it lies more than 90° from the stress pole)",
+        strict,
+    )
+
+
 def necrosis_stress(
     R: ArrayLike,
     theta_ce: float,
@@ -270,14 +282,24 @@ def necrosis_stress(
 
     P_a = _solve_direction(load, d, frame @ intact.pole)
     if P_a is None:
+        # Newton fails when no pole keeps the whole cap in the loaded area, so that the
+        # closed form does not hold (dysplastic hips with a medial cap), or from a poor
+        # start. A coarse quadrature of the general integral, which needs neither, tells
+        # the two apart and gives the start of a second try.
+        try:
+            rough = necrosis_stress_numerical(R, theta_ce, r, theta_n, phi_n, cap_radius,
+                                              n_theta=180, n_phi=360)
+        except ModelDomainError:
+            rough = None
+        if rough is not None:
+            P_rough = frame @ rough.pole
+            if _angle(c, P_rough) + cap_radius > np.pi / 2 + _ROUGH_MARGIN:
+                return _crosses_border(strict)
+            P_a = _solve_direction(load, d, P_rough)
+    if P_a is None:
         return _invalid("no_solution", "no stress pole balances this load with the cap", strict)
     if _angle(c, P_a) + cap_radius > np.pi / 2 + _EPS:
-        return _invalid(
-            "cap_crosses_medial_border",
-            "outside the necrosis model's validity: the necrotic cap crosses the border of "
-            "the loaded area (part of it lies more than 90° from the stress pole)",
-            strict,
-        )
+        return _crosses_border(strict)
     in_cap = _angle(c, P_a) < cap_radius
 
     def peak(p0, theta_a):

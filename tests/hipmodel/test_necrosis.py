@@ -122,3 +122,34 @@ def test_necrosis_inputs_are_range_checked():
     R = frontal_force(2.78, 7.29 * DEG)
     with pytest.raises(InputRangeError, match=r"necrosis_size_deg .*1 and 60 deg; 75 deg"):
         necrosis_stress(R, 32 * DEG, 0.0225, 4 * DEG, np.pi, 75 * DEG)
+
+
+@pytest.mark.parametrize(("force_bw", "theta_r_deg", "ce_deg"),
+                         [(2.78, 7.29, 32.0), (3.2, 12.0, 15.0), (3.0, 9.0, 5.0)])
+def test_every_cap_is_either_solved_as_the_oracle_or_explained(force_bw, theta_r_deg, ce_deg):
+    # Caps medial, anterior, lateral and posterior, small to large, on a normal, a
+    # borderline and a dysplastic hip. A valid closed form must match the quadrature;
+    # an invalid one must say why, and for a crossing the quadrature must agree that
+    # the cap reaches beyond 90° from the pole.
+    R = frontal_force(force_bw, theta_r_deg * DEG)
+    ce, r = ce_deg * DEG, 0.025
+    frame = acetabular_frame(ce)
+    reasons = set()
+    for theta_n in (4.0, 30.0, 50.0):
+        for phi_n in (0.0, 90.0, 180.0, 270.0):
+            for size in (10.0, 28.0):
+                args = (R, ce, r, theta_n * DEG, phi_n * DEG, size * DEG)
+                res = necrosis_stress(*args)
+                if res.valid:
+                    num = necrosis_stress_numerical(*args, n_theta=360, n_phi=720)
+                    assert_allclose(res.stress.p_max, num.p_max, rtol=0.005)
+                    continue
+                reasons.add(res.reason)
+                assert res.reason in ("cap_beyond_lateral_rim", "cap_crosses_medial_border")
+                if res.reason == "cap_crosses_medial_border":
+                    num = necrosis_stress_numerical(*args, n_theta=360, n_phi=720)
+                    c = cap_direction(theta_n * DEG, phi_n * DEG, ce)
+                    angle = np.arccos(np.clip(c @ (frame @ num.pole), -1, 1))
+                    assert angle + size * DEG > np.pi / 2
+    if ce_deg == 5.0:  # the dysplastic hip meets both limits of the model
+        assert reasons == {"cap_beyond_lateral_rim", "cap_crosses_medial_border"}
