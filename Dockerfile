@@ -1,4 +1,4 @@
-# HIPSTRESS web application: docker build -t hipstress . && docker run -p 8000:8000 -v hipstress-var:/srv/hipstress/var hipstress
+# HIPSTRESS web application: docker build -t hipstress . && docker run -p 8000:8000 -e HIPSTRESS_SECRET_KEY=... -v hipstress-var:/srv/hipstress/var hipstress
 FROM python:3.11-slim-bookworm
 
 # WeasyPrint's system libraries (Pango, HarfBuzz) and a font for the PDF reports.
