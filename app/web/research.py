@@ -93,9 +93,11 @@ def _study_from_request(
         source = analyses_service.get_analysis_for_user(session, analysis, user)
         audit.record_access(session, user=user, action="analysis.read_geometry",
                             entity="analysis", entity_id=source.id)
-        if not any(v.strip() for v in geometry_raw.values()):
-            geometry_raw = {f: f"{source.inputs[f]:g}" for f in GEOMETRY_FIELDS
-                            if source.inputs.get(f) is not None}
+        if any(source.inputs.get(f) is None for f in GEOMETRY_FIELDS):
+            errors["analysis"] = (f"analysis #{source.id} was computed from a given force: "
+                                  "it has no radiograph parameters to scale the muscle model")
+        elif not any(v.strip() for v in geometry_raw.values()):
+            geometry_raw = {f: f"{source.inputs[f]:g}" for f in GEOMETRY_FIELDS}
     geometry, geo_errors = _parse_geometry(geometry_raw)
     errors.update(geo_errors)
     study = None
