@@ -769,8 +769,11 @@ def figure_bytes(fig: Figure, fmt: str = "png") -> bytes:
     buf = io.BytesIO()
     with _RENDER_LOCK, rc_context({"svg.hashsalt": "hipstress"}):
         # fixed hash salt and no date: the same record gives byte-identical files
+        # PNG at zlib level 1: a third of the encoding time; the pictures go into data
+        # URIs and PDFs (which WeasyPrint re-compresses), so the larger file costs little.
+        extra: dict[str, Any] = {"pil_kwargs": {"compress_level": 1}} if fmt == "png" else {}
         fig.savefig(buf, format=fmt, dpi=fig.dpi, facecolor="white",
-                    metadata={"Software": None} if fmt == "png" else {"Date": None})
+                    metadata={"Software": None} if fmt == "png" else {"Date": None}, **extra)
     return buf.getvalue()
 
 
