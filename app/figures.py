@@ -987,12 +987,11 @@ def optimisation_figure(
     act = np.asarray(activations, dtype=float)
     n, m = act.shape
     R = np.asarray(R_bw, dtype=float)
-    height = 1.2 + 0.24 * n
-    width = 4.0 + max(4.0, 0.26 * m)
-    fig = Figure(figsize=(width, height + 1.2), dpi=dpi, facecolor="white",
+    map_width = max(4.0, 0.26 * m)  # [in]: room for the muscle names
+    fig = Figure(figsize=(4.0 + map_width, 2.4 + 0.24 * n), dpi=dpi, facecolor="white",
                  layout="constrained")
     FigureCanvasAgg(fig)
-    gs = fig.add_gridspec(1, 3, width_ratios=[3.0, max(4.0, 0.26 * m), 0.15])
+    gs = fig.add_gridspec(1, 3, width_ratios=[3.0, map_width, 0.15])
     ax_r = fig.add_subplot(gs[0, 0])
     ax_a = fig.add_subplot(gs[0, 1], sharey=ax_r)
     cax = fig.add_subplot(gs[0, 2])

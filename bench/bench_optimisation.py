@@ -43,8 +43,6 @@ from hipmodel.optimisation import (  # noqa: E402
 LINEAR_TARGET_S = 0.020
 TOTAL_TARGET_S = 3.0
 
-PUBLISHED = PUBLISHED_TABLE_5_1  # Daniel 2004, Tab. 5.1 rows quoted in hip-models.md §9
-
 
 def one_pass() -> tuple[list[OptimisationResult], list[float], float]:
     """Solve the whole table once; per-solve and total wall-clock times [s]."""
@@ -71,7 +69,7 @@ def markdown_table(results: list[OptimisationResult]) -> str:
     ]
     for r in results:
         ours = (*r.R_bw, r.R_bw_magnitude, r.synergism_index)
-        pub = PUBLISHED.get((r.model, r.criterion))
+        pub = PUBLISHED_TABLE_5_1.get((r.model, r.criterion))
         if pub is None:
             pub_text, diff_text = "not in our hands (Daniel 2004 Tab. 5.1)", "–"
         else:
@@ -117,7 +115,7 @@ def conventions() -> str:
                 ("pelvis −0.5°, c = 0.5 l", -0.5, 0.5)]
     lines = ["| row | convention | R_x, R_y, R_z, \\|R\\|, S | largest difference |",
              "|---|---|---|---|"]
-    for (model, criterion), pub in PUBLISHED.items():
+    for (model, criterion), pub in PUBLISHED_TABLE_5_1.items():
         for label, deg, cfrac in variants:
             p = equilibrium_problem(model, pelvic_rotation=np.radians(deg),
                                     cog_fraction=cfrac)

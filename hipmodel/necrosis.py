@@ -128,13 +128,20 @@ def _solve_direction(load_fn, d, start, tol=1e-13, max_iter=60):
     def residual(angles):
         P = unit_from_angles(angles[0], angles[1])
         F = load_fn(P)
-        f = F / np.linalg.norm(F)
+        norm = np.linalg.norm(F)
+        if not norm > 0.0:  # a pole that carries nothing: no direction to compare
+            return np.array([np.nan, np.nan])
+        f = F / norm
         return np.array([f @ t1, f @ t2])
 
+    if not np.all(np.isfinite(start)):
+        return None
     th = np.arccos(np.clip(start[2], -1, 1))
     ang = np.array([th, np.arctan2(start[1], start[0])])
     res = residual(ang)
     for _ in range(max_iter):
+        if not np.all(np.isfinite(res)):
+            return None
         if np.max(np.abs(res)) < tol:
             break
         h = 1e-7
@@ -155,7 +162,7 @@ def _solve_direction(load_fn, d, start, tol=1e-13, max_iter=60):
                 break
             lam *= 0.5
         ang, res = trial, r_trial
-    if np.max(np.abs(res)) > 1e-9:
+    if not np.max(np.abs(res)) <= 1e-9:  # NaN fails too
         return None
     return unit_from_angles(ang[0], ang[1])
 

@@ -131,21 +131,16 @@ def check_range(name: str, value: ArrayLike, *, si: bool = True) -> None:
     r_mm (femoral head radius r) must be between 15 and 40 mm; 225 mm was given
     """
     p = PARAMETERS[name]
-    if isinstance(value, float | int):  # one hip: plain float comparisons, no array
-        c = float(value) / p.si_factor if si else float(value)
-        slack = 1e-9 * max(abs(p.minimum), abs(p.maximum), 1.0)
-        if p.minimum - slack <= c <= p.maximum + slack:
-            return
-        raise InputRangeError(name, p.message(c))
-    v = np.asarray(value, dtype=float)
-    if v.size == 1:
-        c = float(v.flat[0]) / p.si_factor if si else float(v.flat[0])
-        slack = 1e-9 * max(abs(p.minimum), abs(p.maximum), 1.0)
-        if p.minimum - slack <= c <= p.maximum + slack:
+    tol = 1e-9 * max(abs(p.minimum), abs(p.maximum), 1.0)
+    # One hip: plain float comparisons (no array at all for a Python number).
+    v = None if isinstance(value, float | int) else np.asarray(value, dtype=float)
+    if v is None or v.size == 1:
+        one = float(value) if v is None else float(v.flat[0])
+        c = one / p.si_factor if si else one
+        if p.minimum - tol <= c <= p.maximum + tol:
             return
         raise InputRangeError(name, p.message(c))
     clinical = v / p.si_factor if si else v
-    tol = 1e-9 * max(abs(p.minimum), abs(p.maximum), 1.0)
     bad = ~((clinical >= p.minimum - tol) & (clinical <= p.maximum + tol))
     if np.any(bad):
         first = float(np.ravel(clinical)[np.flatnonzero(np.ravel(bad))[0]])

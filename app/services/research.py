@@ -8,7 +8,6 @@ each time a researcher switches the criterion shown in detail.
 
 from __future__ import annotations
 
-import math
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -26,7 +25,7 @@ from hipmodel.optimisation import (
     optimise,
 )
 
-__all__ = ["GEOMETRY_FIELDS", "CriterionRow", "MuscleStudy", "muscle_study"]
+__all__ = ["GEOMETRY_FIELDS", "CriterionRow", "MuscleStudy", "muscle_study", "activation_matrix"]
 
 #: Radiograph parameters that scale the muscle model, in the order of the form [mm].
 GEOMETRY_FIELDS = ("l_mm", "c_mm", "h_mm", "z_mm", "x_mm")
@@ -40,7 +39,7 @@ class CriterionRow:
     ----------
     criterion : str
         Criterion id.
-    label, formula, kind : str
+    label, formula : str
         As in the registry.
     result : OptimisationResult or None
         None when the solve failed (``error`` says why).
@@ -54,7 +53,6 @@ class CriterionRow:
     criterion: str
     label: str
     formula: str
-    kind: str
     result: OptimisationResult | None
     error: str | None
     published: tuple[float, float, float, float, float] | None
@@ -89,10 +87,6 @@ class MuscleStudy:
     muscle_names: tuple[str, ...]
     rows: list[CriterionRow]
     total_time_s: float
-
-    def row(self, criterion: str) -> CriterionRow | None:
-        """The row of ``criterion`` (None if unknown)."""
-        return next((r for r in self.rows if r.criterion == criterion), None)
 
 
 _cache: OrderedDict[tuple[object, ...], MuscleStudy] = OrderedDict()
@@ -137,8 +131,7 @@ def muscle_study(model: str, geometry_mm: dict[str, float] | None = None) -> Mus
         except OptimisationError as exc:
             error = str(exc)
         published = PUBLISHED_TABLE_5_1.get((model, cid)) if geometry is None else None
-        rows.append(CriterionRow(cid, crit.label, crit.formula, crit.kind, result, error,
-                                 published))
+        rows.append(CriterionRow(cid, crit.label, crit.formula, result, error, published))
     study = MuscleStudy(model, dict(geometry_mm) if geometry_mm else None,
                         problem.muscles.names, rows, total)
     with _cache_lock:
@@ -146,11 +139,6 @@ def muscle_study(model: str, geometry_mm: dict[str, float] | None = None) -> Mus
         while len(_cache) > _CACHE_SIZE:
             _cache.popitem(last=False)
     return study
-
-
-def theta_r_deg(result: OptimisationResult) -> float:
-    """Inclination of R from the vertical [deg]."""
-    return math.degrees(result.theta_R)
 
 
 def activation_matrix(study: MuscleStudy) -> np.ndarray:

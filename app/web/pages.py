@@ -34,7 +34,8 @@ from app.services.users import authenticate, change_password
 from app.web.render import attachment, check_csrf, render
 from hipmodel.validation import PARAMETERS, ModelDomainError
 
-__all__ = ["router", "HIP_FIELDS", "OPTIONAL_FIELDS", "parse_analysis_form"]
+__all__ = ["router", "HIP_FIELDS", "OPTIONAL_FIELDS", "parse_analysis_form", "form_fields",
+           "parse_number"]
 
 router = APIRouter(include_in_schema=False)
 
@@ -84,6 +85,27 @@ def _field_info(name: str) -> dict[str, Any]:
     unit = "°" if p.unit == "deg" else p.unit
     return {"name": name, "unit": unit, "min": p.minimum, "max": p.maximum,
             "hint": f"{p.minimum:g} to {p.maximum:g} {unit}"}
+
+
+def form_fields(specs: list[tuple[str, str, str]]) -> list[dict[str, Any]]:
+    """Template data of numeric fields ``(name, symbol, label)``: unit, range and hint."""
+    return [{**_field_info(n), "symbol": s, "label": lab} for n, s, lab in specs]
+
+
+def parse_number(name: str, label: str, text: str) -> tuple[float | None, str | None]:
+    """A non-empty form value → ``(value, None)``, or ``(None, message)`` naming the
+    field, its unit and allowed range. Accepts a decimal comma (``60,9``)."""
+    info = _field_info(name)
+    try:
+        value = float(text.replace(",", "."))
+    except ValueError:
+        return None, f"{label} must be a number in {info['unit']} ({info['hint']})"
+    if not math.isfinite(value):
+        return None, f"{label} must be a finite number ({info['hint']})"
+    p = PARAMETERS[name]
+    if not p.minimum <= value <= p.maximum:
+        return None, p.message(value)
+    return value, None
 
 
 # --- login ---------------------------------------------------------------------------
@@ -259,25 +281,16 @@ def parse_analysis_form(form: dict[str, str]) -> tuple[HipInputs | None, dict[st
     errors: dict[str, str] = {}
     data: dict[str, Any] = {}
     for name, _sym, label in HIP_FIELDS + OPTIONAL_FIELDS:
-        raw = form.get(name, "").strip().replace(",", ".")
-        info = _field_info(name)
+        raw = form.get(name, "").strip()
         if not raw:
             if name in _REQUIRED:
-                errors[name] = f"{label} is required ({info['hint']})"
+                errors[name] = f"{label} is required ({_field_info(name)['hint']})"
             continue
-        try:
-            value = float(raw)
-        except ValueError:
-            errors[name] = f"{label} must be a number in {info['unit']} ({info['hint']})"
-            continue
-        if not math.isfinite(value):
-            errors[name] = f"{label} must be a finite number ({info['hint']})"
-            continue
-        p = PARAMETERS[name]
-        if not p.minimum <= value <= p.maximum:
-            errors[name] = p.message(value)
-            continue
-        data[name] = value
+        value, message = parse_number(name, label, raw)
+        if value is None:
+            errors[name] = str(message)
+        else:
+            data[name] = value
     given = [n for n in _NECROSIS if n in data or form.get(n, "").strip()]
     if given and len(given) < 3:
         for n in _NECROSIS:
@@ -315,10 +328,8 @@ def _form_context(user: Any, patient: Patient | None, previous: Analysis | None,
     return {
         "patient": patient, "previous": previous, "values": values, "errors": errors,
         "model_error": model_error,
-        "hip_fields": [{**_field_info(n), "symbol": s, "label": lab} for n, s, lab in
-                       HIP_FIELDS],
-        "optional_fields": [{**_field_info(n), "symbol": s, "label": lab} for n, s, lab in
-                            OPTIONAL_FIELDS],
+        "hip_fields": form_fields(HIP_FIELDS),
+        "optional_fields": form_fields(OPTIONAL_FIELDS),
         "show_patient_part": user.may_see_patients and patient is None,
     }
 

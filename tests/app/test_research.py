@@ -68,7 +68,7 @@ def test_patient_pelvis_matches_the_library_and_has_no_published_column(
      "l_mm (interhip distance l) must be between 100 and 300 mm; 500 mm was given"),
     ({**HIP_A_PELVIS, "x_mm": "abc"}, "x_mm", "must be a number in mm"),
     ({"l_mm": "199.1"}, "c_mm", "give all five radiograph parameters"),
-    ({**HIP_A_PELVIS, "h_mm": "nan"}, "h_mm", "must be between 80 and 220 mm"),
+    ({**HIP_A_PELVIS, "h_mm": "nan"}, "h_mm", "must be a finite number (80 to 220 mm)"),
     ({"model": "12"}, "model", "model must be one of 9, 27"),
 ])
 def test_bad_parameters_are_named_with_unit_and_range(

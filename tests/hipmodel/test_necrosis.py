@@ -153,3 +153,14 @@ def test_every_cap_is_either_solved_as_the_oracle_or_explained(force_bw, theta_r
                     assert angle + size * DEG > np.pi / 2
     if ce_deg == 5.0:  # the dysplastic hip meets both limits of the model
         assert reasons == {"cap_beyond_lateral_rim", "cap_crosses_medial_border"}
+
+
+def test_load_at_the_rim_with_a_cap_is_refused_not_nan():
+    # Found by the property test of the figures: ϑCE + ϑR = 0.0625°, a 1° cap at the
+    # top. The quadrature's Newton iteration met a pole carrying no load (|F| = 0) and
+    # used to return a NaN pole, which the closed form then took as a valid result.
+    args = (frontal_force(1.0, 0.0), 0.0625 * DEG, 0.015, 1.0 * DEG, 0.0, 1.0 * DEG)
+    res = necrosis_stress(*args)
+    assert not res.valid and res.reason == "no_solution" and res.stress is None
+    with pytest.raises(ModelDomainError):
+        necrosis_stress_numerical(*args)
