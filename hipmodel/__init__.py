@@ -26,7 +26,7 @@ from hipmodel.stress import (
 from hipmodel.validation import PARAMETERS, InputRangeError, ModelDomainError, Parameter
 
 #: Version of the models; stored with every analysis so results stay traceable.
-MODEL_VERSION = "hipstress-models 1.0.0"
+MODEL_VERSION = "hipstress-models 1.1.0"
 
 __all__ = [
     "MODEL_VERSION",

@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike
 
 from hipmodel._scalar import contact_stress_frontal_scalar, resultant_force_scalar
 from hipmodel.force import ForceResult, resultant_force
-from hipmodel.indices import GRAVITY, Classification, classify
+from hipmodel.indices import GRAVITY, Classification, read_hip
 from hipmodel.necrosis import NecrosisResult, necrosis_stress
 from hipmodel.stress import StressResult, contact_stress, contact_stress_frontal, frontal_force
 from hipmodel.validation import check_range
@@ -59,7 +59,11 @@ class HipAnalysis:
     necrosis : NecrosisResult or None
         Stress with the necrotic cap, when a cap was given.
     classification : Classification
-        Clinical reading (peak-stress criterion only with a body weight).
+        Clinical reading of the hip as it is: with a necrotic cap, of the necrotic head
+        (``basis == "necrosis"``; incomplete when the necrosis lies outside its model's
+        validity), else of the intact head.
+    classification_intact : Classification or None
+        Reading of the intact head when a cap was given (None without a cap).
     body_weight : float or None
         Body weight W_B [N].
     radius : float
@@ -77,6 +81,7 @@ class HipAnalysis:
     body_weight: float | None
     radius: float
     theta_ce: float
+    classification_intact: Classification | None = None
 
 
 def _finish(R, theta_R, force, r, theta_ce, body_mass, cap, R_model=None, fast=False):
@@ -100,11 +105,17 @@ def _finish(R, theta_R, force, r, theta_ce, body_mass, cap, R_model=None, fast=F
         if R is None:
             R = frontal_force(float(force.magnitude), theta_R)
         nec = necrosis_stress(R, theta_ce, r, cap.theta, cap.phi, cap.radius)
-    p_max_pa = float(stress.p_max) * weight if weight is not None else None
-    reading = classify(float(np.degrees(theta_ce)), float(stress.gradient_index), p_max_pa)
+    nec_values = None
+    if nec is not None:
+        ok = nec.valid and nec.stress is not None
+        nec_values = (float(nec.stress.gradient_index) if ok else None,
+                      float(nec.stress.p_max) if ok else None, nec.message)
+    reading, intact_reading = read_hip(float(np.degrees(theta_ce)),
+                                       float(stress.gradient_index), float(stress.p_max),
+                                       weight, necrosis=nec_values)
     R_out = R if R_model is None else R_model
     return HipAnalysis(R_out, float(theta_R), force, stress, nec, reading, weight, float(r),
-                       float(theta_ce))
+                       float(theta_ce), intact_reading)
 
 
 def analyse_hip(

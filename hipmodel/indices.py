@@ -1,7 +1,10 @@
 """Clinical reading of a hip: centre-edge angle, stress gradient and peak stress.
 
-Every criterion is reported with the threshold it used (hip-models.md §5), so a reader
-can see why a hip was called dysplastic or at risk.
+Every reading holds all three criteria of hip-models.md §5, each with the threshold it
+applied, the reason for that threshold and its source, so a reader can see why a hip was
+called dysplastic or at risk. A criterion that cannot be evaluated (a necrotic head
+outside the necrosis model's validity) is listed as ``not_evaluated`` with the reason,
+and the overall reading is then ``incomplete``: nothing is dropped silently.
 
 References
 ----------
@@ -12,6 +15,8 @@ References
    and dysplastic human hips. Med Eng Phys 25:379-385.
 .. [3] Wiberg G (1939). Studies on dysplastic acetabula and congenital subluxation of
    the hip joint. Acta Chir Scand 83 (Suppl 58).
+.. [4] Daniel M (2004). Mathematical simulation of the hip joint loading. Dissertation,
+   CTU Prague, §5.3.2 (clinical study, normalised peak-stress threshold).
 """
 
 from __future__ import annotations
@@ -22,19 +27,26 @@ __all__ = [
     "Criterion",
     "Classification",
     "classify",
+    "read_hip",
     "CE_DYSPLASTIC_DEG",
     "CE_BORDERLINE_DEG",
     "CARTILAGE_DAMAGE_THRESHOLD_PA",
+    "PEAK_STRESS_THRESHOLD_BW",
     "GRAVITY",
     "POPULATION_MEANS",
+    "CRITERIA",
+    "DISCLAIMER",
 ]
 
-#: Centre-edge angle below which a hip is dysplastic [deg] (Wiberg 1939).
+#: Centre-edge angle below which a hip is dysplastic [deg] (Wiberg 1939; Daniel 2004).
 CE_DYSPLASTIC_DEG = 20.0
-#: Upper end of the borderline band [deg].
+#: Upper end of the borderline band [deg] (a common clinical convention after Wiberg).
 CE_BORDERLINE_DEG = 25.0
 #: Long-term damage threshold of articular cartilage [Pa] (§5).
 CARTILAGE_DAMAGE_THRESHOLD_PA = 2.0e6
+#: The same threshold normalised to body weight, p_max/W_B [m⁻²], as the dissertation's
+#: clinical study applied it (Daniel 2004 §5.3.2): 2 MPa for a body mass of 70 kg.
+PEAK_STRESS_THRESHOLD_BW = 2912.5
 #: Standard gravity used to turn body mass into body weight [m/s²]
 #: (2 MPa = 2912.5 m⁻² at 70 kg, §5).
 GRAVITY = 9.81
@@ -48,6 +60,15 @@ POPULATION_MEANS = {
         "functional_angle_deg": 66.8,
     },
 }
+#: The criteria of every reading, in this order.
+CRITERIA = ("centre_edge_angle", "stress_gradient", "peak_stress")
+#: What the reading is, said wherever it is shown.
+DISCLAIMER = (
+    "This reading is a biomechanical estimate from a model of the hip in one-legged "
+    "stance on an AP radiograph; it supports, and does not replace, clinical judgement."
+)
+
+_SEVERITY = {"normal": 0, "borderline": 1, "dysplastic": 2, "at_risk": 3}
 
 
 @dataclass(frozen=True)
@@ -58,21 +79,41 @@ class Criterion:
     ----------
     name : str
         ``"centre_edge_angle"``, ``"stress_gradient"`` or ``"peak_stress"``.
-    value : float
-        The hip's value [unit].
+    value : float or None
+        The hip's value [unit]; None when not evaluated.
     unit : str
-        Unit of ``value`` and ``threshold``.
+        Unit of ``value`` and ``threshold``: ``"deg"``, ``"m^-3"``, ``"MPa"`` or
+        ``"m^-2"``.
     category : str
-        ``"normal"``, ``"borderline"``, ``"dysplastic"`` or ``"at_risk"``.
+        ``"normal"``, ``"borderline"``, ``"dysplastic"``, ``"at_risk"`` or
+        ``"not_evaluated"``.
     rule : str
         The threshold rule in words.
+    threshold : float
+        The threshold applied [unit].
+    explanation : str
+        One sentence: what the criterion measures, its threshold and the source.
+    basis : str or None
+        For the peak stress: ``"absolute"`` (2 MPa with the patient's body weight) or
+        ``"normalised"`` (p_max/W_B against 2912.5 m⁻², no body mass given).
+    reason : str or None
+        Why the criterion was not evaluated.
     """
 
     name: str
-    value: float
+    value: float | None
     unit: str
     category: str
     rule: str
+    threshold: float
+    explanation: str
+    basis: str | None = None
+    reason: str | None = None
+
+    @property
+    def evaluated(self) -> bool:
+        """Whether the criterion has a value and a category."""
+        return self.category != "not_evaluated"
 
 
 @dataclass(frozen=True)
@@ -84,30 +125,124 @@ class Classification:
     overall : str
         ``"at_risk"`` if the peak stress exceeds the damage threshold, else
         ``"dysplastic"`` if ϑCE or G_p say so, else ``"borderline"`` if ϑCE lies in the
-        borderline band, else ``"normal"``.
+        borderline band, else ``"normal"``; ``"incomplete"`` when a criterion could not
+        be evaluated.
     criteria : list of Criterion
-        Each criterion with its value and threshold.
+        The three criteria of :data:`CRITERIA`, each with its value and threshold.
+    basis : str
+        ``"intact"`` or ``"necrosis"``: which stress state of the head was read.
+    evaluated_overall : str
+        The overall category from the criteria that were evaluated (equal to
+        ``overall`` when the reading is complete).
     """
 
     overall: str
     criteria: list[Criterion] = field(default_factory=list)
+    basis: str = "intact"
+    evaluated_overall: str = "normal"
+
+    @property
+    def complete(self) -> bool:
+        """Whether every criterion was evaluated."""
+        return all(c.evaluated for c in self.criteria)
+
+
+def _ce(theta_ce_deg: float) -> Criterion:
+    if theta_ce_deg < CE_DYSPLASTIC_DEG:
+        cat = "dysplastic"
+    elif theta_ce_deg < CE_BORDERLINE_DEG:
+        cat = "borderline"
+    else:
+        cat = "normal"
+    return Criterion(
+        "centre_edge_angle", theta_ce_deg, "deg", cat,
+        f"ϑCE < {CE_DYSPLASTIC_DEG:g}° dysplastic, {CE_DYSPLASTIC_DEG:g}–"
+        f"{CE_BORDERLINE_DEG:g}° borderline, ≥ {CE_BORDERLINE_DEG:g}° normal",
+        CE_DYSPLASTIC_DEG,
+        "Wiberg's centre-edge angle measures how far the acetabular roof covers the femoral "
+        f"head laterally: below {CE_DYSPLASTIC_DEG:g}° the hip is dysplastic (Wiberg 1939, "
+        f"the split used by Daniel 2004); {CE_DYSPLASTIC_DEG:g}–{CE_BORDERLINE_DEG:g}° is "
+        "borderline by the common clinical convention after Wiberg.",
+    )
+
+
+_GP_RULE = "G_p/W_B > 0 (stress pole outside the weight-bearing area) dysplastic, ≤ 0 normal"
+_GP_TEXT = (
+    "The stress-gradient index is the slope of the contact stress at the lateral "
+    "acetabular rim; a positive value means the stress pole lies outside the "
+    "weight-bearing area and stress rises towards the rim, as in dysplastic hips "
+    "(Pompe et al. 2003; population means −0.445 ×10⁵ m⁻³ normal, +1.481 ×10⁵ m⁻³ "
+    "dysplastic, Mavčič et al. 2002)."
+)
+
+
+def _gp(gradient_index_bw: float | None, reason: str | None) -> Criterion:
+    if gradient_index_bw is None:
+        return Criterion("stress_gradient", None, "m^-3", "not_evaluated", _GP_RULE, 0.0,
+                         _GP_TEXT, reason=reason)
+    cat = "dysplastic" if gradient_index_bw > 0 else "normal"
+    return Criterion("stress_gradient", gradient_index_bw, "m^-3", cat, _GP_RULE, 0.0,
+                     _GP_TEXT)
+
+
+def _peak(pmax_bw: float | None, body_weight_n: float | None,
+          reason: str | None) -> Criterion:
+    if body_weight_n is not None:
+        mass = body_weight_n / GRAVITY
+        threshold = CARTILAGE_DAMAGE_THRESHOLD_PA / 1e6
+        rule = f"p_max > {threshold:g} MPa at risk (long-term cartilage damage threshold)"
+        text = (
+            f"Peak contact stress above about {threshold:g} MPa is associated with "
+            "long-term damage of the articular cartilage (Mavčič et al. 2002; Daniel 2004 "
+            f"§5.3.2); applied to the patient's own body weight ({mass:.0f} kg)."
+        )
+        value = None if pmax_bw is None else pmax_bw * body_weight_n / 1e6
+        unit, basis = "MPa", "absolute"
+    else:
+        threshold = PEAK_STRESS_THRESHOLD_BW
+        rule = (f"p_max/W_B > {threshold:g} m^-2 at risk (2 MPa for 70 kg; no body mass "
+                "given)")
+        text = (
+            "Peak contact stress above about 2 MPa is associated with long-term damage of "
+            "the articular cartilage; no body mass was given, so the normalised threshold "
+            f"of the dissertation's clinical study is applied, p_max/W_B > {threshold:g} "
+            "m⁻², which is 2 MPa for a body mass of 70 kg (Daniel 2004 §5.3.2)."
+        )
+        value, unit, basis = pmax_bw, "m^-2", "normalised"
+    if value is None:
+        return Criterion("peak_stress", None, unit, "not_evaluated", rule, threshold, text,
+                         basis, reason)
+    cat = "at_risk" if value > threshold else "normal"
+    return Criterion("peak_stress", value, unit, cat, rule, threshold, text, basis)
 
 
 def classify(
     theta_ce_deg: float,
-    gradient_index_bw: float,
-    p_max_pa: float | None = None,
+    gradient_index_bw: float | None,
+    pmax_bw: float | None,
+    body_weight_n: float | None = None,
+    *,
+    basis: str = "intact",
+    reason: str | None = None,
 ) -> Classification:
-    """Clinical reading from ϑCE, the stress-gradient index and (if known) the peak.
+    """Clinical reading from ϑCE, the stress-gradient index and the peak stress (§5).
 
     Parameters
     ----------
     theta_ce_deg : float
         Centre-edge angle [deg].
-    gradient_index_bw : float
-        Stress gradient index G_p/W_B [m⁻³].
-    p_max_pa : float, optional
-        Peak contact stress [Pa]; needs the body weight.
+    gradient_index_bw : float or None
+        Stress gradient index G_p/W_B [m⁻³]; None when the stress state could not be
+        evaluated.
+    pmax_bw : float or None
+        Peak contact stress p_max/W_B [m⁻²]; None when not evaluated.
+    body_weight_n : float, optional
+        Body weight W_B [N]. With it the peak is compared in MPa with 2 MPa; without it
+        p_max/W_B is compared with 2912.5 m⁻² (Daniel 2004 §5.3.2).
+    basis : {"intact", "necrosis"}
+        Which stress state of the head the values describe.
+    reason : str, optional
+        Why the stress criteria were not evaluated (when their values are None).
 
     Returns
     -------
@@ -115,57 +250,60 @@ def classify(
 
     Examples
     --------
-    >>> classify(32.0, -4.2e4, 2.2e6).overall
+    Hip A of Daniel 2004, Tab. 5.5, with and without its body mass:
+
+    >>> classify(32.0, -4.2e4, 3581.7, 70 * GRAVITY).overall
     'at_risk'
-    >>> classify(18.0, 1.0e5).overall
+    >>> classify(32.0, -4.2e4, 3581.7).overall
+    'at_risk'
+    >>> classify(18.0, 1.0e5, 2500.0).overall
     'dysplastic'
+    >>> classify(18.0, None, None, reason="cap beyond the rim").overall
+    'incomplete'
     """
-    crit: list[Criterion] = []
-    if theta_ce_deg < CE_DYSPLASTIC_DEG:
-        ce_cat = "dysplastic"
-    elif theta_ce_deg < CE_BORDERLINE_DEG:
-        ce_cat = "borderline"
-    else:
-        ce_cat = "normal"
-    crit.append(
-        Criterion(
-            "centre_edge_angle",
-            theta_ce_deg,
-            "deg",
-            ce_cat,
-            f"ϑCE < {CE_DYSPLASTIC_DEG:g}° dysplastic, {CE_DYSPLASTIC_DEG:g}–"
-            f"{CE_BORDERLINE_DEG:g}° borderline, ≥ {CE_BORDERLINE_DEG:g}° normal",
-        )
-    )
-    gp_cat = "dysplastic" if gradient_index_bw > 0 else "normal"
-    crit.append(
-        Criterion(
-            "stress_gradient",
-            gradient_index_bw,
-            "m^-3",
-            gp_cat,
-            "G_p/W_B > 0 (stress pole outside the weight-bearing area) dysplastic, < 0 normal",
-        )
-    )
-    at_risk = False
-    if p_max_pa is not None:
-        at_risk = p_max_pa > CARTILAGE_DAMAGE_THRESHOLD_PA
-        crit.append(
-            Criterion(
-                "peak_stress",
-                p_max_pa / 1e6,
-                "MPa",
-                "at_risk" if at_risk else "normal",
-                f"p_max > {CARTILAGE_DAMAGE_THRESHOLD_PA / 1e6:g} MPa (long-term cartilage "
-                "damage threshold) at risk",
-            )
-        )
-    if at_risk:
-        overall = "at_risk"
-    elif "dysplastic" in (ce_cat, gp_cat):
-        overall = "dysplastic"
-    elif ce_cat == "borderline":
-        overall = "borderline"
-    else:
-        overall = "normal"
-    return Classification(overall, crit)
+    crit = [_ce(theta_ce_deg), _gp(gradient_index_bw, reason),
+            _peak(pmax_bw, body_weight_n, reason)]
+    cats = [c.category for c in crit if c.evaluated]
+    # at risk > dysplastic > borderline > normal; a borderline stress cannot occur.
+    found = max(cats, key=_SEVERITY.__getitem__)
+    complete = len(cats) == len(crit)
+    return Classification(found if complete else "incomplete", crit, basis, found)
+
+
+def read_hip(
+    theta_ce_deg: float,
+    gradient_index_bw: float,
+    pmax_bw: float,
+    body_weight_n: float | None = None,
+    *,
+    necrosis: tuple[float | None, float | None, str | None] | None = None,
+) -> tuple[Classification, Classification | None]:
+    """The reading of a hip as it is, and of its intact head when it has a necrosis.
+
+    Parameters
+    ----------
+    theta_ce_deg, gradient_index_bw, pmax_bw, body_weight_n
+        As for :func:`classify`, of the intact head.
+    necrosis : tuple, optional
+        ``(G_p/W_B [m⁻³], p_max/W_B [m⁻²], message)`` of the necrotic head; the two
+        values are None, and ``message`` says why, when the necrosis lies outside its
+        model's validity.
+
+    Returns
+    -------
+    reading : Classification
+        Of the necrotic head (``basis == "necrosis"``, incomplete when it could not be
+        evaluated) when a necrosis is given, else of the intact head (§5: the reading
+        describes the hip as it is).
+    intact : Classification or None
+        Of the intact head when a necrosis is given, else None.
+    """
+    intact = classify(theta_ce_deg, gradient_index_bw, pmax_bw, body_weight_n)
+    if necrosis is None:
+        return intact, None
+    gp, pmax, message = necrosis
+    reason = None if gp is not None and pmax is not None else (
+        f"the necrotic head could not be evaluated: {message}")
+    necrotic = classify(theta_ce_deg, gp, pmax, body_weight_n, basis="necrosis",
+                        reason=reason)
+    return necrotic, intact

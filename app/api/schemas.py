@@ -20,6 +20,7 @@ __all__ = [
     "Criterion",
     "Classification",
     "Results",
+    "Summary",
     "ComputeResponse",
     "AnalysisCreate",
     "AnalysisPublic",
@@ -77,20 +78,35 @@ class NecrosisStressResult(_Open):
 
 
 class Criterion(_Open):
-    """One criterion of the clinical reading, with the rule (thresholds) it applied."""
+    """One criterion of the clinical reading, with the threshold it applied and why."""
 
-    name: str
-    value: float | None
-    unit: str
-    category: str
+    name: str = Field(description="centre_edge_angle, stress_gradient or peak_stress")
+    value: float | None = Field(description="the hip's value [unit]; null if not evaluated")
+    unit: str = Field(description="deg, m^-3, MPa (with body mass) or m^-2 (without)")
+    category: str = Field(
+        description="normal, borderline, dysplastic, at_risk or not_evaluated")
+    evaluated: bool = True
+    threshold: float | None = Field(None, description="threshold applied [unit]")
+    basis: str | None = Field(
+        None, description="peak stress: absolute (2 MPa with the body weight) or normalised "
+                          "(p_max/W_B against 2912.5 m^-2 without a body mass)")
     rule: str
+    explanation: str | None = Field(None, description="what it measures, threshold, source")
+    reason: str | None = Field(None, description="why it was not evaluated")
 
 
 class Classification(_Open):
-    """Clinical reading: overall category and the criteria behind it."""
+    """Clinical reading: overall category and the three criteria behind it."""
 
-    overall: str
+    overall: str = Field(
+        description="normal, borderline, dysplastic, at_risk, or incomplete when a "
+                    "criterion could not be evaluated")
+    basis: str = Field("intact", description="intact, or necrosis: the necrotic head was read")
+    complete: bool = True
+    evaluated_overall: str | None = Field(
+        None, description="category from the evaluated criteria (= overall when complete)")
     criteria: list[Criterion]
+    note: str | None = None
 
 
 class Results(_Open):
@@ -99,9 +115,42 @@ class Results(_Open):
     force: ForceResult
     stress: StressResult
     necrosis_stress: NecrosisStressResult | None = None
-    classification: Classification
+    classification: Classification = Field(
+        description="the reading of the hip as it is (with a necrosis: the necrotic head)")
+    classification_intact: Classification | None = Field(
+        None, description="with a necrosis: the reading of the intact head")
     body_weight_n: float | None = Field(None, description="body weight W_B [N]")
     model_version: str
+
+
+class IntactSummary(BaseModel):
+    """The intact head beside the necrotic one."""
+
+    pole_theta_deg: float | None = None
+    pmax_bw: float | None = None
+    pmax_mpa: float | None = None
+    gradient_index_bw: float | None = None
+    gradient_index_mpa_per_m: float | None = None
+    functional_angle_deg: float | None = None
+    reading: str | None = None
+
+
+class Summary(BaseModel):
+    """Headline of an analysis: the patient's state (with a necrosis the necrotic head;
+    its stress values are null when it could not be evaluated), the intact head beside."""
+
+    basis: str = Field(description="intact or necrosis")
+    reading: str
+    complete: bool
+    R_bw: float
+    theta_R_deg: float
+    pole_theta_deg: float | None = None
+    pmax_bw: float | None = Field(None, description="p_max/W_B [m⁻²]")
+    pmax_mpa: float | None = Field(None, description="p_max [MPa] (with body mass)")
+    gradient_index_bw: float | None = Field(None, description="G_p/W_B [m⁻³]")
+    gradient_index_mpa_per_m: float | None = None
+    functional_angle_deg: float | None = None
+    intact: IntactSummary | None = None
 
 
 class ComputeResponse(BaseModel):
@@ -128,12 +177,15 @@ class AnalysisPublic(BaseModel):
 
     id: int
     patient_id: int | None
-    previous_id: int | None = None
+    previous_id: int | None = Field(None, description="the analysis this one corrects")
+    superseded_by: int | None = Field(
+        None, description="the analysis that corrects this one (null while current)")
     created_at: datetime
     created_by: str | None = Field(description="username of the author")
     model_version: str
     inputs: HipInputs
     results: Results
+    summary: Summary
 
 
 class PatientPublic(BaseModel):

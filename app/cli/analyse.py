@@ -13,6 +13,8 @@ import json
 import sys
 from typing import Any
 
+from app.core.formatting import fmt_criterion, fmt_quantity
+
 __all__ = ["register", "EXIT_INVALID"]
 
 #: Exit code for bad input and for cases outside the models' validity.
@@ -109,24 +111,38 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def summary(result: dict[str, Any]) -> str:
-    """Short human-readable summary of a result of the JSON contract."""
+    """Short human-readable summary of a result of the JSON contract, rounded as on the
+    pages (:mod:`app.core.formatting`)."""
     f, s = result["force"], result["stress"]
+    q = fmt_quantity
     lines = [
-        f"R/W_B = {f['R_bw']:.3f}    ϑR = {f['theta_R_deg']:.2f}°",
-        f"stress pole Θ = {s['pole_theta_deg']:.2f}°"
+        f"R/W_B = {q('R_bw', f['R_bw'])}    ϑR = {q('theta_R_deg', f['theta_R_deg'])}°",
+        f"stress pole Θ = {q('pole_theta_deg', s['pole_theta_deg'])}°"
         + ("" if s["pole_in_weight_bearing_area"] else " (outside the weight-bearing area)"),
-        f"p_max/W_B = {s['pmax_bw']:.0f} m⁻²"
-        + (f"  ({s['pmax_mpa']:.2f} MPa)" if "pmax_mpa" in s else ""),
-        f"G_p/W_B = {s['gradient_index_bw']:.4g} m⁻³    ϑ_F = {s['functional_angle_deg']:.1f}°",
+        f"p_max/W_B = {q('pmax_bw', s['pmax_bw'])} m⁻²"
+        + (f"  ({q('pmax_mpa', s['pmax_mpa'])} MPa)" if "pmax_mpa" in s else ""),
+        f"G_p/W_B = {q('gradient_index_bw', s['gradient_index_bw'])} m⁻³    "
+        f"ϑ_F = {q('functional_angle_deg', s['functional_angle_deg'])}°",
     ]
     n = result.get("necrosis_stress")
     if n is not None:
         if n["valid"]:
-            lines.append(f"with necrosis: Θ = {n['pole_theta_deg']:.2f}°, "
-                         f"p_max/W_B = {n['pmax_bw']:.0f} m⁻²"
-                         + (f" ({n['pmax_mpa']:.2f} MPa)" if "pmax_mpa" in n else ""))
+            lines.append(f"with necrosis: Θ = {q('pole_theta_deg', n['pole_theta_deg'])}°, "
+                         f"p_max/W_B = {q('pmax_bw', n['pmax_bw'])} m⁻²"
+                         + (f" ({q('pmax_mpa', n['pmax_mpa'])} MPa)" if "pmax_mpa" in n
+                            else ""))
         else:
             lines.append(f"with necrosis: not computed — {n['message']}")
-    lines.append(f"reading: {result['classification']['overall']}")
+    c = result["classification"]
+    head = " of the necrotic head" if c["basis"] == "necrosis" else ""
+    lines.append(f"reading{head}: {c['overall'].replace('_', ' ')}")
+    for k in c["criteria"]:
+        value = ("not evaluated: " + str(k["reason"]) if not k["evaluated"]
+                 else f"{fmt_criterion(k['unit'], k['value'])} {k['category'].replace('_', ' ')}")
+        lines.append(f"  {k['name'].replace('_', ' ')}: {value}  [{k['rule']}]")
+    ci = result.get("classification_intact")
+    if ci is not None:
+        lines.append(f"intact head (for comparison): {ci['overall'].replace('_', ' ')}")
+    lines.append(c["note"])
     lines.append(f"model: {result['model_version']}")
     return "\n".join(lines)

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from sqlalchemy import JSON, ForeignKey, String
-from sqlalchemy.orm import Mapped, mapped_column, relationship
+from sqlalchemy import JSON, ForeignKey, String, func, select
+from sqlalchemy.orm import Mapped, aliased, column_property, mapped_column, relationship
 
 from app.models.base import Base, UTCDateTime, utcnow
 from app.models.user import User
@@ -38,3 +38,19 @@ class Analysis(Base):
         ForeignKey("analyses.id"), index=True, default=None)
 
     author: Mapped[User] = relationship(foreign_keys=[created_by], lazy="joined")
+    if TYPE_CHECKING:
+        #: Id of the first analysis that corrects this one (None while it is current);
+        #: a read-only column computed by the query (mapped below the class).
+        superseded_by: Mapped[int | None]
+
+
+# The newest analysis never has a successor; a corrected one points to the first analysis
+# that corrects it. Loaded with every analysis (one correlated subquery on the indexed
+# previous_id), so lists, pages and files can say "superseded" without extra queries.
+_successor = aliased(Analysis)
+Analysis.superseded_by = column_property(
+    select(func.min(_successor.id))
+    .where(_successor.previous_id == Analysis.id)
+    .correlate_except(_successor)
+    .scalar_subquery()
+)

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import func, select
+from sqlalchemy import Select, func, select
 from sqlalchemy.orm import Session
 
 from app.models import Analysis, Patient, User
@@ -22,6 +22,7 @@ from app.services import audit
 from app.services.compute import compute
 from app.services.errors import Conflict, Forbidden, InvalidInput, NotFound
 from app.services.patients import get_patient_for_user
+from app.services.readings import current_results, summary
 
 __all__ = [
     "compute_only",
@@ -119,19 +120,32 @@ def create_analysis(session: Session, inputs: HipInputs, *, user: User,
     return a
 
 
-def list_patient_analyses(session: Session, patient_id: int, user: User, *,
-                          limit: int = 100, offset: int = 0) -> tuple[list[Analysis], int]:
-    """Analyses of a visible patient, newest first, and their total count."""
-    get_patient_for_user(session, patient_id, user)
-    stmt = select(Analysis).where(Analysis.patient_id == patient_id)
+def _page(session: Session, stmt: Select[Analysis], limit: int, offset: int,
+          current_only: bool) -> tuple[list[Analysis], int]:
+    # Current analyses first (newest first), then the superseded ones.
+    if current_only:
+        stmt = stmt.where(Analysis.superseded_by.is_(None))
     total = session.scalar(select(func.count()).select_from(stmt.subquery())) or 0
-    rows = session.scalars(stmt.order_by(Analysis.id.desc()).limit(limit).offset(offset))
+    order = (Analysis.superseded_by.is_not(None), Analysis.id.desc())
+    rows = session.scalars(stmt.order_by(*order).limit(limit).offset(offset))
     return list(rows), int(total)
 
 
+def list_patient_analyses(session: Session, patient_id: int, user: User, *,
+                          limit: int = 100, offset: int = 0,
+                          current_only: bool = False) -> tuple[list[Analysis], int]:
+    """Analyses of a visible patient, current ones first (newest first), then the
+    superseded ones, and their total count; ``current_only`` leaves the superseded out."""
+    get_patient_for_user(session, patient_id, user)
+    stmt = select(Analysis).where(Analysis.patient_id == patient_id)
+    return _page(session, stmt, limit, offset, current_only)
+
+
 def list_analyses_for_user(session: Session, user: User, *, limit: int = 20,
-                           offset: int = 0) -> tuple[list[Analysis], int]:
-    """Every analysis ``user`` may see, newest first, and the total count."""
+                           offset: int = 0,
+                           current_only: bool = False) -> tuple[list[Analysis], int]:
+    """Every analysis ``user`` may see, ordered as :func:`list_patient_analyses`, and the
+    total count."""
     stmt = select(Analysis)
     if not user.is_admin:
         own_anonymous = (Analysis.patient_id.is_(None)) & (Analysis.created_by == user.id)
@@ -140,9 +154,7 @@ def list_analyses_for_user(session: Session, user: User, *, limit: int = 20,
             stmt = stmt.where(own_anonymous | Analysis.patient_id.in_(live))
         else:
             stmt = stmt.where(own_anonymous)
-    total = session.scalar(select(func.count()).select_from(stmt.subquery())) or 0
-    rows = session.scalars(stmt.order_by(Analysis.id.desc()).limit(limit).offset(offset))
-    return list(rows), int(total)
+    return _page(session, stmt, limit, offset, current_only)
 
 
 def history(session: Session, a: Analysis, user: User) -> list[Analysis]:
@@ -161,14 +173,19 @@ def history(session: Session, a: Analysis, user: User) -> list[Analysis]:
 
 
 def analysis_public(a: Analysis) -> dict[str, Any]:
-    """The stored analysis as the API returns it and ``export.json`` saves it."""
+    """The stored analysis as the API returns it and ``export.json`` saves it: the record,
+    ``superseded_by`` (id of the analysis that corrects it, or None), the results with
+    the current reading and the ``summary`` of the patient's state."""
+    results = current_results(a.inputs, a.results)
     return {
         "id": a.id,
         "patient_id": a.patient_id,
         "previous_id": a.previous_id,
+        "superseded_by": a.superseded_by,
         "created_at": a.created_at.isoformat(),
         "created_by": a.author.username if a.author is not None else None,
         "model_version": a.model_version,
         "inputs": a.inputs,
-        "results": a.results,
+        "results": results,
+        "summary": summary(results),
     }

@@ -15,10 +15,11 @@ import numpy as np
 from app.schemas.inputs import ForceInputs, HipInputs, NecrosisInput
 from hipmodel import MODEL_VERSION, HipAnalysis, NecroticCap, analyse_force, analyse_hip
 from hipmodel.force import GROUPS
+from hipmodel.indices import DISCLAIMER, Classification
 from hipmodel.muscles import MUSCLE_SETS
 from hipmodel.stress import StressResult
 
-__all__ = ["compute", "compute_force", "results_dict", "stress_dict"]
+__all__ = ["compute", "compute_force", "results_dict", "stress_dict", "classification_dict"]
 
 _MM = 1e-3
 _GROUP_NAMES = {"a": "anterior", "b": "middle", "g": "posterior"}
@@ -55,6 +56,24 @@ def stress_dict(s: StressResult, radius_m: float, weight_n: float | None) -> dic
     return out
 
 
+def classification_dict(c: Classification) -> dict[str, Any]:
+    """Reading block of the contract: overall, basis, completeness and every criterion
+    with its threshold, the reason for it and its source."""
+    return {
+        "overall": c.overall,
+        "basis": c.basis,
+        "complete": c.complete,
+        "evaluated_overall": c.evaluated_overall,
+        "criteria": [
+            {"name": k.name, "value": k.value, "unit": k.unit, "category": k.category,
+             "evaluated": k.evaluated, "threshold": k.threshold, "basis": k.basis,
+             "rule": k.rule, "explanation": k.explanation, "reason": k.reason}
+            for k in c.criteria
+        ],
+        "note": DISCLAIMER,
+    }
+
+
 def results_dict(a: HipAnalysis) -> dict[str, Any]:
     """Result object of the JSON contract for one analysed hip."""
     R = np.asarray(a.R, dtype=float)
@@ -83,14 +102,9 @@ def results_dict(a: HipAnalysis) -> dict[str, Any]:
         "force": force,
         "stress": stress_dict(a.stress, a.radius, a.body_weight),
         "necrosis_stress": nec,
-        "classification": {
-            "overall": a.classification.overall,
-            "criteria": [
-                {"name": c.name, "value": c.value, "unit": c.unit, "category": c.category,
-                 "rule": c.rule}
-                for c in a.classification.criteria
-            ],
-        },
+        "classification": classification_dict(a.classification),
+        "classification_intact": (None if a.classification_intact is None
+                                  else classification_dict(a.classification_intact)),
         "body_weight_n": a.body_weight,
         "model_version": MODEL_VERSION,
     }

@@ -22,12 +22,15 @@ from typing import Any
 from jinja2 import Environment
 from sqlalchemy.orm import Session
 
+from app.core.formatting import fmt_quantity
 from app.models import Analysis, Patient, User
+from app.services.readings import current_results, summary
 
 __all__ = [
     "ResultRow",
     "result_rows",
     "input_rows",
+    "input_changes",
     "figures_for",
     "report_context",
     "report_html",
@@ -53,38 +56,35 @@ class ResultRow:
     unit: str
 
 
-def _fmt(v: Any, digits: int) -> str:
-    if v is None:
-        return "–"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    return f"{float(v):.{digits}f}".replace("-", "−")
-
-
 def result_rows(results: dict[str, Any], key: str = "stress") -> list[ResultRow]:
     """The headline quantities of a result (``key`` = ``"stress"`` or
-    ``"necrosis_stress"`` for the stress block)."""
+    ``"necrosis_stress"`` for the stress block), rounded by the rules of
+    :mod:`app.core.formatting`."""
     f = results["force"]
     s = results.get(key) or {}
     rows = [
-        ResultRow("R_bw", "R/W_B", "hip joint resultant force", _fmt(f["R_bw"], 2), ""),
+        ResultRow("R_bw", "R/W_B", "hip joint resultant force",
+                  fmt_quantity("R_bw", f["R_bw"]), ""),
         ResultRow("theta_R_deg", "ϑ_R", "inclination of R from the vertical",
-                  _fmt(f["theta_R_deg"], 1), "°"),
+                  fmt_quantity("theta_R_deg", f["theta_R_deg"]), "°"),
         ResultRow("pole_theta_deg", "Θ", "position of the stress pole (from the vertical)",
-                  _fmt(s.get("pole_theta_deg"), 1), "°"),
+                  fmt_quantity("pole_theta_deg", s.get("pole_theta_deg")), "°"),
         ResultRow("pmax_bw", "p_max/W_B", "peak contact stress, normalised",
-                  _fmt(s.get("pmax_bw"), 0), "m⁻²"),
+                  fmt_quantity("pmax_bw", s.get("pmax_bw")), "m⁻²"),
     ]
     if s.get("pmax_mpa") is not None:
         rows.append(ResultRow("pmax_mpa", "p_max", "peak contact stress",
-                              _fmt(s["pmax_mpa"], 2), "MPa"))
+                              fmt_quantity("pmax_mpa", s["pmax_mpa"]), "MPa"))
     rows.append(ResultRow("gradient_index_bw", "G_p/W_B", "stress-gradient index",
-                          _fmt(s.get("gradient_index_bw"), 0), "m⁻³"))
+                          fmt_quantity("gradient_index_bw", s.get("gradient_index_bw")),
+                          "m⁻³"))
     if s.get("gradient_index_mpa_per_m") is not None:
         rows.append(ResultRow("gradient_index_mpa_per_m", "G_p", "stress-gradient index",
-                              _fmt(s["gradient_index_mpa_per_m"], 1), "MPa/m"))
+                              fmt_quantity("gradient_index_mpa_per_m",
+                                           s["gradient_index_mpa_per_m"]), "MPa/m"))
     rows.append(ResultRow("functional_angle_deg", "ϑ_F", "functional angle",
-                          _fmt(s.get("functional_angle_deg"), 1), "°"))
+                          fmt_quantity("functional_angle_deg", s.get("functional_angle_deg")),
+                          "°"))
     return rows
 
 
@@ -102,19 +102,36 @@ _INPUT_LABELS = [
 
 def input_rows(inputs: dict[str, Any]) -> list[ResultRow]:
     """The inputs as table rows (necrosis included when given)."""
-    rows = [ResultRow(k, sym, lab, _fmt(inputs.get(k), 1), unit)
+    rows = [ResultRow(k, sym, lab, fmt_quantity(k, inputs.get(k)), unit)
             for k, sym, lab, unit in _INPUT_LABELS if inputs.get(k) is not None]
     n = inputs.get("necrosis")
     if n:
         rows += [
             ResultRow("necrosis_theta_deg", "ϑ_N", "necrosis centre, polar angle",
-                      _fmt(n["theta_deg"], 1), "°"),
+                      fmt_quantity("theta_deg", n["theta_deg"]), "°"),
             ResultRow("necrosis_phi_deg", "φ_N", "necrosis centre, azimuth",
-                      _fmt(n["phi_deg"], 1), "°"),
+                      fmt_quantity("phi_deg", n["phi_deg"]), "°"),
             ResultRow("necrosis_size_deg", "ϑ_0", "necrosis angular radius",
-                      _fmt(n["size_deg"], 1), "°"),
+                      fmt_quantity("size_deg", n["size_deg"]), "°"),
         ]
     return rows
+
+
+def input_changes(old: dict[str, Any], new: dict[str, Any]) -> list[dict[str, str]]:
+    """The inputs a correction changed: ``[{symbol, label, old, new, unit}]`` (a field
+    given on one side only shows ``–`` on the other)."""
+    before = {r.key: r for r in input_rows(old)}
+    after = {r.key: r for r in input_rows(new)}
+    out = []
+    for key in list(after) + [k for k in before if k not in after]:
+        b, a = before.get(key), after.get(key)
+        if b is not None and a is not None and b.value == a.value:
+            continue
+        ref = a or b
+        assert ref is not None
+        out.append({"symbol": ref.symbol, "label": ref.label, "unit": ref.unit,
+                    "old": b.value if b else "–", "new": a.value if a else "–"})
+    return out
 
 
 class _LRU:
@@ -221,18 +238,36 @@ def prefetch_figures(a: Analysis) -> bool:
 
 def report_context(session: Session, a: Analysis, user: User, *,
                    pngs: bool = True) -> dict[str, Any]:
-    """Template context of the report (and the result page)."""
+    """Template context of the report (and the result page): the rows, the reading of
+    the hip as it is (with the intact one beside it under a necrosis), the figures and
+    the correction links — ``superseded`` (the analysis that corrects this one) and
+    ``corrects`` (the one this corrects, with the inputs that changed)."""
     patient = session.get(Patient, a.patient_id) if a.patient_id is not None else None
-    nec = a.results.get("necrosis_stress")
+    results = current_results(a.inputs, a.results)
+    nec = results.get("necrosis_stress")
+    superseded = corrects = None
+    if a.superseded_by is not None:
+        nxt = session.get(Analysis, a.superseded_by)
+        superseded = {"id": a.superseded_by,
+                      "created_at": nxt.created_at if nxt is not None else None}
+    if a.previous_id is not None:
+        prev = session.get(Analysis, a.previous_id)
+        corrects = {"id": a.previous_id,
+                    "created_at": prev.created_at if prev is not None else None,
+                    "changes": input_changes(prev.inputs, a.inputs) if prev else []}
     return {
         "analysis": a,
         "patient": patient if user.may_see_patients else None,
         "inputs": input_rows(a.inputs),
-        "rows": result_rows(a.results),
-        "rows_necrosis": (result_rows(a.results, "necrosis_stress")
+        "rows": result_rows(results),
+        "rows_necrosis": (result_rows(results, "necrosis_stress")
                           if nec and nec.get("valid") else None),
         "necrosis": nec,
-        "classification": a.results.get("classification"),
+        "classification": results["classification"],
+        "classification_intact": results.get("classification_intact"),
+        "summary": summary(results),
+        "superseded": superseded,
+        "corrects": corrects,
         "figures": figures_for(a, pngs=pngs),
         "author": a.author.username if a.author else "",
     }
@@ -250,10 +285,11 @@ def report_pdf(env: Environment, session: Session, a: Analysis, user: User, *,
     ``base_dir`` is the directory holding ``static/``: WeasyPrint reads the stylesheet
     from disk instead of requesting it from this server.
     """
-    # Per database and record (tests run several databases in one process). Patient
-    # records are never edited, so a cached PDF stays right.
+    # Per database and record (tests run several databases in one process), and per
+    # successor: a correction must show on the old report at once. Patient records are
+    # never edited, so a cached PDF stays right otherwise.
     bind = session.get_bind()
-    key = (str(bind.engine.url), a.id, user.may_see_patients)
+    key = (str(bind.engine.url), a.id, user.may_see_patients, a.superseded_by)
     cached = _pdf_cache.get(key)
     if cached is not None:
         return bytes(cached)

@@ -14,7 +14,6 @@ from urllib.parse import urlencode
 from fastapi import APIRouter, Depends, Path, Query, Request
 from fastapi.responses import RedirectResponse, Response
 from pydantic import ValidationError
-from sqlalchemy import select
 
 from app.api.deps import (
     SESSION_EPOCH_KEY,
@@ -244,15 +243,16 @@ def patient_create(request: Request, user: PageUser, session: SessionDep,
 
 
 @router.get("/patients/{patient_id}")
-def patient_page(request: Request, patient_id: Id, user: PageUser,
-                 session: SessionDep) -> Response:
+def patient_page(request: Request, patient_id: Id, user: PageUser, session: SessionDep,
+                 show_all: Annotated[bool, Query(alias="all")] = False) -> Response:
     p = patients_service.get_patient_for_user(session, patient_id, user)
     audit.record_access(session, user=user, action="patient.read", entity="patient",
                         entity_id=p.id)
     items, _ = analyses_service.list_patient_analyses(session, p.id, user, limit=500)
-    replaced = {a.previous_id for a in items if a.previous_id is not None}
-    return render(request, "patient.html", {"patient": p, "analyses": items,
-                                            "replaced": replaced})
+    current = [a for a in items if a.superseded_by is None]
+    return render(request, "patient.html", {
+        "patient": p, "analyses": items if show_all else current, "show_all": show_all,
+        "n_superseded": len(items) - len(current)})
 
 
 @router.post("/patients/{patient_id}/delete")
@@ -336,13 +336,17 @@ def _form_context(user: Any, patient: Patient | None, previous: Analysis | None,
 
 @router.get("/analyses")
 def analysis_list(request: Request, user: PageUser, session: SessionDep,
-                  page: Annotated[int, Query(ge=1, le=100000)] = 1) -> Response:
+                  page: Annotated[int, Query(ge=1, le=100000)] = 1,
+                  show_all: Annotated[bool, Query(alias="all")] = False) -> Response:
     per_page = 25
     items, total = analyses_service.list_analyses_for_user(
-        session, user, limit=per_page, offset=(page - 1) * per_page)
+        session, user, limit=per_page, offset=(page - 1) * per_page,
+        current_only=not show_all)
     return render(request, "analyses.html", {
-        "analyses": items, "total": total, "page": page,
-        "pages": max(1, math.ceil(total / per_page))})
+        "analyses": items, "total": total, "page": page, "show_all": show_all,
+        "pages": max(1, math.ceil(total / per_page)),
+        "query_for": lambda n: "?" + urlencode(
+            {k: v for k, v in {"page": n, "all": "true" if show_all else ""}.items() if v})})
 
 
 @router.get("/analyses/new")
@@ -425,8 +429,6 @@ def analysis_page(request: Request, analysis_id: Id, user: PageUser,
     reports.prefetch_figures(a)  # the report and PDF are the likely next clicks
     ctx = reports.report_context(session, a, user, pngs=False)
     ctx["history"] = analyses_service.history(session, a, user)
-    ctx["replaced_by"] = list(session.scalars(
-        select(Analysis).where(Analysis.previous_id == a.id).order_by(Analysis.id)))
     return render(request, "analysis.html", ctx)
 
 

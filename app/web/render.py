@@ -10,11 +10,13 @@ from fastapi.responses import HTMLResponse, Response
 from fastapi.templating import Jinja2Templates
 from markupsafe import Markup, escape
 
+from app.core.formatting import fmt_criterion, fmt_quantity
 from app.core.security import csrf_matches, new_csrf_token
 from app.services.errors import Forbidden
+from app.services.readings import current_results, summary
 
-__all__ = ["attachment", "symbol", "make_templates", "render", "error_page", "csrf_token",
-           "check_csrf"]
+__all__ = ["attachment", "symbol", "typeset", "make_templates", "render", "error_page",
+           "csrf_token", "check_csrf"]
 
 _CSRF_KEY = "csrf"
 _SUB = re.compile(r"_([A-Za-z0-9]+)")
@@ -26,11 +28,35 @@ def symbol(text: str) -> Markup:
     return Markup(_SUB.sub(r"<sub>\1</sub>", str(escape(text))))
 
 
+_TYPESET = (("m^-2", "m⁻²"), ("m^-3", "m⁻³"), ("ϑCE", "ϑ_CE"), ("ϑR", "ϑ_R"))
+_CRITERIA = {"centre_edge_angle": "Centre-edge angle", "stress_gradient": "Stress gradient",
+             "peak_stress": "Peak stress"}
+
+
+def typeset(text: str) -> Markup:
+    """Running text with its symbols typeset: subscripts (``G_p/W_B``, ``ϑCE``),
+    superscript units (``m^-2`` → m⁻²) and a true minus before digits."""
+    t = str(text)
+    for a, b in _TYPESET:
+        t = t.replace(a, b)
+    t = re.sub(r"(?<![\w.])-(?=\d)", "−", t)
+    return symbol(t)
+
+
+def _summary_of(a: Any) -> dict[str, Any]:
+    return summary(current_results(a.inputs, a.results))
+
+
 def make_templates(directory: str) -> Jinja2Templates:
     """The Jinja2 environment of the pages (autoescaping on for ``.html``)."""
     t = Jinja2Templates(directory=directory)
     t.env.globals["csrf_token"] = csrf_token
+    t.env.globals["summary_of"] = _summary_of
     t.env.filters["symbol"] = symbol
+    t.env.filters["typeset"] = typeset
+    t.env.filters["q"] = lambda value, key: fmt_quantity(key, value)
+    t.env.filters["criterion_value"] = fmt_criterion
+    t.env.filters["criterion_name"] = lambda name: _CRITERIA.get(name, name)
     t.env.trim_blocks = True
     t.env.lstrip_blocks = True
     return t

@@ -155,7 +155,7 @@ def test_store_read_list_analysis_and_pdf(live_server: LiveServer) -> None:
         assert pdf.headers["content-type"] == "application/pdf"
         text = "".join(p.extract_text() for p in PdfReader(io.BytesIO(pdf.content)).pages)
         assert "2.77" in text and "3582" in text
-        assert len(PdfReader(io.BytesIO(pdf.content)).pages) == 1
+        assert len(PdfReader(io.BytesIO(pdf.content)).pages) == 2  # numbers, pictures
         assert c.get("/api/v1/analyses/999999").status_code == 404
         assert c.get("/api/v1/analyses/999999/report.pdf").status_code == 404
         assert c.post("/api/v1/patients/999999/analyses", json=HIP_A).status_code == 404

@@ -99,6 +99,18 @@ def test_login_patient_form_result_report_pdf(live_server: LiveServer,
         with page.expect_download() as info:
             page.click("#json-link")
         assert b'"R_bw"' in open(info.value.path(), "rb").read()
+
+        # a correction: the old result page carries the superseded banner
+        page.click("#change-link")
+        page.fill("#ce_deg", "30")
+        page.click("#compute")
+        expect(page).to_have_url(re.compile(r"/analyses/\d+$"))
+        new_id = page.url.rsplit("/", 1)[1]
+        expect(page.locator("#corrects-note")).to_contain_text("32.0 → 30.0")
+        page.goto(analysis_url)
+        banner = page.locator("#superseded-banner")
+        expect(banner).to_be_visible()
+        expect(banner).to_contain_text(f"Superseded by analysis #{new_id} of")
         assert errors == []
     finally:
         context.close()

@@ -123,7 +123,7 @@ def test_full_flow_result_report_exports(live_server: LiveServer) -> None:
         assert mrn in page and "Janez Kranjc" in page
         for expected in ("2.77", "3582", "2.46", "MPa", "7781", "m⁻²", "m⁻³", "ϑ<sub>F</sub>",
                          "p<sub>max</sub>/W<sub>B</sub>", "Clinical reading", "at risk",
-                         "p_max &gt; 2 MPa"):
+                         "p<sub>max</sub> &gt; 2 MPa"):
             assert expected in page, expected
         assert 'id="drawing-intact"' in page and 'id="drawing-necrosis"' in page
         report = c.get(f"/analyses/{aid}/report")
@@ -154,7 +154,7 @@ def test_full_flow_result_report_exports(live_server: LiveServer) -> None:
                                                previous_id=str(aid)))
         assert r.status_code == 303
         new_page = c.get(r.headers["location"]).text
-        assert f'corrects <a href="/analyses/{aid}">#{aid}</a>' in new_page
+        assert f'corrects analysis <a href="/analyses/{aid}">#{aid}</a>' in new_page
         assert "Superseded by" in c.get(url).text
         old = json.loads(c.get(f"/analyses/{aid}/export.json").text)
         assert old["inputs"]["ce_deg"] == 32.0

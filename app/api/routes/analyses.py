@@ -19,6 +19,7 @@ __all__ = ["router"]
 
 router = APIRouter(prefix="/api/v1/analyses", tags=["analyses"])
 
+CurrentOnly = Annotated[bool, Query(description="leave out superseded analyses")]
 AnalysisId = Annotated[int, Path(ge=1, le=2**31 - 1, description="analysis id")]
 
 
@@ -39,10 +40,13 @@ async def create_anonymous(request: Request, body: AnalysisCreate, user: Current
             summary="List the analyses visible to the caller")
 async def list_analyses(request: Request, user: CurrentUser, session: SessionDep,
                   limit: Annotated[int, Query(ge=1, le=100)] = 20,
-                  offset: Annotated[int, Query(ge=0, le=2**31 - 1)] = 0) -> Any:
-    """Newest first."""
+                  offset: Annotated[int, Query(ge=0, le=2**31 - 1)] = 0,
+                  current_only: CurrentOnly = False) -> Any:
+    """Current analyses first (newest first), then superseded ones (``superseded_by``
+    set); ``current_only=true`` leaves those out."""
     items, total = await get_database(request).run(
-        analyses_service.list_analyses_for_user, session, user, limit=limit, offset=offset)
+        analyses_service.list_analyses_for_user, session, user, limit=limit, offset=offset,
+        current_only=current_only)
     return {"items": [analyses_service.analysis_public(a) for a in items], "total": total,
             "limit": limit, "offset": offset}
 

@@ -84,10 +84,13 @@ async def create_analysis(request: Request, patient_id: PatientId, body: Analysi
 @router.get("/{patient_id}/analyses", response_model=Page[AnalysisPublic],
             responses=responses(401, 403, 404, 422), summary="List a patient's analyses")
 async def list_analyses(request: Request, patient_id: PatientId, user: CurrentUser,
-                        session: SessionDep, limit: Limit = 20, offset: Offset = 0) -> Any:
-    """The analyses of one patient, newest first."""
+                        session: SessionDep, limit: Limit = 20, offset: Offset = 0,
+                        current_only: Annotated[bool, Query(
+                            description="leave out superseded analyses")] = False) -> Any:
+    """The analyses of one patient: current ones first (newest first), then superseded
+    ones (``superseded_by`` set)."""
     items, total = await get_database(request).run(
         analyses_service.list_patient_analyses, session, patient_id, user, limit=limit,
-        offset=offset)
+        offset=offset, current_only=current_only)
     return {"items": [analyses_service.analysis_public(a) for a in items], "total": total,
             "limit": limit, "offset": offset}
