@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -42,6 +43,28 @@ def responses(*codes: int) -> dict[int | str, dict[str, Any]]:
             {"$ref": "#/components/schemas/ModelDomainErrorResponse"},
         ]}}}
     return out
+
+
+def _text(x: Any) -> str:
+    # Lone surrogates (valid in JSON, not in UTF-8) would make the error body unsendable.
+    return str(x).encode("utf-8", "backslashreplace").decode("utf-8")
+
+
+def _safe_input(inp: Any) -> tuple[bool, Any]:
+    """Whether the offending input may be echoed, and how: only finite numbers, booleans,
+    null and short strings that encode as UTF-8 (no lone surrogates), so that an error
+    body can always be serialised and never repeats a long or hostile value."""
+    if inp is None or isinstance(inp, bool | int):
+        return True, inp
+    if isinstance(inp, float):
+        return math.isfinite(inp), inp
+    if isinstance(inp, str) and len(inp) <= 200:
+        try:
+            inp.encode("utf-8")
+        except UnicodeEncodeError:
+            return False, None
+        return "\x00" not in inp, inp
+    return False, None
 
 
 def _is_api(request: Request) -> bool:
@@ -85,14 +108,14 @@ def install_exception_handlers(app: FastAPI) -> None:
     async def _validation(request: Request, exc: RequestValidationError) -> Response:
         errors = []
         for e in exc.errors():
-            msg = str(e.get("msg", ""))
+            msg = _text(e.get("msg", ""))
             if msg.startswith("Value error, "):
                 msg = msg[len("Value error, "):]
-            item: dict[str, Any] = {"loc": [str(x) if not isinstance(x, int) else x
+            item: dict[str, Any] = {"loc": [_text(x) if not isinstance(x, int) else x
                                             for x in e.get("loc", ())],
                                     "msg": msg, "type": str(e.get("type", ""))}
-            inp = e.get("input")
-            if isinstance(inp, str | int | float | bool) or inp is None:
+            ok, inp = _safe_input(e.get("input"))
+            if ok:
                 item["input"] = inp
             errors.append(item)
         if not _is_api(request):

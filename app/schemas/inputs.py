@@ -7,13 +7,32 @@ the field, its unit and the allowed range.
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field
 
 from hipmodel.validation import PARAMETERS
 
 __all__ = ["NecrosisInput", "HipInputs", "ForceInputs", "clinical_field"]
+
+
+def _number(name: str):
+    p = PARAMETERS[name]
+    rng = f"between {p.minimum:g} and {p.maximum:g} {p.unit}"
+
+    def check(v: Any) -> float:
+        # Strict: JSON true or "32" is a client's mistake, not a number; NaN, ±Infinity
+        # and 1e309 (parsed as inf) are refused here, before they reach the models.
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            given = "true/false" if isinstance(v, bool) else (
+                "text" if isinstance(v, str) else type(v).__name__)
+            raise ValueError(f"{p.name} ({p.label}) must be a number {rng}; {given} was given")
+        if not math.isfinite(v):
+            raise ValueError(f"{p.name} ({p.label}) must be a finite number {rng}")
+        return float(v)
+
+    return check
 
 
 def _ranged(name: str):
@@ -28,15 +47,15 @@ def _ranged(name: str):
 
 
 def clinical_field(name: str, *, optional: bool = False) -> Any:
-    """Annotated float type of the parameter ``name`` with its range and unit."""
+    """Annotated float type of the parameter ``name`` with its range and unit: a JSON
+    number (not a boolean or a string), finite, inside the range."""
     p = PARAMETERS[name]
     field = Field(
         default=None if optional else ...,
         description=f"{p.label} [{p.unit}], {p.minimum:g} to {p.maximum:g}",
-        allow_inf_nan=False,
         json_schema_extra={"minimum": p.minimum, "maximum": p.maximum, "unit": p.unit},
     )
-    typ = Annotated[float, AfterValidator(_ranged(name))]
+    typ = Annotated[float, BeforeValidator(_number(name)), AfterValidator(_ranged(name))]
     return typ, field
 
 
