@@ -1,6 +1,6 @@
 """SQLAlchemy 2 ORM models; the schema itself is owned by :mod:`app.migrations`."""
 
-from app.models.analysis import Analysis
+from app.models.analysis import Analysis, Correction
 from app.models.audit import AuditEvent
 from app.models.base import Base, utcnow
 from app.models.patient import SEXES, SIDES, Patient
@@ -10,6 +10,7 @@ __all__ = [
     "Analysis",
     "ApiKey",
     "AuditEvent",
+    "Correction",
     "Base",
     "Patient",
     "ROLES",

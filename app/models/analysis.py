@@ -11,7 +11,7 @@ from sqlalchemy.orm import Mapped, aliased, column_property, mapped_column, rela
 from app.models.base import Base, UTCDateTime, utcnow
 from app.models.user import User
 
-__all__ = ["Analysis"]
+__all__ = ["Analysis", "Correction"]
 
 
 class Analysis(Base):
@@ -42,6 +42,17 @@ class Analysis(Base):
         #: Id of the first analysis that corrects this one (None while it is current);
         #: a read-only column computed by the query (mapped below the class).
         superseded_by: Mapped[int | None]
+
+
+class Correction(Base):
+    """The one correction of an analysis: the primary key on ``previous_id`` makes a
+    second correction of the same analysis fail in the database itself, so a patient's
+    history cannot fork, whichever process or thread writes (issue 12)."""
+
+    __tablename__ = "analysis_corrections"
+
+    previous_id: Mapped[int] = mapped_column(ForeignKey("analyses.id"), primary_key=True)
+    analysis_id: Mapped[int] = mapped_column(ForeignKey("analyses.id"), unique=True)
 
 
 # The newest analysis never has a successor; a corrected one points to the first analysis

@@ -14,9 +14,10 @@ from __future__ import annotations
 from typing import Any
 
 from sqlalchemy import Select, func, select
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from app.models import Analysis, Patient, User
+from app.models import Analysis, Correction, Patient, User
 from app.schemas.inputs import HipInputs
 from app.services import audit
 from app.services.compute import compute
@@ -66,6 +67,11 @@ def get_analysis_for_user(session: Session, analysis_id: int, user: User) -> Ana
     return a
 
 
+def _already_corrected(previous_id: int, current: int | None) -> Conflict:
+    return Conflict(f"analysis {previous_id} is already corrected by analysis {current}; "
+                    f"correct analysis {current} instead (a history never forks)")
+
+
 def create_analysis(session: Session, inputs: HipInputs, *, user: User,
                     patient_id: int | None = None, previous_id: int | None = None,
                     channel: str = "web") -> Analysis:
@@ -87,7 +93,8 @@ def create_analysis(session: Session, inputs: HipInputs, *, user: User,
         When the hip is outside the model's validity (nothing is stored).
     NotFound, Forbidden, InvalidInput, Conflict
         For an invisible patient / previous analysis, a role without patient access,
-        a previous analysis of another patient, or a deleted patient (administrators).
+        a previous analysis of another patient, a deleted patient (administrators), or a
+        previous analysis that is already corrected (the message names the current one).
     """
     if previous_id is not None:
         prev = get_analysis_for_user(session, previous_id, user)
@@ -96,6 +103,8 @@ def create_analysis(session: Session, inputs: HipInputs, *, user: User,
         elif prev.patient_id != patient_id:
             raise InvalidInput("previous_id refers to an analysis of another patient",
                                field="previous_id")
+        if prev.superseded_by is not None:
+            raise _already_corrected(previous_id, prev.superseded_by)
     if patient_id is not None:
         if not user.may_see_patients:
             raise Forbidden("your role does not give access to patient records")
@@ -114,6 +123,17 @@ def create_analysis(session: Session, inputs: HipInputs, *, user: User,
     a.author = user
     session.add(a)
     session.flush()
+    if previous_id is not None:
+        # The primary key of analysis_corrections refuses a second correction made
+        # concurrently (another thread or process) after the check above.
+        session.add(Correction(previous_id=previous_id, analysis_id=a.id))
+        try:
+            session.flush()
+        except IntegrityError:
+            session.rollback()
+            current = session.scalar(select(Correction.analysis_id).where(
+                Correction.previous_id == previous_id))
+            raise _already_corrected(previous_id, current) from None
     audit.record(session, user=user, action="analysis.create", entity="analysis",
                  entity_id=a.id, channel=channel)
     session.commit()
