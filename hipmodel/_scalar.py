@@ -29,13 +29,21 @@ from hipmodel.force import (
 )
 from hipmodel.muscles import FEMUR_LENGTH_M, REFERENCE_PELVIS_M
 from hipmodel.stress import (
+    _EPS_SWITCH,
     _TABLE_D,
     _TABLE_H,
     _TABLE_N,
     _TABLE_Y,
+    _UTABLE_D,
+    _UTABLE_H,
+    _UTABLE_N,
+    _UTABLE_Y,
+    MIN_FUNCTIONAL_ANGLE,
     StressResult,
+    _G_dG,
     _g_dg,
     _hermite,
+    _ratios,
 )
 
 _sin, _cos, _arctan2 = np.sin, np.cos, np.arctan2
@@ -54,6 +62,9 @@ _IDX = [list(idx) for idx in _GROUP_INDEX]
 _TY = _TABLE_Y.tolist()
 _TD = _TABLE_D.tolist()
 _INV_H = 1.0 / _TABLE_H
+_UY = _UTABLE_Y.tolist()
+_UD = _UTABLE_D.tolist()
+_INV_UH = 1.0 / _UTABLE_H
 
 
 def resultant_force_scalar(l: float, C: float, H: float, z: float, x: float
@@ -112,7 +123,7 @@ def resultant_force_scalar(l: float, C: float, H: float, z: float, x: float
 
 
 def _pole_angle(t: float, tol: float = 1e-10, max_iter: int = 60) -> float:
-    """:func:`hipmodel.stress.pole_angle` for one ``0 ≤ ϑ_Ra < π/2`` [rad]."""
+    """:func:`hipmodel.stress.pole_angle` for one ``0 ≤ ϑ_Ra < π/2``, ε ≥ 0.4 rad [rad]."""
     st, ct = float(_sin(t)), float(_cos(t))
     k = min(int(t * _INV_H), _TABLE_N - 1)
     u = t * _INV_H - k
@@ -138,21 +149,66 @@ def _pole_angle(t: float, tol: float = 1e-10, max_iter: int = 60) -> float:
     return min(max(x, t), t + _HALF_PI)
 
 
+def _pole_complement(e: float, tol: float = 1e-10, max_iter: int = 60) -> float:
+    """u = π − Θ_a of :func:`hipmodel.stress.pole_angle` for one ε = π/2 − ϑ_Ra in
+    (0, 0.4) rad, the same steps as its vectorised u form [rad]."""
+    k = min(int(e * _INV_UH), _UTABLE_N - 1)
+    w = e * _INV_UH - k
+    x = _hermite(w, _UY[k], _UY[k + 1], _UD[k], _UD[k + 1])
+    lo, hi = e, e + _HALF_PI
+    scale = x
+    step = math.inf
+    it = -1
+    while it < max_iter and step >= tol * scale:
+        gv, dg = _G_dG(*_ratios(x, e), x)
+        if gv > 0:
+            lo = x
+        else:
+            hi = x
+        xn = x - x * (gv / dg) if dg != 0.0 else math.nan
+        slack = 1e-12 * x
+        if not (lo - slack <= xn <= hi + slack):
+            xn = 0.5 * (lo + hi)
+        step = abs(xn - x)
+        scale = x
+        x = xn
+        it += 1
+    return min(max(x, e), e + _HALF_PI)
+
+
 def contact_stress_frontal_scalar(R: float, theta_r: float, theta_ce: float, r: float
                                   ) -> StressResult | None:
     """:func:`hipmodel.stress.contact_stress_frontal` for one hip already range-checked.
 
-    Returns None outside the model (force at or beyond the acetabular rim).
+    Returns None outside the model (force at or beyond the acetabular rim, or a
+    weight-bearing area below :data:`hipmodel.stress.MIN_FUNCTIONAL_ANGLE_DEG`).
     """
     signed = _HALF_PI - theta_ce - theta_r
     theta_ra = abs(signed)
-    if not (R > 0 and theta_ce + theta_r > 1e-9 and theta_ra < _HALF_PI - 1e-9):
+    both = theta_ce + theta_r
+    eps = both if signed >= 0 else _PI - both  # the complement from its parts
+    if not (R > 0 and eps > 0):
         return None
-    ta = _pole_angle(theta_ra)
-    d = _PI - ta + float(_sin(ta)) * float(_cos(ta))
-    p0 = 3.0 * R * float(_cos(ta - theta_ra)) / (2.0 * (r * r) * d)
+    far = eps >= _EPS_SWITCH
+    if far:
+        ta = _pole_angle(theta_ra)
+        tf = _PI - ta
+    else:  # near the rim: u = π − Θ_a from ε, nothing cancels
+        tf = _pole_complement(eps)
+        ta = _PI - tf
+    if not tf >= MIN_FUNCTIONAL_ANGLE:
+        return None
+    if far:
+        d = _PI - ta + float(_sin(ta)) * float(_cos(ta))
+        p0 = 3.0 * R * float(_cos(ta - theta_ra)) / (2.0 * (r * r) * d)
+        pmax = p0 if ta <= _HALF_PI else p0 * float(_cos(ta - _HALF_PI))
+        gp = -(p0 / r) * float(_cos(ta))
+    else:
+        sigma, alpha, cu, _, dn = _ratios(tf, eps)
+        p0 = 3.0 * R * alpha / (2.0 * (r * r) * (tf * tf) * dn)
+        pmax = p0 if ta <= _HALF_PI else 3.0 * R * alpha * sigma / (2.0 * (r * r) * tf * dn)
+        gp = (p0 / r) * cu
     inside = ta <= _HALF_PI
-    pmax = p0 if inside else p0 * float(_cos(ta - _HALF_PI))
     side = 1.0 if signed >= 0 else -1.0
     theta = side * ta - _HALF_PI + theta_ce
     return StressResult(
@@ -162,8 +218,9 @@ def contact_stress_frontal_scalar(R: float, theta_r: float, theta_ce: float, r: 
         theta_a=np.asarray(ta),
         p0=np.asarray(p0),
         p_max=np.asarray(pmax),
-        gradient_index=np.asarray(-(p0 / r) * float(_cos(ta))),
-        functional_angle=np.asarray(_PI - ta),
+        gradient_index=np.asarray(gp),
+        functional_angle=np.asarray(tf),
         pole_in_weight_bearing_area=np.asarray(inside),
         valid=np.asarray(True),
+        reason=np.asarray(""),
     )

@@ -173,10 +173,12 @@ def _angle(u, v):
 
 def _finish(R_mag, r, P_a, F, frame, cap_c, cap_radius, p_max):
     p0 = R_mag / (r**2 * np.linalg.norm(F))
-    theta_a = _angle(P_a, np.array([0.0, 0.0, 1.0]))
+    rho = float(np.hypot(P_a[0], P_a[1]))
+    theta_a = float(np.arctan2(rho, P_a[2]))
+    tf = float(np.arctan2(rho, -P_a[2]))  # π − Θ_a without cancellation
     pole = frame.T @ P_a
     theta, phi = pole_angles(pole)
-    gp = -(p0 / r) * np.cos(theta_a)
+    gp = (p0 / r) * np.cos(tf)
     return StressResult(
         pole=pole,
         pole_theta=np.asarray(theta),
@@ -185,9 +187,10 @@ def _finish(R_mag, r, P_a, F, frame, cap_c, cap_radius, p_max):
         p0=np.asarray(p0),
         p_max=np.asarray(p_max(p0, theta_a)),
         gradient_index=np.asarray(gp),
-        functional_angle=np.asarray(np.pi - theta_a),
+        functional_angle=np.asarray(tf),
         pole_in_weight_bearing_area=np.asarray(theta_a <= np.pi / 2),
         valid=np.asarray(True),
+        reason=np.asarray(""),
     )
 
 
@@ -277,9 +280,10 @@ def necrosis_stress(
             "acetabular rim (for a lateral cap ϑN + ϑ0 > ϑCE)",
             strict,
         )
-    intact = contact_stress(R, theta_ce, r, strict=strict)
-    if not bool(intact.valid):
-        return _invalid("force_outside_acetabulum", "the intact hip is already invalid", strict)
+    try:  # the intact hip must be inside the model's validity first
+        intact = contact_stress(R, theta_ce, r)
+    except ModelDomainError as exc:
+        return _invalid(exc.reason, str(exc), strict)
     M = cap_load(c, cap_radius)
     R_mag = float(np.linalg.norm(R))
     d = frame @ (-R / R_mag)

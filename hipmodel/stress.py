@@ -42,10 +42,23 @@ __all__ = [
     "stress_field",
     "hemisphere_load",
     "pole_angles",
+    "MIN_FUNCTIONAL_ANGLE",
+    "MIN_FUNCTIONAL_ANGLE_DEG",
 ]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+_sin, _cos = np.sin, np.cos
+
+#: Smallest functional angle ϑ_F of the weight-bearing area (area / 2r²) for which the
+#: cosine model gives a result [deg]. Below it the loaded band, r ϑ_F wide (4.4 mm at
+#: r = 25 mm), is no wider than the cartilage layers are thick, which the model treats as
+#: thin; the predicted peak there exceeds 20 MPa at 70 kg, ten times the damage threshold.
+#: Dysplastic hips average ϑ_F = 66.8°, normal ones 117.0° (Mavčič et al. 2002, spec §5).
+#: Reached at ϑCE + ϑR ≈ 3.34° in the frontal plane.
+MIN_FUNCTIONAL_ANGLE_DEG = 10.0
+#: :data:`MIN_FUNCTIONAL_ANGLE_DEG` in radians.
+MIN_FUNCTIONAL_ANGLE = float(np.radians(MIN_FUNCTIONAL_ANGLE_DEG))
 
 
 def _g(theta, theta_r):
@@ -125,14 +138,184 @@ def _newton(x, t, st, ct, lo, hi):
     return xn, lo, hi
 
 
-def pole_angle(theta_ra: ArrayLike, *, tol: float = 1e-10, max_iter: int = 60) -> FloatArray:
+#: Below this complement ε = π/2 − ϑ_Ra [rad] the pole equation is solved for the
+#: complement u = π − Θ_a of the pole instead of Θ_a: there d = π − Θ_a + sin Θ_a cos Θ_a
+#: and cos(Θ_a − π/2) cancel (the error of the Θ_a form grows like 1e-17/ε³ and is
+#: round-off only above ε ≈ 0.3 rad); at and above it the Θ_a form is kept unchanged.
+_EPS_SWITCH = 0.4
+#: Below this u [rad] d(u) = u − sin u cos u is summed as a series (no cancellation).
+_U_SERIES = 1.0
+# d(u) = (x − sin x)/2 with x = 2u, = 4u³ Σ_k (−1)^k (4u²)^k / (2k+3)!; twelve terms
+# leave < 2e-18 relative for u < 1.
+_D_COEF = tuple((-1.0) ** k / float(np.prod(np.arange(1, 2 * k + 4, dtype=float)))
+                for k in range(12))
+
+
+def _series(u):
+    y = 4.0 * u * u
+    acc = _D_COEF[-1]
+    for coef in _D_COEF[-2::-1]:
+        acc = acc * y + coef
+    return acc
+
+
+def _d_of_u(u, s, c):
+    """d = π − Θ_a + sin Θ_a cos Θ_a = u − sin u cos u at u = π − Θ_a, from s, c = sin u,
+    cos u; by its series below ``_U_SERIES`` (plain arithmetic: floats or arrays)."""
+    if isinstance(u, float):
+        return (4.0 * u * u * u) * _series(u) if u < _U_SERIES else u - s * c
+    return np.where(u < _U_SERIES, (4.0 * u * u * u) * _series(u), u - s * c)
+
+
+def _dn_of_u(u, s, c):
+    """d(u)/u³ (→ 2/3 as u → 0), which neither cancels nor underflows."""
+    if isinstance(u, float):
+        return 4.0 * _series(u) if u < _U_SERIES else (u - s * c) / (u * u * u)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        direct = (u - s * c) / (u * u * u)  # used only for u ≥ 1
+    return np.where(u < _U_SERIES, 4.0 * _series(u), direct)
+
+
+def _ratios(x, e):
+    """sin u / u, sin(u − ε) / u, cos u, cos(u − ε) and d(u)/u³ at u = x: the pole
+    equation near the rim in quantities of order one, so that nothing under- or
+    overflows even for ε ~ 1e-300 (ufuncs and plain arithmetic: floats or arrays)."""
+    s, c = _sin(x), _cos(x)
+    sa, ca = _sin(x - e), _cos(x - e)
+    if isinstance(x, float):
+        s, c, sa, ca = float(s), float(c), float(sa), float(ca)
+    return s / x, sa / x, c, ca, _dn_of_u(x, s, c)
+
+
+def _G_dG(sigma, alpha, c, ca, dn, x):
+    """Pole equation in u = π − Θ_a, ε = π/2 − ϑ_Ra, divided through by powers of u:
+    ``G(u) = g(π − u) = cos(u − ε) d(u) − sin²u sin(u − ε)``, returned as G/u³ and
+    G'(u)/u² (from :func:`_ratios` at x = u). G decreases through its root on
+    (ε, ε + π/2); the Newton step is ``u (G/u³) / (G'/u²)`` (plain arithmetic)."""
+    s2 = sigma * sigma
+    return ca * dn - s2 * alpha, s2 * ca - alpha * (dn * x * x + 2.0 * sigma * c)
+
+
+def _bisect_u(eps, iterations=100):
+    lo = np.array(eps, dtype=float)
+    hi = lo + np.pi / 2
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        G, _ = _G_dG(*_ratios(mid, eps), mid)
+        pos = G > 0
+        lo = np.where(pos, mid, lo)
+        hi = np.where(pos, hi, mid)
+    return 0.5 * (lo + hi)
+
+
+# Cubic Hermite table of u(ε) over ε ∈ [0, _EPS_SWITCH], slopes du/dε = −G_ε/G_u; at
+# ε = 0, u = 0 with slope 3 (u = 3ε − 4ε³/5 + …). Relative error of the start → 0 with ε.
+_UTABLE_N = 1024
+_UTABLE_H = _EPS_SWITCH / _UTABLE_N
+_UTABLE_X = np.arange(_UTABLE_N + 1) * _UTABLE_H
+_UTABLE_Y = _bisect_u(_UTABLE_X)
+
+
+def _u_slope(u, eps):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sigma, alpha, c, ca, dn = _ratios(u, eps)
+        _, G_u = _G_dG(sigma, alpha, c, ca, dn, u)
+        return -(alpha * dn * u * u + sigma * sigma * ca) / G_u
+
+
+_UTABLE_D = np.where(_UTABLE_X > 0, _u_slope(_UTABLE_Y, _UTABLE_X), 3.0) * _UTABLE_H
+_UTABLE_Y[0] = 0.0
+
+
+def _utable(e):
+    k = np.minimum((e * (1.0 / _UTABLE_H)).astype(np.intp), _UTABLE_N - 1)
+    w = e * (1.0 / _UTABLE_H) - k
+    return _hermite(w, _UTABLE_Y[k], _UTABLE_Y[k + 1], _UTABLE_D[k], _UTABLE_D[k + 1])
+
+
+def _newton_u(x, e, lo, hi):
+    """One safeguarded Newton step of G (u form) on (lo, hi)."""
+    G, dG = _G_dG(*_ratios(x, e), x)
+    pos = G > 0
+    lo = np.where(pos, x, lo)
+    hi = np.where(pos, hi, x)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xn = x - x * (G / dG)
+    # The slack is relative: u itself may be 1e-11 rad.
+    slack = 1e-12 * x
+    xn = np.where((xn >= lo - slack) & (xn <= hi + slack), xn, 0.5 * (lo + hi))
+    return xn, lo, hi
+
+
+def _iterate(step, x0, args, lo, hi, tol, max_iter, scale):
+    """First Newton step for every hip, then more, on their own, for the hips whose step
+    was not negligible (|step| < tol · scale(x)), so that a hip's result does not depend
+    on its batch."""
+    x, lo, hi = step(x0, *args, lo, hi)
+    todo = np.flatnonzero(np.abs(x - x0) >= tol * scale(x0))
+    for _ in range(max_iter):
+        if todo.size == 0:
+            break
+        xi, lo_i, hi_i = step(x[todo], *(a[todo] for a in args), lo[todo], hi[todo])
+        more = np.abs(xi - x[todo]) >= tol * scale(x[todo])
+        x[todo], lo[todo], hi[todo] = xi, lo_i, hi_i
+        todo = todo[more]
+    return x
+
+
+def _solve(tr, eps, tol, max_iter):
+    """Θ_a and u = π − Θ_a of flat arrays of hips with 0 ≤ ϑ_Ra < π/2, ε = π/2 − ϑ_Ra > 0,
+    each computed where it is accurate: Θ_a directly for ε ≥ _EPS_SWITCH, u (and
+    Θ_a = π − u) below."""
+    ta = np.empty_like(tr)
+    u = np.empty_like(tr)
+    near = eps < _EPS_SWITCH
+    far = np.flatnonzero(~near)
+    if far.size:
+        t = tr[far]
+        st, ct = np.sin(t), np.cos(t)
+        x = _iterate(_newton, _table(t), (t, st, ct), t, t + np.pi / 2, tol, max_iter,
+                     lambda v: 1.0)
+        # ϑ_Ra = 0 is the symmetric case: the pole is on the axis; elsewhere keep the
+        # round-off slack of the last step inside the bracket.
+        x = np.where(t == 0.0, 0.0, np.clip(x, t, t + np.pi / 2))
+        ta[far] = x
+        u[far] = np.pi - x
+    close = np.flatnonzero(near)
+    if close.size:
+        e = eps[close]
+        x = _iterate(_newton_u, _utable(e), (e,), e, e + np.pi / 2, tol, max_iter,
+                     lambda v: v)
+        x = np.clip(x, e, e + np.pi / 2)
+        u[close] = x
+        ta[close] = np.pi - x
+    return ta, u
+
+
+def _complement(tr, complement):
+    """ε = π/2 − ϑ_Ra: the one given (computed by the caller from its parts, without
+    cancellation) or, failing that, from ϑ_Ra itself."""
+    if complement is None:
+        return np.pi / 2 - tr
+    return np.broadcast_to(np.asarray(complement, dtype=float), tr.shape)
+
+
+def pole_angle(
+    theta_ra: ArrayLike,
+    *,
+    tol: float = 1e-10,
+    max_iter: int = 60,
+    complement: ArrayLike | None = None,
+) -> FloatArray:
     """Polar angle Θ_a of the stress pole from the acetabular axis (§3.1).
 
     Solves ``tan(Θ_a − ϑ_Ra) = sin²Θ_a / (π − Θ_a + sin Θ_a cos Θ_a)`` on
     ``(ϑ_Ra, ϑ_Ra + π/2)`` by a safeguarded Newton iteration, vectorised: the start
     comes from a cubic Hermite table of the root, a step that leaves the bracket is
     replaced by bisection, the bracket shrinks with the sign of the residual, and only
-    the hips not yet converged are iterated again.
+    the hips not yet converged are iterated again. Near the rim (ε = π/2 − ϑ_Ra < 0.4 rad)
+    the same equation is solved for u = π − Θ_a,
+    ``tan(u − ε) = (u − sin u cos u) / sin²u``, which does not cancel.
 
     Parameters
     ----------
@@ -140,10 +323,13 @@ def pole_angle(theta_ra: ArrayLike, *, tol: float = 1e-10, max_iter: int = 60) -
         Angle between the load carried by the acetabulum and its axis of symmetry,
         ``0 ≤ ϑ_Ra < π/2`` [rad].
     tol : float, optional
-        Convergence threshold on the Newton step [rad]; the residual of g itself is
-        limited to ~1e-12 by round-off.
+        Convergence threshold on the Newton step [rad]; near the rim relative to u.
     max_iter : int, optional
         Iteration limit; the bisection fallback halves the bracket each time.
+    complement : array_like, optional
+        ε = π/2 − ϑ_Ra [rad] computed by the caller without cancellation (e.g.
+        ϑCE + ϑR); near the rim the result depends on ε alone, and ``π/2 − theta_ra``
+        would lose its relative accuracy.
 
     Returns
     -------
@@ -155,34 +341,25 @@ def pole_angle(theta_ra: ArrayLike, *, tol: float = 1e-10, max_iter: int = 60) -
     >>> round(float(np.degrees(pole_angle(np.radians(50.71)))), 2)
     74.66
     """
+    ta, _ = _pole(theta_ra, complement, tol, max_iter)
+    return ta
+
+
+def _pole(theta_ra, complement, tol=1e-10, max_iter=60):
+    """Θ_a and u = π − Θ_a (both NaN outside the domain), shaped like ``theta_ra``."""
     tr = np.asarray(theta_ra, dtype=float)
     shape = tr.shape
+    eps = _complement(tr, complement).ravel()
     tr = tr.ravel()
-    ok = (tr >= 0.0) & (tr < np.pi / 2)
-    t = np.where(ok, tr, 0.25)
-    st, ct = np.sin(t), np.cos(t)
-    x0 = _table(t)
-    x, lo, hi = _newton(x0, t, st, ct, t, t + np.pi / 2)
-    # Hips whose first step was not negligible (only within ~1e-4 rad of ϑ_Ra = π/2,
-    # where the root is ill-conditioned) are iterated again on their own, so a hip's
-    # result does not depend on its batch.
-    todo = np.flatnonzero(np.abs(x - x0) >= tol)
-    for _ in range(max_iter):
-        if todo.size == 0:
-            break
-        xi, lo_i, hi_i = _newton(x[todo], t[todo], st[todo], ct[todo], lo[todo], hi[todo])
-        step = np.abs(xi - x[todo])
-        x[todo], lo[todo], hi[todo] = xi, lo_i, hi_i
-        todo = todo[step >= tol]
-    # ϑ_Ra = 0 is the symmetric case: the pole is on the axis; elsewhere keep the
-    # round-off slack of the last step inside the bracket.
-    x = np.where(t == 0.0, 0.0, np.clip(x, t, t + np.pi / 2))
-    return np.where(ok, x, np.nan).reshape(shape)
+    ok = (tr >= 0.0) & (eps > 0.0)
+    ta, u = _solve(np.where(ok, tr, 0.25), np.where(ok, eps, np.pi / 2 - 0.25), tol,
+                   max_iter)
+    return (np.where(ok, ta, np.nan).reshape(shape), np.where(ok, u, np.nan).reshape(shape))
 
 
 @dataclass(frozen=True)
 class AcetabularStress:
-    """Stress pole and peak in the acetabular frame (§3.1).
+    """Stress pole and peak in the acetabular frame (§3.1, §3.3).
 
     Attributes
     ----------
@@ -194,16 +371,29 @@ class AcetabularStress:
         Stress at the pole [Pa, or m⁻² for R/W_B].
     p_max : ndarray
         Peak stress on the weight-bearing area [same unit as p0].
+    functional_angle : ndarray
+        ϑ_F = π − Θ_a = area of the weight-bearing area / 2r² [rad], to full relative
+        accuracy also when it is small.
+    gradient_index : ndarray
+        ``G_p = −(p0/r) cos Θ_a = (p0/r) cos ϑ_F``, the stress gradient at the rim in
+        the azimuth of the pole [Pa/m, or m⁻³ for R/W_B].
     """
 
     theta_a: FloatArray
     phi_a: FloatArray
     p0: FloatArray
     p_max: FloatArray
+    functional_angle: FloatArray
+    gradient_index: FloatArray
 
 
 def acetabular_stress(
-    R: ArrayLike, theta_ra: ArrayLike, phi_ra: ArrayLike, r: ArrayLike
+    R: ArrayLike,
+    theta_ra: ArrayLike,
+    phi_ra: ArrayLike,
+    r: ArrayLike,
+    *,
+    complement: ArrayLike | None = None,
 ) -> AcetabularStress:
     """Cosine contact stress for a load of arbitrary direction, acetabular frame (§3.1).
 
@@ -217,26 +407,58 @@ def acetabular_stress(
         Azimuth of the load about the axis [rad].
     r : array_like
         Radius of the articular sphere [m].
+    complement : array_like, optional
+        ε = π/2 − ϑ_Ra [rad], the angle between the load and the plane of the rim,
+        computed by the caller without cancellation (see :func:`pole_angle`); by
+        default ``π/2 − theta_ra``.
 
     Returns
     -------
     AcetabularStress
+        NaN outside ``0 ≤ ϑ_Ra < π/2``. No limit on the size of the weight-bearing area
+        is applied here (see :data:`MIN_FUNCTIONAL_ANGLE`).
 
     Notes
     -----
     ``p0 = 3 R cos(Θ_a − ϑ_Ra) / (2 r² (π − Θ_a + sin Θ_a cos Θ_a))`` (Daniel 2004,
     Eq. 4.46); the peak is ``p0`` if ``Θ_a ≤ π/2`` else ``p0 cos(Θ_a − π/2)``, at the
-    rim.
+    rim. Near the rim (ε < 0.4 rad) the same quantities are formed from u = π − Θ_a
+    and ε, where nothing cancels: ``p0 = 3 R sin(u − ε) / (2 r² d(u))``,
+    ``d(u) = u − sin u cos u`` (a series for u < 1), ``p_max = p0 sin u``,
+    ``ϑ_F = u``, ``G_p = (p0/r) cos u``. As ε → 0, u ≈ 3ε, p0 ≈ R/(6 r² ε²) and
+    p_max ≈ R/(2 r² ε).
     """
-    R = np.asarray(R, dtype=float)
-    r = np.asarray(r, dtype=float)
-    tr = np.asarray(theta_ra, dtype=float)
-    ta = pole_angle(tr)
-    d = np.pi - ta + np.sin(ta) * np.cos(ta)
-    p0 = 3.0 * R * np.cos(ta - tr) / (2.0 * r**2 * d)
-    pmax = np.where(ta <= np.pi / 2, p0, p0 * np.cos(ta - np.pi / 2))
+    R, tr, phi, r = np.broadcast_arrays(
+        *(np.asarray(v, dtype=float) for v in (R, theta_ra, phi_ra, r)))
+    eps = _complement(tr, complement)
+    shape = tr.shape
+    R, tr, r, eps = (np.ravel(v) for v in (R, tr, r, eps))
+    ta, u = (np.ravel(v) for v in _pole(tr, eps))
+    p0, pmax, tf, gp = (np.full(ta.shape, np.nan) for _ in range(4))
+    near = eps < _EPS_SWITCH
+    i = np.flatnonzero(~near)  # Θ_a form, as published
+    if i.size:
+        t = ta[i]
+        d = np.pi - t + np.sin(t) * np.cos(t)
+        p0[i] = 3.0 * R[i] * np.cos(t - tr[i]) / (2.0 * r[i] ** 2 * d)
+        pmax[i] = np.where(t <= np.pi / 2, p0[i], p0[i] * np.cos(t - np.pi / 2))
+        tf[i] = np.pi - t
+        gp[i] = -(p0[i] / r[i]) * np.cos(t)
+    i = np.flatnonzero(near)  # u form near the rim
+    if i.size:
+        x = u[i]
+        sigma, alpha, cx, _, dn = _ratios(x, eps[i])
+        # p0 ~ 1/ε² overflows below ε ≈ 1e-153 (then u² underflows): inf, as it should.
+        with np.errstate(over="ignore", divide="ignore"):
+            p0[i] = 3.0 * R[i] * alpha / (2.0 * r[i] ** 2 * (x * x) * dn)
+            # p0 sin u, with the u of sin u cancelled against one of p0's.
+            rim = 3.0 * R[i] * alpha * sigma / (2.0 * r[i] ** 2 * x * dn)
+            pmax[i] = np.where(ta[i] <= np.pi / 2, p0[i], rim)
+            gp[i] = (p0[i] / r[i]) * cx
+        tf[i] = x
     return AcetabularStress(
-        ta, np.asarray(phi_ra, dtype=float) + 0.0 * ta, np.asarray(p0), np.asarray(pmax)
+        ta.reshape(shape), phi + 0.0 * ta.reshape(shape), p0.reshape(shape),
+        pmax.reshape(shape), tf.reshape(shape), gp.reshape(shape),
     )
 
 
@@ -270,6 +492,10 @@ class StressResult:
         Whether the pole lies on the acetabular hemisphere.
     valid : ndarray of bool
         False where the case is outside the model (NaN there).
+    reason : ndarray of str
+        Why a case is not valid, ``""`` where it is: ``"force_outside_acetabulum"``
+        (the force points at or beyond the rim) or ``"weight_bearing_area_too_small"``
+        (ϑ_F < :data:`MIN_FUNCTIONAL_ANGLE_DEG`).
     """
 
     pole: FloatArray
@@ -282,22 +508,69 @@ class StressResult:
     functional_angle: FloatArray
     pole_in_weight_bearing_area: BoolArray
     valid: BoolArray
+    reason: NDArray[np.str_]
 
 
 def pole_angles(pole_model: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """Signed angle from the vertical (positive lateral) and anatomical azimuth of a
     model-frame direction [rad]."""
     u = model_to_anatomical(pole_model)
-    polar = np.arccos(np.clip(u[..., 2], -1.0, 1.0))
+    # atan2 of the two parts, not arccos of one: accurate at the vertical too.
+    polar = np.arctan2(np.hypot(u[..., 0], u[..., 1]), u[..., 2])
     phi = np.mod(np.arctan2(u[..., 1], u[..., 0]), 2 * np.pi)
     lateral = u[..., 0] < 0
     return np.where(lateral, polar, -polar), phi
 
 
-def _indices(p0, theta_a, r):
-    # G_p = −(p0/r) sin(ϑCE − Θ) and ϑ_F = 90° + ϑCE − Θ (Daniel 2004, Eqs. 5.1-5.2)
-    # written with ϑCE − Θ = 90° − Θ_a, which holds for any direction of R.
-    return -(p0 / r) * np.cos(theta_a), np.pi - theta_a
+OUTSIDE = "force_outside_acetabulum"
+TOO_SMALL = "weight_bearing_area_too_small"
+
+
+def _validity(R, eps, functional_angle):
+    """Validity of the contact-stress model and the reason where it fails.
+
+    The force must point into the hemisphere (R > 0, ε = π/2 − ϑ_Ra > 0) and the
+    weight-bearing area must not be smaller than ϑ_F = :data:`MIN_FUNCTIONAL_ANGLE_DEG`.
+    """
+    into = (R > 0) & (eps > 0)
+    valid = into & (functional_angle >= MIN_FUNCTIONAL_ANGLE)
+    reason = np.where(valid, "", np.where(into, TOO_SMALL, OUTSIDE))
+    return valid, reason
+
+
+def _domain_error(reason: str, eps: float, functional_angle: float, frontal: bool,
+                  where: str) -> ModelDomainError:
+    """The explanation of one refused hip (ε and ϑ_F in rad)."""
+    if reason == OUTSIDE:
+        return ModelDomainError(
+            OUTSIDE,
+            "outside the contact-stress model's validity: the resultant force points at "
+            "or beyond the acetabular rim, so the hemisphere cannot carry it "
+            f"(ϑCE + ϑR ≤ 0°){where}",
+        )
+    sum_ = f", ϑCE + ϑR = {np.degrees(eps):.3g}°" if frontal else ""
+    return ModelDomainError(
+        TOO_SMALL,
+        "outside the contact-stress model's validity: the weight-bearing area is too "
+        f"small for the model (functional angle ϑ_F = {np.degrees(functional_angle):.3g}°, "
+        f"below the limit of {MIN_FUNCTIONAL_ANGLE_DEG:g}°; the resultant force points "
+        f"only {np.degrees(eps):.3g}° inside the acetabular rim{sum_}){where}. The cosine "
+        "model treats the cartilage as a thin layer, which a band this narrow is not; "
+        "dysplastic hips average ϑ_F = 66.8° (Mavčič et al. 2002)",
+    )
+
+
+def _raise_first(valid, reason, eps, functional_angle, frontal):
+    """Raise the explanation of the first hip that is not valid, if any; ``frontal``
+    (per hip or for all) says whether ε is ϑCE + ϑR."""
+    bad = np.flatnonzero(~np.ravel(valid))
+    if bad.size == 0:
+        return
+    i = int(bad[0])
+    where = f" for hip {i}" if np.size(valid) > 1 else ""
+    in_plane = bool(np.ravel(np.broadcast_to(frontal, np.shape(valid)))[i])
+    raise _domain_error(str(np.ravel(reason)[i]), float(np.ravel(eps)[i]),
+                        float(np.ravel(functional_angle)[i]), in_plane, where)
 
 
 def contact_stress(
@@ -316,8 +589,9 @@ def contact_stress(
         Radius of the femoral head [m].
     strict : bool, optional
         Raise :class:`~hipmodel.validation.ModelDomainError` for a force that the
-        acetabular hemisphere cannot carry (pointing at or beyond its rim); if false,
-        return NaN there.
+        acetabular hemisphere cannot carry (pointing at or beyond its rim) or a
+        weight-bearing area below :data:`MIN_FUNCTIONAL_ANGLE_DEG`; if false, return
+        NaN there, with ``valid`` false and the ``reason``.
 
     Returns
     -------
@@ -328,7 +602,9 @@ def contact_stress(
     The acetabulum carries −R; it is expressed in the acetabular frame of
     :func:`hipmodel.geometry.acetabular_frame` (axis ``(−sin ϑCE, 0, cos ϑCE)``), which
     gives ϑ_Ra and φ_Ra, and :func:`acetabular_stress` does the rest. In the frontal
-    plane ``ϑ_Ra = 90° − ϑCE − ϑR`` and ``Θ = Θ_a − 90° + ϑCE``.
+    plane ``ϑ_Ra = 90° − ϑCE − ϑR`` and ``Θ = Θ_a − 90° + ϑCE``. ϑ_Ra and its
+    complement ε (the angle of the load above the plane of the rim) are both taken by
+    atan2 of the axial and the transverse components, so that neither cancels.
     """
     R = np.asarray(R, dtype=float)
     theta_ce = np.asarray(theta_ce, dtype=float)
@@ -339,33 +615,34 @@ def contact_stress(
     mag = np.linalg.norm(R, axis=-1)
     load = -R / np.where(mag > 0, mag, 1.0)[..., None]
     la = np.einsum("...ij,...j->...i", frame, load)
-    theta_ra = np.arccos(np.clip(la[..., 2], -1.0, 1.0))
+    transverse = np.hypot(la[..., 0], la[..., 1])
+    theta_ra = np.arctan2(transverse, la[..., 2])
+    eps = np.arctan2(la[..., 2], transverse)
     phi_ra = np.arctan2(la[..., 1], la[..., 0])
-    valid = (mag > 0) & (theta_ra < np.pi / 2 - 1e-9)
-    if strict and not valid.all():
-        raise ModelDomainError(
-            "force_outside_acetabulum",
-            "outside the contact-stress model's validity: the resultant force points at "
-            "or beyond the acetabular rim, so the hemisphere cannot carry it "
-            "(ϑCE + ϑR ≤ 0°)",
-        )
-    acs = acetabular_stress(mag, np.where(valid, theta_ra, np.nan), phi_ra, r)
-    st, ct = np.sin(acs.theta_a), np.cos(acs.theta_a)
+    into = (mag > 0) & (eps > 0)
+    acs = acetabular_stress(mag, np.where(into, theta_ra, np.nan), phi_ra, r,
+                            complement=np.where(into, eps, np.nan))
+    valid, reason = _validity(mag, eps, acs.functional_angle)
+    if strict:
+        # A force without a y part lies in the frontal plane, where ε = ϑCE + ϑR.
+        _raise_first(valid, reason, eps, acs.functional_angle, frontal=R[..., 1] == 0)
+    ta = np.where(valid, acs.theta_a, np.nan)
+    st, ct = np.sin(ta), np.cos(ta)
     pole_a = np.stack([st * np.cos(acs.phi_a), st * np.sin(acs.phi_a), ct], -1)
     pole = np.einsum("...ji,...j->...i", frame, pole_a)
     theta, phi = pole_angles(pole)
-    gp, tf = _indices(acs.p0, acs.theta_a, r)
     return StressResult(
         pole=pole,
         pole_theta=theta,
         pole_phi=phi,
-        theta_a=acs.theta_a,
-        p0=acs.p0,
-        p_max=acs.p_max,
-        gradient_index=gp,
-        functional_angle=tf,
-        pole_in_weight_bearing_area=acs.theta_a <= np.pi / 2,
+        theta_a=ta,
+        p0=np.where(valid, acs.p0, np.nan),
+        p_max=np.where(valid, acs.p_max, np.nan),
+        gradient_index=np.where(valid, acs.gradient_index, np.nan),
+        functional_angle=np.where(valid, acs.functional_angle, np.nan),
+        pole_in_weight_bearing_area=ta <= np.pi / 2,
         valid=valid,
+        reason=reason,
     )
 
 
@@ -404,7 +681,9 @@ def contact_stress_frontal(
     The same solution as :func:`contact_stress` (which is tested against this one),
     written in the frontal plane so that populations of hips need no 3-D frames:
     ``ϑ_Ra = 90° − ϑCE − ϑR`` (negative: the load lies medial of the axis, azimuth π),
-    ``Θ = Θ_a − 90° + ϑCE``.
+    ``Θ = Θ_a − 90° + ϑCE``. The complement ε = 90° − |ϑ_Ra| that governs the rim
+    limit is formed from its parts, ``ε = ϑCE + ϑR`` (or ``180° − ϑCE − ϑR`` medially),
+    never as ``90° − ϑ_Ra``: that difference would cancel as ϑCE + ϑR → 0.
 
     Examples
     --------
@@ -421,30 +700,30 @@ def contact_stress_frontal(
     check_range("r_mm", r)
     signed = np.pi / 2 - theta_ce - theta_r
     theta_ra = np.abs(signed)
-    valid = (R > 0) & (theta_ce + theta_r > 1e-9) & (theta_ra < np.pi / 2 - 1e-9)
-    if strict and not valid.all():
-        raise ModelDomainError(
-            "force_outside_acetabulum",
-            "outside the contact-stress model's validity: the resultant force points at "
-            "or beyond the acetabular rim, so the hemisphere cannot carry it "
-            "(ϑCE + ϑR ≤ 0°)",
-        )
-    acs = acetabular_stress(R, np.where(valid, theta_ra, np.nan), 0.0, r)
+    both = theta_ce + theta_r
+    eps = np.where(signed >= 0, both, np.pi - both)
+    into = (R > 0) & (eps > 0)
+    acs = acetabular_stress(R, np.where(into, theta_ra, np.nan), 0.0, r,
+                            complement=np.where(into, eps, np.nan))
+    valid, reason = _validity(R, eps, acs.functional_angle)
+    if strict:
+        _raise_first(valid, reason, eps, acs.functional_angle, frontal=True)
+    ta = np.where(valid, acs.theta_a, np.nan)
     side = np.where(signed >= 0, 1.0, -1.0)
-    theta = side * acs.theta_a - np.pi / 2 + theta_ce
-    pole = np.stack([-np.cos(theta), np.zeros_like(theta), -np.sin(theta)], -1)
-    gp, tf = _indices(acs.p0, acs.theta_a, r)
+    theta = side * ta - np.pi / 2 + theta_ce
+    pole = np.stack([-np.cos(theta), np.where(valid, 0.0, np.nan), -np.sin(theta)], -1)
     return StressResult(
         pole=pole,
         pole_theta=theta,
         pole_phi=np.where(theta > 0, np.pi, 0.0),
-        theta_a=acs.theta_a,
-        p0=acs.p0,
-        p_max=acs.p_max,
-        gradient_index=gp,
-        functional_angle=tf,
-        pole_in_weight_bearing_area=acs.theta_a <= np.pi / 2,
+        theta_a=ta,
+        p0=np.where(valid, acs.p0, np.nan),
+        p_max=np.where(valid, acs.p_max, np.nan),
+        gradient_index=np.where(valid, acs.gradient_index, np.nan),
+        functional_angle=np.where(valid, acs.functional_angle, np.nan),
+        pole_in_weight_bearing_area=ta <= np.pi / 2,
         valid=valid,
+        reason=reason,
     )
 
 
@@ -511,14 +790,21 @@ def measured_force_stress(
     Returns
     -------
     AcetabularStress
-        NaN where the load points at or beyond the rim.
+        NaN where the load points at or beyond the rim, or where the weight-bearing
+        area is below :data:`MIN_FUNCTIONAL_ANGLE_DEG` (the same limit as
+        :func:`contact_stress`).
     """
     load = pelvic_to_acetabular(-np.asarray(F, dtype=float), beta, gamma)
     mag = np.linalg.norm(load, axis=-1)
-    theta_ra = np.arccos(np.clip(load[..., 2] / mag, -1.0, 1.0))
+    transverse = np.hypot(load[..., 0], load[..., 1])
+    eps = np.arctan2(load[..., 2], transverse)  # above the plane of the rim
+    into = (mag > 0) & (eps > 0)
+    theta_ra = np.where(into, np.arctan2(transverse, load[..., 2]), np.nan)
     phi_ra = np.arctan2(load[..., 1], load[..., 0])
-    theta_ra = np.where(theta_ra < np.pi / 2, theta_ra, np.nan)
-    return acetabular_stress(mag, theta_ra, phi_ra, r)
+    acs = acetabular_stress(mag, theta_ra, phi_ra, r, complement=np.where(into, eps, np.nan))
+    valid, _ = _validity(mag, eps, acs.functional_angle)
+    return AcetabularStress(*(np.where(valid, getattr(acs, f), np.nan) if f != "phi_a"
+                              else acs.phi_a for f in AcetabularStress.__dataclass_fields__))
 
 
 def hemisphere_load(pole_a: ArrayLike) -> FloatArray:
@@ -538,14 +824,16 @@ def hemisphere_load(pole_a: ArrayLike) -> FloatArray:
     """
     P = np.asarray(pole_a, dtype=float)
     ct = np.clip(P[..., 2], -1.0, 1.0)
-    th = np.arccos(ct)
-    st = np.sin(th)
     rho = np.hypot(P[..., 0], P[..., 1])
+    # π − Θ by atan2 (accurate at both ends), and d = π − Θ + sin Θ cos Θ from it by
+    # the series of _d_of_u: it cancels as the pole nears −axis, i.e. a tiny area.
+    comp = np.arctan2(rho, -ct)
+    st = np.sin(comp)
+    d = _d_of_u(comp, st, np.cos(comp))
     safe = np.where(rho > 0, rho, 1.0)
     cphi = np.where(rho > 0, P[..., 0] / safe, 1.0)
     sphi = np.where(rho > 0, P[..., 1] / safe, 0.0)
     u = np.stack([-ct * cphi, -ct * sphi, st], -1)
-    d = np.pi - th + st * ct
     return (2.0 / 3.0) * (d[..., None] * P + (st**2)[..., None] * u)
 
 

@@ -159,8 +159,10 @@ def test_load_at_the_rim_with_a_cap_is_refused_not_nan():
     # Found by the property test of the figures: ϑCE + ϑR = 0.0625°, a 1° cap at the
     # top. The quadrature's Newton iteration met a pole carrying no load (|F| = 0) and
     # used to return a NaN pole, which the closed form then took as a valid result.
+    # The intact hip (ϑ_F ≈ 0.19°) is now refused first, and the necrosis result says so.
     args = (frontal_force(1.0, 0.0), 0.0625 * DEG, 0.015, 1.0 * DEG, 0.0, 1.0 * DEG)
     res = necrosis_stress(*args)
-    assert not res.valid and res.reason == "no_solution" and res.stress is None
+    assert not res.valid and res.stress is None
+    assert res.reason == "weight_bearing_area_too_small" and "ϑ_F" in (res.message or "")
     with pytest.raises(ModelDomainError):
         necrosis_stress_numerical(*args)

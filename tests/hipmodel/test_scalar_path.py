@@ -51,15 +51,23 @@ def test_float_path_equals_batch_bit_for_bit():
 
 
 def test_float_path_equals_vectorised_functions_on_edge_cases():
-    # ϑ_Ra = 0 (load on the acetabular axis), ϑ_Ra just below π/2 (ill-conditioned root,
-    # several Newton steps), load medial of the axis, pole beyond the rim.
-    for theta_r, ce in ((0.4, np.pi / 2 - 0.4), (0.2 + 3e-9, -0.2), (0.2 + 1e-5, -0.2),
-                        (0.5, 1.2), (-0.3, 0.9), (0.25, -0.2 + 0.1)):
+    # ϑ_Ra = 0 (load on the acetabular axis), load medial of the axis, pole beyond the
+    # rim, either side of the switch to the u = π − Θ_a form (ε = ϑCE + ϑR = 0.4 rad),
+    # and just above the limit of the weight-bearing area (ϑ_F = 10° at ε ≈ 0.0582 rad).
+    for theta_r, ce in ((0.4, np.pi / 2 - 0.4), (0.5, 1.2), (-0.3, 0.9), (0.25, -0.2 + 0.1),
+                        (0.2, 0.2), (0.2, np.nextafter(0.2, 0.0)), (0.2, -0.2 + 0.0583),
+                        (0.12, -0.12 + 0.06), (-0.2, 0.2 + 0.0583)):
         fast = contact_stress_frontal_scalar(2.5, theta_r, ce, 0.025)
         ref = contact_stress_frontal(2.5, theta_r, ce, 0.025)
         assert fast is not None
         for f in STRESS_FIELDS:
             np.testing.assert_array_equal(getattr(fast, f), getattr(ref, f), err_msg=f)
+    # ϑ_Ra just below π/2 (the old edge cases): refused by both for the small area.
+    for theta_r, ce in ((0.2 + 3e-9, -0.2), (0.2 + 1e-5, -0.2), (0.2, -0.2 + 0.058)):
+        assert contact_stress_frontal_scalar(2.5, theta_r, ce, 0.025) is None
+        with pytest.raises(ModelDomainError) as exc:
+            contact_stress_frontal(2.5, theta_r, ce, 0.025)
+        assert exc.value.reason == "weight_bearing_area_too_small"
     hip = (0.1991, 0.0609, 0.1431, 0.0606, 0.0174)
     fast_force = resultant_force_scalar(*hip)
     assert fast_force is not None

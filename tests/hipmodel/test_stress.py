@@ -116,18 +116,24 @@ def test_scalar_and_batched_paths_agree_exactly():
     R = frontal_force(rng.uniform(2, 4, n), rng.uniform(0, 15, n) * DEG)
     ce = rng.uniform(0, 50, n) * DEG
     r = rng.uniform(0.02, 0.03, n)
-    batch = contact_stress(R, ce, r)
-    for i in range(0, n, 61):
-        one = contact_stress(R[i], ce[i], r[i])
-        for f in ("p0", "p_max", "pole_theta", "pole_phi", "gradient_index"):
-            assert getattr(one, f) == getattr(batch, f)[i], f
+    # Some of these hips have ϑCE + ϑR below the limit of the weight-bearing area: they
+    # are refused alike (NaN) alone and in the batch.
+    batch = contact_stress(R, ce, r, strict=False)
+    assert batch.valid.any() and not batch.valid.all()
+    for i in range(0, n, 7):
+        one = contact_stress(R[i], ce[i], r[i], strict=False)
+        for f in ("p0", "p_max", "pole_theta", "pole_phi", "gradient_index",
+                  "functional_angle", "valid", "reason"):
+            np.testing.assert_array_equal(getattr(one, f), getattr(batch, f)[i], err_msg=f)
 
 
 @settings(max_examples=50, deadline=None)
 @given(R=st.floats(1.5, 5.0), tr=st.floats(-5.0, 20.0), r=st.floats(18.0, 35.0),
        ce=st.floats(0.0, 55.0))
 def test_peak_stress_decreases_with_centre_edge_angle(R, tr, r, ce):
-    assume(ce + tr > 1.0)  # the load must point into the acetabulum
+    # the load must point into the acetabulum, with a weight-bearing area the model
+    # describes (ϑ_F ≥ 10°, reached at ϑCE + ϑR ≈ 3.34°)
+    assume(ce + tr > 3.4)
     lo = contact_stress_frontal(R, tr * DEG, ce * DEG, r * MM)
     hi = contact_stress_frontal(R, tr * DEG, (ce + 2.0) * DEG, r * MM)
     assert hi.p_max < lo.p_max
@@ -187,8 +193,12 @@ def test_general_and_frontal_paths_agree():
     R_bw, tr = rng.uniform(2, 4, 300), rng.uniform(-5, 15, 300) * DEG
     ce = rng.uniform(0, 60, 300) * DEG
     ce = np.where(ce + tr > 0.02, ce, 0.3)
-    fast = contact_stress_frontal(R_bw, tr, ce, 0.025)
-    general = contact_stress(frontal_force(R_bw, tr), ce, 0.025)
+    # Hips below the limit of the weight-bearing area are refused by both, for one reason.
+    fast = contact_stress_frontal(R_bw, tr, ce, 0.025, strict=False)
+    general = contact_stress(frontal_force(R_bw, tr), ce, 0.025, strict=False)
+    assert fast.valid.sum() > 250 and not fast.valid.all()
+    np.testing.assert_array_equal(fast.valid, general.valid)
+    np.testing.assert_array_equal(fast.reason, general.reason)
     for f in ("p0", "p_max", "pole_theta", "theta_a", "gradient_index", "functional_angle"):
         assert_allclose(getattr(fast, f), getattr(general, f), rtol=1e-11, atol=1e-11)
     assert_allclose(fast.pole, general.pole, atol=1e-12)
