@@ -40,6 +40,7 @@ from hipmodel.stress import (
     _UTABLE_Y,
     MIN_FUNCTIONAL_ANGLE,
     StressResult,
+    _frontal_complement,
     _G_dG,
     _g_dg,
     _hermite,
@@ -160,7 +161,8 @@ def _pole_complement(e: float, tol: float = 1e-10, max_iter: int = 60) -> float:
     step = math.inf
     it = -1
     while it < max_iter and step >= tol * scale:
-        gv, dg = _G_dG(*_ratios(x, e), x)
+        sigma, alpha, c, ca, dn = _ratios(x, e)
+        gv, dg = _G_dG(sigma, alpha, c, ca, dn, x)
         if gv > 0:
             lo = x
         else:
@@ -176,17 +178,18 @@ def _pole_complement(e: float, tol: float = 1e-10, max_iter: int = 60) -> float:
     return min(max(x, e), e + _HALF_PI)
 
 
-def contact_stress_frontal_scalar(R: float, theta_r: float, theta_ce: float, r: float
+def contact_stress_frontal_scalar(R: float, theta_r: float, theta_ce: float, r: float,
+                                  min_functional_angle: float = MIN_FUNCTIONAL_ANGLE
                                   ) -> StressResult | None:
     """:func:`hipmodel.stress.contact_stress_frontal` for one hip already range-checked.
 
     Returns None outside the model (force at or beyond the acetabular rim, or a
-    weight-bearing area below :data:`hipmodel.stress.MIN_FUNCTIONAL_ANGLE_DEG`).
+    weight-bearing area below ``min_functional_angle`` [rad], by default
+    :data:`hipmodel.stress.MIN_FUNCTIONAL_ANGLE`).
     """
     signed = _HALF_PI - theta_ce - theta_r
     theta_ra = abs(signed)
-    both = theta_ce + theta_r
-    eps = both if signed >= 0 else _PI - both  # the complement from its parts
+    eps = _frontal_complement(theta_ce, theta_r, signed)  # from its parts, no cancelling
     if not (R > 0 and eps > 0):
         return None
     far = eps >= _EPS_SWITCH
@@ -196,7 +199,7 @@ def contact_stress_frontal_scalar(R: float, theta_r: float, theta_ce: float, r: 
     else:  # near the rim: u = π − Θ_a from ε, nothing cancels
         tf = _pole_complement(eps)
         ta = _PI - tf
-    if not tf >= MIN_FUNCTIONAL_ANGLE:
+    if not tf >= min_functional_angle:
         return None
     if far:
         d = _PI - ta + float(_sin(ta)) * float(_cos(ta))

@@ -292,6 +292,24 @@ def _solve(tr, eps, tol, max_iter):
     return ta, u
 
 
+_PI_LO = 1.2246467991473532e-16  # π − float(π)
+
+
+def _frontal_complement(theta_ce, theta_r, signed):
+    """ε = 90° − |ϑ_Ra| in the frontal plane from its parts: ``ϑCE + ϑR`` on the lateral
+    side (exact as it tends to 0), ``π − ϑCE − ϑR`` on the medial side, with π in two
+    parts and the rounding of π − ϑCE carried (TwoSum), so that it too keeps its
+    relative accuracy as ϑCE + ϑR → π (plain arithmetic: floats or arrays)."""
+    lateral = theta_ce + theta_r
+    a = np.pi - theta_ce
+    b = a - np.pi
+    err = (np.pi - (a - b)) + (-theta_ce - b)
+    medial = ((a - theta_r) + err) + _PI_LO
+    if isinstance(signed, float):
+        return lateral if signed >= 0 else medial
+    return np.where(signed >= 0, lateral, medial)
+
+
 def _complement(tr, complement):
     """ε = π/2 − ϑ_Ra: the one given (computed by the caller from its parts, without
     cancellation) or, failing that, from ϑ_Ra itself."""
@@ -526,20 +544,26 @@ OUTSIDE = "force_outside_acetabulum"
 TOO_SMALL = "weight_bearing_area_too_small"
 
 
-def _validity(R, eps, functional_angle):
+def _validity(R, eps, functional_angle, limit=MIN_FUNCTIONAL_ANGLE):
     """Validity of the contact-stress model and the reason where it fails.
 
     The force must point into the hemisphere (R > 0, ε = π/2 − ϑ_Ra > 0) and the
-    weight-bearing area must not be smaller than ϑ_F = :data:`MIN_FUNCTIONAL_ANGLE_DEG`.
+    weight-bearing area must not be smaller than ϑ_F = ``limit`` [rad].
     """
     into = (R > 0) & (eps > 0)
-    valid = into & (functional_angle >= MIN_FUNCTIONAL_ANGLE)
+    valid = into & (functional_angle >= limit)
     reason = np.where(valid, "", np.where(into, TOO_SMALL, OUTSIDE))
     return valid, reason
 
 
+def _deg(angle: float) -> str:
+    """An angle [rad] in degrees for a message: two decimals, or two digits if tiny."""
+    d = float(np.degrees(angle))
+    return f"{d:.2f}" if abs(d) >= 0.01 else f"{d:.2g}"
+
+
 def _domain_error(reason: str, eps: float, functional_angle: float, frontal: bool,
-                  where: str) -> ModelDomainError:
+                  where: str, limit: float) -> ModelDomainError:
     """The explanation of one refused hip (ε and ϑ_F in rad)."""
     if reason == OUTSIDE:
         return ModelDomainError(
@@ -548,19 +572,19 @@ def _domain_error(reason: str, eps: float, functional_angle: float, frontal: boo
             "or beyond the acetabular rim, so the hemisphere cannot carry it "
             f"(ϑCE + ϑR ≤ 0°){where}",
         )
-    sum_ = f", ϑCE + ϑR = {np.degrees(eps):.3g}°" if frontal else ""
+    sum_ = f", ϑCE + ϑR = {_deg(eps)}°" if frontal else ""
     return ModelDomainError(
         TOO_SMALL,
         "outside the contact-stress model's validity: the weight-bearing area is too "
-        f"small for the model (functional angle ϑ_F = {np.degrees(functional_angle):.3g}°, "
-        f"below the limit of {MIN_FUNCTIONAL_ANGLE_DEG:g}°; the resultant force points "
-        f"only {np.degrees(eps):.3g}° inside the acetabular rim{sum_}){where}. The cosine "
+        f"small for the model (functional angle ϑ_F = {_deg(functional_angle)}°, "
+        f"below the limit of {np.degrees(limit):g}°; the resultant force points "
+        f"only {_deg(eps)}° inside the acetabular rim{sum_}){where}. The cosine "
         "model treats the cartilage as a thin layer, which a band this narrow is not; "
         "dysplastic hips average ϑ_F = 66.8° (Mavčič et al. 2002)",
     )
 
 
-def _raise_first(valid, reason, eps, functional_angle, frontal):
+def _raise_first(valid, reason, eps, functional_angle, frontal, limit):
     """Raise the explanation of the first hip that is not valid, if any; ``frontal``
     (per hip or for all) says whether ε is ϑCE + ϑR."""
     bad = np.flatnonzero(~np.ravel(valid))
@@ -570,11 +594,16 @@ def _raise_first(valid, reason, eps, functional_angle, frontal):
     where = f" for hip {i}" if np.size(valid) > 1 else ""
     in_plane = bool(np.ravel(np.broadcast_to(frontal, np.shape(valid)))[i])
     raise _domain_error(str(np.ravel(reason)[i]), float(np.ravel(eps)[i]),
-                        float(np.ravel(functional_angle)[i]), in_plane, where)
+                        float(np.ravel(functional_angle)[i]), in_plane, where, limit)
 
 
 def contact_stress(
-    R: ArrayLike, theta_ce: ArrayLike, r: ArrayLike, *, strict: bool = True
+    R: ArrayLike,
+    theta_ce: ArrayLike,
+    r: ArrayLike,
+    *,
+    strict: bool = True,
+    min_functional_angle: float = MIN_FUNCTIONAL_ANGLE,
 ) -> StressResult:
     """Contact stress for a resultant force of any direction (§3.1-3.3).
 
@@ -590,8 +619,13 @@ def contact_stress(
     strict : bool, optional
         Raise :class:`~hipmodel.validation.ModelDomainError` for a force that the
         acetabular hemisphere cannot carry (pointing at or beyond its rim) or a
-        weight-bearing area below :data:`MIN_FUNCTIONAL_ANGLE_DEG`; if false, return
-        NaN there, with ``valid`` false and the ``reason``.
+        weight-bearing area below ``min_functional_angle``; if false, return NaN there,
+        with ``valid`` false and the ``reason``.
+    min_functional_angle : float, optional
+        Smallest functional angle ϑ_F of the weight-bearing area given a result [rad],
+        by default :data:`MIN_FUNCTIONAL_ANGLE` (10°). Lower it only to study the
+        model itself: the numbers stay accurate down to ε ~ 1e-300, but below 10° they
+        no longer describe a hip.
 
     Returns
     -------
@@ -622,10 +656,11 @@ def contact_stress(
     into = (mag > 0) & (eps > 0)
     acs = acetabular_stress(mag, np.where(into, theta_ra, np.nan), phi_ra, r,
                             complement=np.where(into, eps, np.nan))
-    valid, reason = _validity(mag, eps, acs.functional_angle)
+    valid, reason = _validity(mag, eps, acs.functional_angle, min_functional_angle)
     if strict:
         # A force without a y part lies in the frontal plane, where ε = ϑCE + ϑR.
-        _raise_first(valid, reason, eps, acs.functional_angle, frontal=R[..., 1] == 0)
+        _raise_first(valid, reason, eps, acs.functional_angle, R[..., 1] == 0,
+                     min_functional_angle)
     ta = np.where(valid, acs.theta_a, np.nan)
     st, ct = np.sin(ta), np.cos(ta)
     pole_a = np.stack([st * np.cos(acs.phi_a), st * np.sin(acs.phi_a), ct], -1)
@@ -655,7 +690,13 @@ def frontal_force(R: ArrayLike, theta_r: ArrayLike) -> FloatArray:
 
 
 def contact_stress_frontal(
-    R: ArrayLike, theta_r: ArrayLike, theta_ce: ArrayLike, r: ArrayLike, *, strict: bool = True
+    R: ArrayLike,
+    theta_r: ArrayLike,
+    theta_ce: ArrayLike,
+    r: ArrayLike,
+    *,
+    strict: bool = True,
+    min_functional_angle: float = MIN_FUNCTIONAL_ANGLE,
 ) -> StressResult:
     """HIPSTRESS contact stress for a resultant force in the frontal plane (§3.2).
 
@@ -669,7 +710,7 @@ def contact_stress_frontal(
         Centre-edge angle ϑCE [rad].
     r : array_like
         Femoral head radius [m].
-    strict : bool, optional
+    strict, min_functional_angle : optional
         See :func:`contact_stress`.
 
     Returns
@@ -682,8 +723,9 @@ def contact_stress_frontal(
     written in the frontal plane so that populations of hips need no 3-D frames:
     ``ϑ_Ra = 90° − ϑCE − ϑR`` (negative: the load lies medial of the axis, azimuth π),
     ``Θ = Θ_a − 90° + ϑCE``. The complement ε = 90° − |ϑ_Ra| that governs the rim
-    limit is formed from its parts, ``ε = ϑCE + ϑR`` (or ``180° − ϑCE − ϑR`` medially),
-    never as ``90° − ϑ_Ra``: that difference would cancel as ϑCE + ϑR → 0.
+    limit is formed from its parts, ``ε = ϑCE + ϑR`` (or ``180° − ϑCE − ϑR`` medially,
+    with π carried in two parts), never as ``90° − ϑ_Ra``: that difference would cancel
+    as ϑCE + ϑR → 0.
 
     Examples
     --------
@@ -700,14 +742,13 @@ def contact_stress_frontal(
     check_range("r_mm", r)
     signed = np.pi / 2 - theta_ce - theta_r
     theta_ra = np.abs(signed)
-    both = theta_ce + theta_r
-    eps = np.where(signed >= 0, both, np.pi - both)
+    eps = _frontal_complement(theta_ce, theta_r, signed)
     into = (R > 0) & (eps > 0)
     acs = acetabular_stress(R, np.where(into, theta_ra, np.nan), 0.0, r,
                             complement=np.where(into, eps, np.nan))
-    valid, reason = _validity(R, eps, acs.functional_angle)
+    valid, reason = _validity(R, eps, acs.functional_angle, min_functional_angle)
     if strict:
-        _raise_first(valid, reason, eps, acs.functional_angle, frontal=True)
+        _raise_first(valid, reason, eps, acs.functional_angle, True, min_functional_angle)
     ta = np.where(valid, acs.theta_a, np.nan)
     side = np.where(signed >= 0, 1.0, -1.0)
     theta = side * ta - np.pi / 2 + theta_ce

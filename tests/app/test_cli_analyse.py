@@ -82,6 +82,29 @@ def test_outside_validity_exit_2():
     assert err["kind"] == "outside_model_validity" and "rim" in err["message"]
 
 
+@pytest.mark.parametrize("ce_deg", ["-6.9999", "-3.7"])
+def test_tiny_weight_bearing_area_is_refused_with_the_value_and_the_limit(ce_deg):
+    # ϑCE + ϑR = 1e-4° used to give p_max ≈ 1e-5 MPa (true: ~8e5 MPa) as a valid result;
+    # ϑ_F below 10° is now outside the model's validity, with the reason.
+    p = run("stress", "--force-bw", "2.5", "--theta-r-deg", "7", "--ce-deg", ce_deg,
+            "--r-mm", "25", "--weight-kg", "70", "--json")
+    assert p.returncode == 2
+    err = json.loads(p.stdout)["error"]
+    assert err["kind"] == "outside_model_validity"
+    assert err["field"] == "weight_bearing_area_too_small"
+    assert "ϑ_F = " in err["message"] and "limit of 10°" in err["message"]
+
+
+def test_small_area_just_above_the_limit_is_computed():
+    # ϑCE + ϑR = 3.4°: ϑ_F = 10.19°, p_max = 23.125 MPa at 70 kg (50-digit oracle 23.1251).
+    p = run("stress", "--force-bw", "2.5", "--theta-r-deg", "7", "--ce-deg", "-3.6",
+            "--r-mm", "25", "--weight-kg", "70", "--json")
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)["stress"]
+    assert s["functional_angle_deg"] == pytest.approx(10.190434368, rel=1e-9)
+    assert s["pmax_mpa"] == pytest.approx(23.1250738, rel=1e-7)
+
+
 def test_necrosis_outside_validity_is_reported_in_json():
     p = run("analyse", *HIP_A, "--necrosis-theta-deg", "15", "--necrosis-phi-deg", "180",
             "--necrosis-size-deg", "28", "--json")
