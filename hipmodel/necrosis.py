@@ -107,8 +107,11 @@ def cap_load(cap_centre: ArrayLike, cap_radius: float) -> FloatArray:
     """
     c = np.asarray(cap_centre, dtype=float)
     k = np.cos(cap_radius)
-    alpha = np.pi * (k**3 / 3.0 - k + 2.0 / 3.0)
-    beta = (2.0 / 3.0) * np.pi * (1.0 - k**3)
+    # cos³ϑ0/3 − cos ϑ0 + 2/3 = (1 − k)²(2 + k)/3 and 1 − k³ = (1 − k)(1 + k + k²), with
+    # 1 − k = 2 sin²(ϑ0/2): no cancellation for small caps (ϑ0 → 1°).
+    one_minus_k = 2.0 * np.sin(0.5 * cap_radius) ** 2
+    alpha = np.pi * one_minus_k**2 * (2.0 + k) / 3.0
+    beta = (2.0 / 3.0) * np.pi * one_minus_k * (1.0 + k + k * k)
     cc = np.outer(c, c)
     return alpha * (np.eye(3) - cc) + beta * cc
 
@@ -291,12 +294,19 @@ def necrosis_stress(
     def load(P):
         return hemisphere_load(P) - M @ P
 
+    def crosses(P):
+        return _angle(c, P) + cap_radius > np.pi / 2 + _EPS
+
     P_a = _solve_direction(load, d, frame @ intact.pole)
-    if P_a is None:
+    if P_a is None or crosses(P_a):
         # Newton fails when no pole keeps the whole cap in the loaded area, so that the
         # closed form does not hold (dysplastic hips with a medial cap), or from a poor
-        # start. A coarse quadrature of the general integral, which needs neither, tells
-        # the two apart and gives the start of a second try.
+        # start; and it may converge to a root of the closed form outside its validity
+        # (the cap across the border) although the true pole keeps the cap inside — a
+        # large cap about the acetabular axis does that. The true pole is unique (the
+        # load is the gradient of a convex energy of the head's displacement), and a root
+        # inside the validity is it. A coarse quadrature of the general integral, which
+        # needs no validity, tells the cases apart and gives the start of a second try.
         try:
             rough = necrosis_stress_numerical(R, theta_ce, r, theta_n, phi_n, cap_radius,
                                               n_theta=180, n_phi=360)
@@ -306,10 +316,12 @@ def necrosis_stress(
             P_rough = frame @ rough.pole
             if _angle(c, P_rough) + cap_radius > np.pi / 2 + _ROUGH_MARGIN:
                 return _crosses_border(strict)
-            P_a = _solve_direction(load, d, P_rough)
+            P_b = _solve_direction(load, d, P_rough)
+            if P_b is not None and (P_a is None or not crosses(P_b)):
+                P_a = P_b
     if P_a is None:
         return _invalid("no_solution", "no stress pole balances this load with the cap", strict)
-    if _angle(c, P_a) + cap_radius > np.pi / 2 + _EPS:
+    if crosses(P_a):
         return _crosses_border(strict)
     in_cap = _angle(c, P_a) < cap_radius
 

@@ -105,10 +105,26 @@ def test_cap_beyond_lateral_rim_is_reported_not_computed():
 
 
 def test_cap_crossing_medial_border_is_reported_not_computed():
-    # A large medial cap reaches more than 90° from the (lateral) pole.
+    # A large medial cap reaches more than 90° from the pole (the quadrature's pole
+    # too: 99.8° for the far edge of the cap).
     R = frontal_force(2.78, 7.29 * DEG)
-    res = necrosis_stress(R, 32 * DEG, 0.0225, 60 * DEG, 0.0, 40 * DEG)
+    res = necrosis_stress(R, 32 * DEG, 0.0225, 70 * DEG, 0.0, 40 * DEG)
     assert not res.valid and res.reason == "cap_crosses_medial_border"
+
+
+def test_large_cap_about_the_axis_is_solved_not_refused():
+    # ϑN = 60° medial, ϑ0 = 40°: the cap nearly centred on the acetabular axis (58° from
+    # the vertical). Newton from the intact pole converged to a root of the closed form
+    # beyond the rim, with the cap across the border, and the hip used to be refused as
+    # "cap_crosses_medial_border" (this test asserted so). The true pole, Θ = −16.44°,
+    # keeps the whole cap 83.6° from it: the closed form holds and matches the quadrature.
+    R = frontal_force(2.78, 7.29 * DEG)
+    args = (R, 32 * DEG, 0.0225, 60 * DEG, 0.0, 40 * DEG)
+    res = necrosis_stress(*args)
+    assert res.valid and not res.pole_in_cap
+    num = necrosis_stress_numerical(*args)
+    assert_allclose(res.stress.p_max, num.p_max, rtol=2e-4)
+    assert abs(np.degrees(res.stress.pole_theta - num.pole_theta)) < 0.01
 
 
 def test_pole_outside_cap_peak_is_p0():
