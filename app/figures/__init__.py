@@ -32,6 +32,7 @@ from app.figures.common import (
     ZERO_STRESS_COLOUR,
     figure_bytes,
     png_data_uri,
+    svg_data_uri,
 )
 from app.figures.frontal import frontal_section_svg
 from app.figures.maps import project_to_view, stress_map_figure, stress_map_png, stress_map_svg
@@ -46,6 +47,7 @@ __all__ = [
     "stress_map_svg",
     "project_to_view",
     "png_data_uri",
+    "svg_data_uri",
     "ce_sweep_figure",
     "gradient_sweep_figure",
     "figure_bytes",

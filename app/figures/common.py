@@ -17,6 +17,7 @@ from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from hipmodel.geometry import acetabular_frame, anatomical_to_model, unit_from_angles
+from hipmodel.peak import peak_location
 from hipmodel.stress import stress_field
 
 FloatArray = NDArray[np.float64]
@@ -32,6 +33,10 @@ CAP_COLOUR = "#d73027"
 #: Colour of the stress profile in the frontal section.
 _PROFILE_COLOUR = "#f0a030"
 _FONT = "DejaVu Sans, Verdana, Arial, sans-serif"
+#: Sides of a hip as the patient record has them; None = not recorded.
+SIDES = ("left", "right")
+#: Smallest text of any figure at the size the report lays it out [pt] (print legibility).
+MIN_TEXT_PT = 7.0
 
 # Matplotlib keeps module-level caches (fonts, mathtext); serialise rendering so the
 # figures are safe to build from the web server's worker threads.
@@ -63,6 +68,21 @@ class _Case:
     note: str | None  # why the intact hip is drawn although necrosis was asked for
     note_detail: str | None  # the model's explanation, for the SVG description
     scale_bw: float  # p/W_B drawn at full scale [m⁻²]
+    peak: FloatArray  # unit vector to the point of p_max, model frame
+    peak_where: str  # "pole", "rim" or "cap border" (hipmodel.peak)
+    side: str | None  # "left", "right" or None (not recorded: right-hip convention)
+
+    @property
+    def mirrored(self) -> bool:
+        """A left hip: drawn mirrored left–right, so that it looks like the radiograph."""
+        return self.side == "left"
+
+    @property
+    def side_note(self) -> str:
+        """What the drawing shows, said on every figure."""
+        if self.side is None:
+            return "right-hip convention (side not recorded)"
+        return f"{self.side} hip, seen from the front"
 
     @property
     def axis(self) -> FloatArray:
@@ -106,7 +126,10 @@ def _case(
     results: Mapping[str, Any],
     with_necrosis: bool,
     scale_bw: float | None = None,
+    side: str | None = None,
 ) -> _Case:
+    if side is not None and side not in SIDES:
+        raise ValueError(f"side must be 'left', 'right' or None, {side!r} was given")
     force = results["force"]
     stress = results["stress"]
     cap_centre, cap_radius = _cap(inputs)
@@ -122,13 +145,21 @@ def _case(
         else:
             block = nec
     necrotic = block is not stress
+    ce = math.radians(float(inputs["ce_deg"]))
+    peak = peak_location(
+        block["pole_vector"], acetabular_frame(ce)[2],
+        cap_centre=cap_centre if necrotic else None,
+        cap_radius=cap_radius if necrotic else 0.0,
+        pole_in_weight_bearing_area=block.get("pole_in_weight_bearing_area"),
+        pole_in_cap=block.get("pole_in_cap") if necrotic else False,
+    )
     if scale_bw is None:
         scale_bw = float(stress["pmax_bw"])
         if nec is not None:
             # intact and necrotic drawings of one record share the scale (side by side)
             scale_bw = max(scale_bw, float(nec["pmax_bw"]))
     return _Case(
-        ce=math.radians(float(inputs["ce_deg"])),
+        ce=ce,
         r_mm=float(inputs["r_mm"]),
         R_bw=float(force["R_bw"]),
         theta_R=math.radians(float(force["theta_R_deg"])),
@@ -146,6 +177,9 @@ def _case(
         note=note,
         note_detail=detail,
         scale_bw=float(scale_bw),
+        peak=np.asarray(peak.point, dtype=float),
+        peak_where=peak.where,
+        side=side,
     )
 
 
@@ -161,21 +195,37 @@ def _field(case: _Case, points: FloatArray) -> FloatArray:
     )
 
 
+def _minus(s: str) -> str:
+    """Hyphen-minus of formatted numbers → the true minus sign U+2212."""
+    return s.replace("-", "−")
+
+
 def _fmt_deg(v: float) -> str:
-    return f"{v:.1f}°".replace("-", "−")
+    return _minus(f"{v:.1f}°")
+
+
+def _fmt_num(v: float, digits: int) -> str:
+    return _minus(f"{v:.{digits}f}")
 
 
 def figure_bytes(fig: Figure, fmt: str = "png") -> bytes:
     """Render a figure to ``png`` or ``svg`` bytes (Agg / SVG backend, no pyplot)."""
     buf = io.BytesIO()
-    with _RENDER_LOCK, rc_context({"svg.hashsalt": "hipstress"}):
-        # fixed hash salt and no date: the same record gives byte-identical files
+    # fixed hash salt and no date: the same record gives byte-identical files; SVG text
+    # stays text (not glyph paths), so it can be read, searched and measured in a PDF
+    with _RENDER_LOCK, rc_context({"svg.hashsalt": "hipstress", "svg.fonttype": "none"}):
         # PNG at zlib level 1: a third of the encoding time; the pictures go into data
         # URIs and PDFs (which WeasyPrint re-compresses), so the larger file costs little.
         extra: dict[str, Any] = {"pil_kwargs": {"compress_level": 1}} if fmt == "png" else {}
         fig.savefig(buf, format=fmt, dpi=fig.dpi, facecolor="white",
                     metadata={"Software": None} if fmt == "png" else {"Date": None}, **extra)
     return buf.getvalue()
+
+
+def svg_data_uri(svg: str) -> str:
+    """``data:image/svg+xml;base64,...`` URI of an SVG document: an ``<img>`` keeps its
+    ids apart from the page's (matplotlib's ids would clash between two maps inline)."""
+    return "data:image/svg+xml;base64," + base64.b64encode(svg.encode("utf-8")).decode("ascii")
 
 
 def png_data_uri(png: bytes) -> str:

@@ -1,10 +1,16 @@
-"""The frontal-plane section through the centre of the femoral head, hand-built SVG."""
+"""The frontal-plane section through the centre of the femoral head, hand-built SVG.
+
+The drawing is sized for print: one SVG unit is one point when the report lays the
+figure out at :data:`WIDTH_MM` wide, and no text is smaller than
+:data:`app.figures.common.MIN_TEXT_PT` there (subscripts included).
+"""
 
 from __future__ import annotations
 
 import hashlib
 import json
 import math
+import re
 from collections.abc import Mapping
 from html import escape
 from typing import Any
@@ -22,6 +28,16 @@ from app.figures.common import (
     _field,
     _fmt_deg,
 )
+
+#: Width at which the report prints the drawing [mm]; the SVG's units are points there.
+WIDTH_MM = 58.0
+_W = WIDTH_MM / 25.4 * 72  # [pt]
+#: Text sizes [pt at WIDTH_MM]: labels, labels with subscripts (their subscripts at
+#: _SUB of that), small print (legend, notes).
+_LABEL = 8.0
+_SYMBOL = 8.6
+_SUB = 0.85
+_SMALL = 7.5
 
 
 class _Svg:
@@ -52,7 +68,7 @@ def _num(v: Any) -> str:
 
 
 def _pts(xy: FloatArray) -> str:
-    return " ".join(f"{x:.1f},{y:.1f}" for x, y in xy)
+    return " ".join(f"{x:.2f},{y:.2f}" for x, y in xy)
 
 
 def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
@@ -61,19 +77,77 @@ def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True))
 
 
-def _text(svg: _Svg, x: float, y: float, s: str, *, size: float = 12, anchor: str = "middle",
-          cls: str | None = None, weight: str | None = None, fill: str = "#222") -> None:
-    svg.el("text", escape(s), x=x, y=y, font_size=size, text_anchor=anchor, class_=cls,
-           font_weight=weight, fill=fill, font_family=_FONT)
+_SUBSCRIPT = re.compile(r"_\{([^}]*)\}")
 
 
-def _arc_path(cx: float, cy: float, rad: float, a0: float, a1: float) -> str:
-    """SVG path of a circular arc between frontal angles a0 → a1 [rad] (from the
-    vertical upwards, positive lateral = screen left)."""
-    t = np.linspace(a0, a1, max(2, int(abs(a1 - a0) / 0.02) + 2))
-    x = cx - rad * np.sin(t)
-    y = cy - rad * np.cos(t)
-    return "M " + " L ".join(f"{a:.2f} {b:.2f}" for a, b in zip(x, y, strict=True))
+def rich_text(s: str, size: float) -> str:
+    """Escaped SVG text content with ``_{...}`` typeset as subscripts.
+
+    A subscript is a ``<tspan>`` at ``_SUB`` × ``size`` shifted down with ``dy`` (which
+    browsers and WeasyPrint both honour, unlike ``baseline-shift``), and the text after
+    it shifts back up. ``"R/W_{B} = 2.77"`` → R/W<sub>B</sub> = 2.77.
+    """
+    out: list[str] = []
+    pos = 0
+    shift = round(0.3 * size, 2)
+    for m in _SUBSCRIPT.finditer(s):
+        out.append(escape(s[pos:m.start()]))
+        out.append(f'<tspan dy="{shift}" font-size="{round(_SUB * size, 2)}">'
+                   f"{escape(m.group(1))}</tspan>")
+        pos = m.end()
+        rest = s[pos:]
+        nxt = _SUBSCRIPT.search(s, pos)
+        tail = rest if nxt is None else s[pos:nxt.start()]
+        # the text after a subscript goes back to the baseline (an empty span would not)
+        out.append(f'<tspan dy="{-shift}">{escape(tail) or "&#8203;"}</tspan>')
+        pos += len(tail)
+    out.append(escape(s[pos:]))
+    return "".join(out)
+
+
+def _text(svg: _Svg, x: float, y: float, s: str, *, size: float = _LABEL,
+          anchor: str = "middle", cls: str | None = None, weight: str | None = None,
+          fill: str = "#222") -> None:
+    svg.el("text", rich_text(s, size), x=x, y=y, font_size=size, text_anchor=anchor,
+           class_=cls, font_weight=weight, fill=fill, font_family=_FONT)
+
+
+def plain_text(s: str) -> str:
+    """``_{...}`` markup as plain text (``R/W_{B}`` → ``R/WB``), as SVG readers show it."""
+    return _SUBSCRIPT.sub(r"\1", s)
+
+
+class _Frame:
+    """Screen geometry of the drawing: right hips as on the radiograph (lateral left),
+    left hips mirrored (lateral right). Angles α are frontal angles from the upward
+    vertical, positive lateral, as in the model."""
+
+    def __init__(self, cx: float, cy: float, mirrored: bool) -> None:
+        self.cx, self.cy = cx, cy
+        self.s = -1.0 if mirrored else 1.0  # screen-x sign of "lateral is left"
+
+    def at(self, alpha: Any, rad: float | FloatArray) -> FloatArray:
+        a = np.asarray(alpha, dtype=float)
+        return np.stack([self.cx - self.s * rad * np.sin(a), self.cy - rad * np.cos(a)], -1)
+
+    def model(self, pts: FloatArray, rad: float) -> FloatArray:
+        """Model-frame points (x down, z medial) projected onto the frontal plane."""
+        return np.stack([self.cx + self.s * rad * pts[:, 2], self.cy + rad * pts[:, 0]], -1)
+
+    def arc(self, rad: float, a0: float, a1: float) -> str:
+        """SVG path of a circular arc between frontal angles a0 → a1 [rad]."""
+        t = np.linspace(a0, a1, max(2, int(abs(a1 - a0) / 0.02) + 2))
+        xy = self.at(t, rad)
+        return "M " + " L ".join(f"{a:.2f} {b:.2f}" for a, b in xy)
+
+    def lateral_anchor(self, lateral: bool = True) -> str:
+        """Text anchor of a label placed beside a point on its lateral (or medial) side."""
+        left = (self.s > 0) == lateral
+        return "end" if left else "start"
+
+    def dx(self, lateral_px: float) -> float:
+        """Screen offset of ``lateral_px`` towards lateral."""
+        return -self.s * lateral_px
 
 
 def frontal_section_svg(
@@ -83,6 +157,7 @@ def frontal_section_svg(
     with_necrosis: bool = False,
     stress_scale_bw: float | None = None,
     id_prefix: str | None = None,
+    side: str | None = None,
 ) -> str:
     """Frontal-plane section through the centre of the femoral head, as inline SVG.
 
@@ -90,8 +165,10 @@ def frontal_section_svg(
     (ϑCE from the vertical) over the roof to the medial rim 180° away, the vertical and
     ϑCE, the resultant force R on the head (through the centre, ϑR from the vertical),
     the stress pole with Θ, and the contact stress along the loaded arc drawn as a
-    radial profile (inwards from the surface, depth ∝ p), with its peak labelled.
-    Lateral is on the left.
+    radial profile (inwards from the surface, depth ∝ p). The peak p_max is marked where
+    it is (:func:`hipmodel.peak.peak_location`): at the pole, on the rim, or on the
+    border of the necrotic cap. Seen from the front: a right hip has lateral on the
+    left, a left hip is mirrored (lateral on the right), as on the radiograph.
 
     Parameters
     ----------
@@ -111,6 +188,10 @@ def frontal_section_svg(
     id_prefix : str, optional
         Prefix of the ``id`` attributes inside the SVG (default: derived from the
         content), so that several drawings can be embedded in one HTML page.
+    side : {"left", "right"} or None, optional
+        The patient's side. The model computes in the right-hip convention; a left hip
+        is drawn mirrored. None (not recorded): drawn as a right hip, and the figure
+        says so.
 
     Returns
     -------
@@ -118,210 +199,215 @@ def frontal_section_svg(
         ``<svg ...>`` element (no XML declaration) with ``viewBox``, ``width``,
         ``height``, ``role="img"``, a ``<title>`` and a ``<desc>``. Elements carry
         classes ``articular-circle``, ``acetabulum``, ``force-arrow``, ``stress-pole``,
-        ``stress-profile``, ``peak-label``, ``necrotic-cap``.
+        ``stress-profile``, ``peak-marker``, ``peak-label``, ``necrotic-cap``,
+        ``orientation``, ``side-note``.
     """
-    case = _case(inputs, results, with_necrosis, stress_scale_bw)
+    case = _case(inputs, results, with_necrosis, stress_scale_bw, side)
     if id_prefix is None:
         digest = hashlib.sha1(
-            json.dumps([dict(inputs), case.pmax_bw, case.theta_deg, case.necrotic],
+            json.dumps([dict(inputs), case.pmax_bw, case.theta_deg, case.necrotic, side],
                        sort_keys=True, default=str).encode()
         ).hexdigest()[:8]
         id_prefix = f"hs{digest}"
-    W, H = 600, 420
-    cx, cy, Rp = 215.0, 225.0, 118.0  # head centre and radius [px]
-    shell_in, shell_out = Rp + 3.0, Rp + 16.0
+    W = _W
+    cx, cy, Rp = W / 2, 100.0, 43.0  # head centre and radius [pt]
+    shell_in, shell_out = Rp + 1.5, Rp + 8.0
+    fr = _Frame(cx, cy, case.mirrored)
     mpa = case.mpa_per_bw
     state = "with necrosis" if case.necrotic else "intact"
     peak = f"{case.pmax_bw:.0f} m⁻²" + (f" ({case.pmax_bw * mpa:.2f} MPa)" if mpa else "")
+    where = {"pole": "at the stress pole", "rim": "on the acetabular rim",
+             "cap border": "on the border of the necrotic cap"}[case.peak_where]
     title = (
-        f"Frontal section of the hip ({state}): peak contact stress p_max/W_B = {peak}, "
-        f"stress pole Θ = {_fmt_deg(case.theta_deg)}, R/W_B = {case.R_bw:.2f} at "
-        f"ϑR = {_fmt_deg(math.degrees(case.theta_R))}, ϑCE = {_fmt_deg(math.degrees(case.ce))}"
+        f"Frontal section of the {case.side or 'right'} hip ({state}): peak contact stress "
+        f"p_max/W_B = {peak} {where}, stress pole Θ = {_fmt_deg(case.theta_deg)}, "
+        f"R/W_B = {case.R_bw:.2f} at ϑR = {_fmt_deg(math.degrees(case.theta_R))}, "
+        f"ϑCE = {_fmt_deg(math.degrees(case.ce))}"
     )
+    lateral_side = "right" if case.mirrored else "left"
     desc = (
         "Section through the centre of the femoral head in the frontal plane, seen from "
-        "the front (lateral on the left). The acetabular shell runs from the lateral rim "
-        "over the roof to the medial rim; the orange band inside the head is the contact "
-        "stress along the loaded arc."
+        f"the front (lateral on the {lateral_side}; {case.side_note}). The acetabular "
+        "shell runs from the lateral rim over the roof to the medial rim; the orange band "
+        "inside the head is the contact stress along the loaded arc."
     )
     if case.note:
         desc = f"{desc} Note: {case.note}" + (f" ({case.note_detail})." if case.note_detail
                                               else ".")
+
+    # bottom band: legend, what the pole does, the side; notes wrap below
+    foot: list[tuple[str, str]] = []
+    if not case.in_wba:
+        foot.append(("pole beyond the rim: peak on the rim", "state"))
+    if case.pole_in_cap:
+        foot.append(("pole inside the cap: peak on its border", "state"))
+    foot.append((case.side_note, "side-note"))
+    notes = _wrap(case.note, 38) if case.note else []
+    n_legend = 2 if case.cap_centre is not None else 1
+    legend_y = cy + shell_out + 24
+    H = legend_y + 10.5 * (n_legend - 1 + len(foot) + len(notes)) + 4
+
     svg = _Svg()
     svg.raw(
-        f'<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {W} {H}" width="{W}" '
-        f'height="{H}" role="img" aria-labelledby="{id_prefix}-title {id_prefix}-desc" '
-        f'class="hip-frontal-section" font-family="{escape(_FONT)}">'
+        f'<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {W:.1f} {H:.1f}" '
+        f'width="{W * 4 / 3:.1f}" height="{H * 4 / 3:.1f}" role="img" '
+        f'aria-labelledby="{id_prefix}-title {id_prefix}-desc" '
+        f'class="hip-frontal-section" data-side="{escape(case.side or "")}" '
+        f'font-family="{escape(_FONT)}">'
     )
     svg.el("title", escape(title), id=f"{id_prefix}-title")
     svg.el("desc", escape(desc), id=f"{id_prefix}-desc")
     svg.raw(
-        f'<defs><pattern id="{id_prefix}-hatch" patternUnits="userSpaceOnUse" width="6" '
-        f'height="6" patternTransform="rotate(45)"><rect width="6" height="6" '
-        f'fill="{CAP_COLOUR}" fill-opacity="0.35"/><line x1="0" y1="0" x2="0" y2="6" '
-        f'stroke="{CAP_COLOUR}" stroke-width="2.2"/></pattern></defs>'
+        f'<defs><pattern id="{id_prefix}-hatch" patternUnits="userSpaceOnUse" width="3" '
+        f'height="3" patternTransform="rotate(45)"><rect width="3" height="3" '
+        f'fill="{CAP_COLOUR}" fill-opacity="0.35"/><line x1="0" y1="0" x2="0" y2="3" '
+        f'stroke="{CAP_COLOUR}" stroke-width="1.1"/></pattern></defs>'
     )
-    svg.el("rect", x=0, y=0, width=W, height=H, fill="#ffffff")
-
-    def screen(alpha: FloatArray | float, rad: float) -> FloatArray:
-        a = np.asarray(alpha, dtype=float)
-        return np.stack([cx - rad * np.sin(a), cy - rad * np.cos(a)], -1)
+    svg.el("rect", x=0, y=0, width=round(W, 2), height=round(H, 2), fill="#ffffff")
 
     # the frontal circle, lateral rim → roof → medial rim (α from the vertical, +lateral)
-    alpha = np.linspace(case.ce, case.ce - math.pi, 361)
+    alpha = np.linspace(case.ce, case.ce - math.pi, 721)
     plane = np.stack([-np.cos(alpha), np.zeros_like(alpha), -np.sin(alpha)], -1)
     p = _field(case, plane)
 
     # femoral head and acetabular shell
-    svg.el("circle", cx=cx, cy=cy, r=Rp, fill="#f4efe6", stroke="#555", stroke_width=1.5,
+    svg.el("circle", cx=cx, cy=cy, r=Rp, fill="#f4efe6", stroke="#555", stroke_width=0.8,
            class_="articular-circle")
-    shell = np.concatenate([screen(alpha, shell_out), screen(alpha[::-1], shell_in)])
-    svg.el("polygon", points=_pts(shell), fill="#9fb4c7", stroke="#41586e", stroke_width=1.2,
+    shell = np.concatenate([fr.at(alpha, shell_out), fr.at(alpha[::-1], shell_in)])
+    svg.el("polygon", points=_pts(shell), fill="#9fb4c7", stroke="#41586e", stroke_width=0.6,
            class_="acetabulum")
 
     # necrotic cap: its section (thick arc on the surface) and its projection (hatched)
     if case.cap_centre is not None:
-        _draw_cap(svg, case, cx, cy, Rp, id_prefix)
+        _draw_cap(svg, case, fr, Rp, id_prefix)
 
     # stress profile: depth ∝ p inwards from the surface
     depth = 0.52 * Rp / max(case.scale_bw, 1e-12)
     for i, j in _runs(p > 0):
         i0, j0 = max(i - 1, 0), min(j + 1, len(alpha))
         seg = alpha[i0:j0]
-        rad = Rp - depth * p[i0:j0]
-        inner = np.stack([cx - rad * np.sin(seg), cy - rad * np.cos(seg)], -1)
-        outline = np.concatenate([screen(seg, Rp), inner[::-1]])
+        inner = fr.at(seg, Rp - depth * p[i0:j0])
+        outline = np.concatenate([fr.at(seg, Rp), inner[::-1]])
         svg.el("polygon", points=_pts(outline), fill=_PROFILE_COLOUR, fill_opacity=0.55,
-               stroke="#b35c00", stroke_width=1.2, class_="stress-profile")
+               stroke="#b35c00", stroke_width=0.6, class_="stress-profile")
 
     # vertical through the centre, rim line and ϑCE
-    svg.el("line", x1=cx, y1=cy - shell_out - 48, x2=cx, y2=cy + Rp + 28, stroke="#333",
-           stroke_width=1, stroke_dasharray="5 4", class_="vertical")
-    rim_end = screen(case.ce, shell_out + 34)
+    svg.el("line", x1=cx, y1=cy - shell_out - 12, x2=cx, y2=cy + Rp + 10, stroke="#333",
+           stroke_width=0.5, stroke_dasharray="3 2", class_="vertical")
+    rim_end = fr.at(case.ce, shell_out + 14)
     svg.el("line", x1=cx, y1=cy, x2=rim_end[0], y2=rim_end[1], stroke="#41586e",
-           stroke_width=1, stroke_dasharray="2 3")
-    svg.el("path", d=_arc_path(cx, cy, shell_out + 26, 0.0, case.ce), fill="none",
-           stroke="#41586e", stroke_width=1.2, class_="ce-angle")
-    lab = screen(case.ce / 2, shell_out + 32)
-    _text(svg, lab[0] + (-6 if case.ce >= 0 else 6), lab[1],
-          f"ϑCE = {_fmt_deg(math.degrees(case.ce))}", size=12,
-          anchor="end" if case.ce >= 0 else "start", cls="ce-label", fill="#2b3f52")
+           stroke_width=0.5, stroke_dasharray="1.5 1.5")
+    svg.el("path", d=fr.arc(shell_out + 10, 0.0, case.ce), fill="none",
+           stroke="#41586e", stroke_width=0.6, class_="ce-angle")
+    lab = fr.at(case.ce / 2, shell_out + 13)
+    _text(svg, lab[0] + fr.dx(3 if case.ce >= 0 else -3), lab[1],
+          f"ϑ_{{CE}} = {_fmt_deg(math.degrees(case.ce))}", size=_SYMBOL,
+          anchor=fr.lateral_anchor(case.ce >= 0), cls="ce-label", fill="#2b3f52")
 
     # resultant force R on the head: from the centre, down and (normally) lateral
     tr = case.theta_R
-    d = np.array([-math.sin(tr), math.cos(tr)])
-    length = 0.74 * Rp
-    tip = np.array([cx, cy]) + length * d
-    base = tip - 14.0 * d
+    tip = fr.at(math.pi - tr, 0.74 * Rp)
+    d = (tip - np.array([cx, cy])) / (0.74 * Rp)
+    base = tip - 6.0 * d
     nrm = np.array([-d[1], d[0]])
-    head = np.stack([tip, base + 6.0 * nrm, base - 6.0 * nrm])
+    head = np.stack([tip, base + 2.6 * nrm, base - 2.6 * nrm])
     svg.raw('<g class="force-arrow">')
     svg.el("path", d=f"M {cx:.2f} {cy:.2f} L {base[0]:.2f} {base[1]:.2f}", stroke="#b2182b",
-           stroke_width=3.5, fill="none")
+           stroke_width=1.6, fill="none")
     svg.el("polygon", points=_pts(head), fill="#b2182b")
     svg.raw("</g>")
     # ϑR between the downward vertical (α = π) and R (α = π − ϑR), label beside R
-    svg.el("path", d=_arc_path(cx, cy, 0.42 * Rp, math.pi, math.pi - tr), fill="none",
-           stroke="#b2182b", stroke_width=1, class_="force-angle")
-    side = 1.0 if tr >= 0 else -1.0  # +1: R leans laterally (to the left)
-    _text(svg, tip[0] - side * 10, tip[1] + 8, f"R/W_B = {case.R_bw:.2f}",
-          anchor="end" if tr >= 0 else "start", size=12, cls="force-label", fill="#8c1020",
+    svg.el("path", d=fr.arc(0.42 * Rp, math.pi, math.pi - tr), fill="none",
+           stroke="#b2182b", stroke_width=0.5, class_="force-angle")
+    lat = tr >= 0  # R leans laterally
+    _text(svg, tip[0] + fr.dx(4 if lat else -4), tip[1] + 8, f"R/W_{{B}} = {case.R_bw:.2f}",
+          anchor=fr.lateral_anchor(lat), size=_SYMBOL, cls="force-label", fill="#8c1020",
           weight="bold")
-    rl = screen(math.pi - tr, 0.42 * Rp)
-    _text(svg, rl[0] - side * 10, rl[1] + 4, f"ϑR = {_fmt_deg(math.degrees(tr))}",
-          anchor="end" if tr >= 0 else "start", size=11, cls="force-angle-label",
-          fill="#8c1020")
+    rl = fr.at(math.pi - tr, 0.42 * Rp)
+    _text(svg, rl[0] + fr.dx(5 if lat else -5), rl[1] + 4,
+          f"ϑ_{{R}} = {_fmt_deg(math.degrees(tr))}", anchor=fr.lateral_anchor(lat),
+          size=_SYMBOL, cls="force-angle-label", fill="#8c1020")
 
     # stress pole (its direction projected onto the frontal plane)
     a_pole = math.atan2(-case.pole[2], -case.pole[0])
-    pp = screen(a_pole, Rp)
-    svg.el("line", x1=cx, y1=cy, x2=pp[0], y2=pp[1], stroke="#333", stroke_width=1,
-           stroke_dasharray="1 3")
+    pp = fr.at(a_pole, Rp)
+    svg.el("line", x1=cx, y1=cy, x2=pp[0], y2=pp[1], stroke="#333", stroke_width=0.5,
+           stroke_dasharray="0.6 1.5")
     svg.raw('<g class="stress-pole">')
-    svg.el("circle", cx=pp[0], cy=pp[1], r=5.5, fill="#ffffff", stroke="#111", stroke_width=2)
-    svg.el("circle", cx=pp[0], cy=pp[1], r=1.8, fill="#111")
+    svg.el("circle", cx=pp[0], cy=pp[1], r=2.6, fill="#ffffff", stroke="#111", stroke_width=1)
+    svg.el("circle", cx=pp[0], cy=pp[1], r=0.9, fill="#111")
     svg.raw("</g>")
-    svg.el("path", d=_arc_path(cx, cy, 0.30 * Rp, 0.0, a_pole), fill="none", stroke="#111",
-           stroke_width=1)
-    pl = screen(a_pole / 2, 0.30 * Rp + 14)
-    pole_text = f"Θ = {_fmt_deg(case.theta_deg)}"
-    _text(svg, pl[0] + (-4 if a_pole >= 0 else 4), pl[1] + 4, pole_text,
-          anchor="end" if a_pole >= 0 else "start", size=11, cls="pole-label")
+    svg.el("path", d=fr.arc(0.30 * Rp, 0.0, a_pole), fill="none", stroke="#111",
+           stroke_width=0.5)
+    pl = fr.at(a_pole / 2, 0.30 * Rp + 6)
+    _text(svg, pl[0] + fr.dx(2 if a_pole >= 0 else -2), pl[1] + 3,
+          f"Θ = {_fmt_deg(case.theta_deg)}", anchor=fr.lateral_anchor(a_pole >= 0),
+          cls="pole-label")
 
-    # peak of the profile: mark it; label top right with a leader line
-    peak_lines = [f"p_max/W_B = {case.pmax_bw:.0f} m⁻²"]
+    # p_max where it is (pole, rim or cap border), on the profile at the depth of p_max;
+    # the label goes top medial (the loaded arc and its peak are lateral) with a leader
+    a_peak = math.atan2(-case.peak[2], -case.peak[0])
+    peak_lines = [f"p_{{max}}/W_{{B}} = {case.pmax_bw:.0f} m⁻²"]
     if mpa:
-        peak_lines.append(f"= {case.pmax_bw * mpa:.2f} MPa")
-    tx, ty = 2 * cx - 6, 34.0
-    if np.any(p > 0):
-        k = int(np.argmax(p))
-        a_peak = float(alpha[k])
-        mark = screen(a_peak, Rp - depth * float(p[k]))
-        out = screen(a_peak, shell_out + 8)
-        svg.el("circle", cx=mark[0], cy=mark[1], r=2.5, fill="#b35c00")
-        width = 7.6 * max(len(line) for line in peak_lines)  # of the bold label [px]
-        lead = np.array([mark, out, [tx - width, ty + 15.0 * len(peak_lines) - 9.0]])
-        svg.el("polyline", points=_pts(lead), fill="none", stroke="#b35c00",
-               stroke_width=0.8, class_="peak-leader")
+        peak_lines.append(f"p_{{max}} = {case.pmax_bw * mpa:.2f} MPa")
+    medial_x = cx - fr.dx(cx - 3)  # the medial edge of the drawing
+    anchor = "end" if medial_x > cx else "start"
+    ty = 11.0
+    mark = fr.at(a_peak, Rp - depth * case.pmax_bw)
+    out = fr.at(a_peak, shell_out + 3)
+    svg.raw('<g class="peak-marker">')
+    svg.el("circle", cx=mark[0], cy=mark[1], r=1.6, fill="#7a3d00")
+    svg.raw("</g>")
+    lead_end = np.array([cx + fr.dx(-10), ty + 10.0 * len(peak_lines) - 5.0])
+    svg.el("polyline", points=_pts(np.array([mark, out, lead_end])), fill="none",
+           stroke="#b35c00", stroke_width=0.5, class_="peak-leader")
     spans = "".join(
-        f'<tspan x="{tx:.2f}" dy="{0 if n == 0 else 15}">{escape(s)}</tspan>'
+        f'<tspan x="{medial_x:.2f}" dy="{0 if n == 0 else 10.5}">'
+        f"{rich_text(s, _SYMBOL)}</tspan>"
         for n, s in enumerate(peak_lines)
     )
     svg.raw(
-        f'<text class="peak-label" x="{tx:.2f}" y="{ty:.2f}" font-size="13" '
-        f'text-anchor="end" font-weight="bold" fill="#7a3d00" '
+        f'<text class="peak-label" x="{medial_x:.2f}" y="{ty:.2f}" font-size="{_SYMBOL}" '
+        f'text-anchor="{anchor}" font-weight="bold" fill="#7a3d00" '
         f'font-family="{escape(_FONT)}">{spans}</text>'
     )
 
-    # orientation
-    _text(svg, cx, 16, "superior", size=12, fill="#555", cls="orientation")
-    _text(svg, 8, cy + 4, "lateral", size=12, anchor="start", fill="#555", cls="orientation")
-    _text(svg, 2 * cx - 8, cy + 4, "medial", size=12, anchor="end", fill="#555",
-          cls="orientation")
+    # orientation: lateral and medial on their sides at the height of the centre
+    _text(svg, cx + fr.dx(-3), cy - shell_out - 5, "superior", anchor=fr.lateral_anchor(False),
+          fill="#555", cls="orientation")
+    lat_x = cx + fr.dx(cx - 2)
+    _text(svg, lat_x, cy + Rp + 10, "lateral", anchor="start" if lat_x < cx else "end",
+          fill="#555", cls="orientation")
+    _text(svg, medial_x + fr.dx(1), cy + Rp + 10, "medial",
+          anchor="start" if medial_x < cx else "end", fill="#555", cls="orientation")
 
-    # summary panel on the right
-    x0 = 2 * cx + 10
-    lines: list[tuple[str, str | None]] = [
-        ("Intact hip" if not case.necrotic else "With necrosis", "bold"),
-        (f"R/W_B = {case.R_bw:.3f}", None),
-        (f"ϑR = {_fmt_deg(math.degrees(case.theta_R))}", None),
-        (f"Θ = {_fmt_deg(case.theta_deg)}", None),
-        (f"p_max/W_B = {case.pmax_bw:.0f} m⁻²", None),
-    ]
-    if mpa:
-        lines.append((f"p_max = {case.pmax_bw * mpa:.2f} MPa", None))
-    lines.append((f"r = {case.r_mm:.1f} mm", None))
-    lines.append((f"ϑCE = {_fmt_deg(math.degrees(case.ce))}", None))
-    if case.necrotic and inputs.get("necrosis"):
-        n = inputs["necrosis"]
-        lines.append(
-            (f"cap ϑN {float(n['theta_deg']):.0f}°, φN {float(n['phi_deg']):.0f}°,", None)
-        )
-        lines.append((f"ϑ0 {float(n['size_deg']):.0f}°", None))
-    if not case.in_wba:
-        lines.append(("pole beyond the rim", "bold"))
-    if case.pole_in_cap:
-        lines.append(("pole inside the cap", None))
-    for n_line, (s, wgt) in enumerate(lines):
-        _text(svg, x0, 40 + 17 * n_line, s, size=12, anchor="start", weight=wgt,
-              cls="summary")
-    if case.note:
-        _wrap_note(svg, case.note, x0, 270.0)
-    # legend
+    # legend and notes
+    x0 = 3.0
     legend = [(f'fill="{_PROFILE_COLOUR}" fill-opacity="0.55" stroke="#b35c00"',
                "contact stress p")]
     if case.cap_centre is not None:
         legend.append((f'fill="url(#{id_prefix}-hatch)" stroke="{CAP_COLOUR}"',
                        "necrotic cap (p = 0)"))
-    for n_item, (paint, label) in enumerate(legend):
-        y = H - 22 - 20 * (len(legend) - 1 - n_item)
-        svg.raw(f'<rect x="{x0:.0f}" y="{y - 10:.0f}" width="18" height="12" {paint}/>')
-        _text(svg, x0 + 24, y, label, size=11, anchor="start", cls="legend")
+    y = legend_y
+    for paint, label in legend:
+        svg.raw(f'<rect x="{x0:.1f}" y="{y - 6:.1f}" width="9" height="6" '
+                f'stroke-width="0.5" {paint}/>')
+        _text(svg, x0 + 12, y, label, size=_SMALL, anchor="start", cls="legend")
+        y += 10.5
+    y -= 10.5
+    for s, cls in foot:
+        y += 10.5
+        _text(svg, x0, y, s, size=_SMALL, anchor="start", cls=cls, fill="#333")
+    if notes:
+        spans = "".join(f'<tspan x="{x0:.2f}" dy="{0 if i == 0 else 10.5}">{escape(s)}</tspan>'
+                        for i, s in enumerate(notes))
+        svg.raw(f'<text class="note" x="{x0:.2f}" y="{y + 10.5:.2f}" font-size="{_SMALL}" '
+                f'fill="#9a1b1b" font-family="{escape(_FONT)}">{spans}</text>')
     svg.raw("</svg>")
     return "".join(svg.parts)
 
 
-def _wrap_note(svg: _Svg, note: str, x: float, y: float, width: int = 20) -> None:
+def _wrap(note: str, width: int) -> list[str]:
     words, lines, cur = note.split(), [], ""
     for w in words:
         if cur and len(cur) + 1 + len(w) > width:
@@ -330,16 +416,7 @@ def _wrap_note(svg: _Svg, note: str, x: float, y: float, width: int = 20) -> Non
         else:
             cur = f"{cur} {w}".strip()
     lines.append(cur)
-    lines = lines[:5]
-    y0 = y
-    spans = "".join(
-        f'<tspan x="{x:.2f}" dy="{0 if i == 0 else 14}">{escape(s)}</tspan>'
-        for i, s in enumerate(lines)
-    )
-    svg.raw(
-        f'<text class="note" x="{x:.2f}" y="{y0:.2f}" font-size="11" fill="#9a1b1b" '
-        f'font-family="{escape(_FONT)}">{spans}</text>'
-    )
+    return lines[:4]
 
 
 def _convex_hull(pts: FloatArray) -> FloatArray:
@@ -364,7 +441,7 @@ def _convex_hull(pts: FloatArray) -> FloatArray:
     return np.asarray(lower[:-1] + upper[:-1], dtype=float)
 
 
-def _draw_cap(svg: _Svg, case: _Case, cx: float, cy: float, Rp: float, prefix: str) -> None:
+def _draw_cap(svg: _Svg, case: _Case, fr: _Frame, Rp: float, prefix: str) -> None:
     """Necrotic cap: projection onto the frontal plane (hatched) and its section."""
     c = np.asarray(case.cap_centre, dtype=float)
     t0 = case.cap_radius
@@ -380,16 +457,12 @@ def _draw_cap(svg: _Svg, case: _Case, cx: float, cy: float, Rp: float, prefix: s
     circle = np.stack([np.cos(t), np.zeros_like(t), np.sin(t)], -1)
     inside = circle @ c > math.cos(t0)
     proj = np.concatenate([rim, circle[inside]])
-    xy = np.stack([cx + Rp * proj[:, 2], cy + Rp * proj[:, 0]], -1)
-    hull = _convex_hull(xy)
+    hull = _convex_hull(fr.model(proj, Rp))
     svg.raw('<g class="necrotic-cap">')
     svg.el("polygon", points=_pts(hull), fill=f"url(#{prefix}-hatch)", stroke=CAP_COLOUR,
-           stroke_width=1, stroke_dasharray="3 2")
+           stroke_width=0.5, stroke_dasharray="1.5 1")
     for i, j in _runs(inside):
-        arc = circle[i:j]
-        pts = np.stack([cx + Rp * arc[:, 2], cy + Rp * arc[:, 0]], -1)
-        svg.el("polyline", points=_pts(pts), fill="none", stroke="#c0262f", stroke_width=4.5,
+        pts = fr.model(circle[i:j], Rp)
+        svg.el("polyline", points=_pts(pts), fill="none", stroke="#c0262f", stroke_width=2.2,
                stroke_linecap="round")
     svg.raw("</g>")
-
-

@@ -7,7 +7,6 @@ analysis id, which is safe because analyses never change.
 
 from __future__ import annotations
 
-import base64
 import csv
 import io
 import json
@@ -20,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from jinja2 import Environment
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, object_session
 
 from app.models import Analysis, Patient, User
 
@@ -29,6 +28,7 @@ __all__ = [
     "result_rows",
     "input_rows",
     "figures_for",
+    "side_of",
     "report_context",
     "report_html",
     "report_pdf",
@@ -152,37 +152,48 @@ def _figures_module() -> Any:
     return figures
 
 
-def _figure_key(a: Analysis, pngs: bool) -> tuple[Any, ...]:
-    # The pictures follow from the inputs and the model version alone.
-    return (json.dumps(a.inputs, sort_keys=True), a.model_version, pngs)
+def _figure_key(a: Analysis, pngs: bool, side: str | None) -> tuple[Any, ...]:
+    # The pictures follow from the inputs, the model version and the hip's side alone.
+    return (json.dumps(a.inputs, sort_keys=True), a.model_version, pngs, side)
 
 
-def figures_for(a: Analysis, *, pngs: bool = False) -> dict[str, Any]:
+def side_of(session: Session | None, a: Analysis) -> str | None:
+    """The examined hip (``"left"``, ``"right"``) of the analysis' patient, else None."""
+    if session is None or a.patient_id is None:
+        return None
+    patient = session.get(Patient, a.patient_id)
+    side = patient.side if patient is not None else None
+    return side if side in ("left", "right") else None
+
+
+def figures_for(a: Analysis, *, pngs: bool = False, side: str | None = None) -> dict[str, Any]:
     """Frontal-plane drawings (inline SVG; intact and, with necrosis, necrotic) and, with
-    ``pngs``, the top and frontal stress maps as ``data:`` URIs. Missing pieces are
-    ``None`` (the page says so) rather than an error."""
-    key = _figure_key(a, pngs)
+    ``pngs``, the top and frontal stress maps as SVG ``data:`` URIs (``map_top``,
+    ``map_frontal``: vector graphics with real text, so the PDF keeps it). ``side`` is the
+    patient's hip: a left hip is drawn mirrored, None in the right-hip convention with a
+    note. Missing pieces are ``None`` (the page says so) rather than an error."""
+    key = _figure_key(a, pngs, side)
     cached = _figure_cache.get(key)
     if cached is not None:
         return dict(cached)
-    out: dict[str, Any] = {"svg": None, "svg_necrosis": None, "png_top": None,
-                           "png_frontal": None}
+    out: dict[str, Any] = {"svg": None, "svg_necrosis": None, "map_top": None,
+                           "map_frontal": None}
     figs = _figures_module()
     if figs is None:
         return out
     nec = a.results.get("necrosis_stress") or {}
     with_nec = bool(nec.get("valid"))
     try:
-        out["svg"] = figs.frontal_section_svg(a.inputs, a.results, with_necrosis=False)
+        out["svg"] = figs.frontal_section_svg(a.inputs, a.results, with_necrosis=False,
+                                              side=side)
         if with_nec:
             out["svg_necrosis"] = figs.frontal_section_svg(a.inputs, a.results,
-                                                           with_necrosis=True)
+                                                           with_necrosis=True, side=side)
         if pngs:
             for view in ("top", "frontal"):
-                png = figs.stress_map_png(a.inputs, a.results, view=view,
-                                          with_necrosis=with_nec)
-                out[f"png_{view}"] = "data:image/png;base64," + base64.b64encode(
-                    png).decode()
+                svg = figs.stress_map_svg(a.inputs, a.results, view=view,
+                                          with_necrosis=with_nec, side=side)
+                out[f"map_{view}"] = figs.svg_data_uri(svg)
     except Exception:  # a broken figure must not hide the numbers
         _log.exception("figure rendering failed", extra={"analysis_id": a.id})
     _figure_cache.put(key, dict(out))
@@ -198,7 +209,8 @@ def prefetch_figures(a: Analysis) -> bool:
     """Render the stress-map pictures of ``a`` in the background, so that its report and
     PDF, likely asked for next, come quickly. At most two analyses wait; beyond that the
     call does nothing (returns False), so a burst of views cannot pile up work."""
-    if a.id is None or _figure_cache.get(_figure_key(a, True)) is not None:
+    side = side_of(object_session(a), a)
+    if a.id is None or _figure_cache.get(_figure_key(a, True, side)) is not None:
         return False
     with _pending_lock:
         if a.id in _pending or len(_pending) >= 2:
@@ -210,7 +222,7 @@ def prefetch_figures(a: Analysis) -> bool:
 
     def run() -> None:
         try:
-            figures_for(copy, pngs=True)
+            figures_for(copy, pngs=True, side=side)
         finally:
             with _pending_lock:
                 _pending.discard(copy.id)
@@ -233,7 +245,7 @@ def report_context(session: Session, a: Analysis, user: User, *,
                           if nec and nec.get("valid") else None),
         "necrosis": nec,
         "classification": a.results.get("classification"),
-        "figures": figures_for(a, pngs=pngs),
+        "figures": figures_for(a, pngs=pngs, side=side_of(session, a)),
         "author": a.author.username if a.author else "",
     }
 

@@ -83,7 +83,7 @@ def test_section_is_an_embeddable_svg_element(hip_a):
     root = ET.fromstring(svg)
     assert root.tag == f"{SVG}svg"
     assert root.get("role") == "img"
-    assert re.fullmatch(r"0 0 \d+ \d+", root.get("viewBox"))
+    assert re.fullmatch(r"0 0 \d+(\.\d+)? \d+(\.\d+)?", root.get("viewBox"))
     assert float(root.get("width")) > 0 and float(root.get("height")) > 0
     title = root.find(f"{SVG}title")
     assert title is not None and "Frontal section" in title.text
@@ -106,7 +106,11 @@ def test_force_arrow_leans_laterally_at_theta_r(hip_a):
     downward = math.degrees(math.atan2(cx - x1, y1 - cy))
     assert downward == pytest.approx(results["force"]["theta_R_deg"], abs=0.2)
     labels = [_text_of(e) for e in _by_class(root, "force-label")]
-    assert labels == [f"R/W_B = {results['force']['R_bw']:.2f}"]
+    assert labels == [f"R/WB = {results['force']['R_bw']:.2f}"]  # B a subscript tspan
+    (label,) = _by_class(root, "force-label")
+    sub = [t for t in label.iter(f"{SVG}tspan") if t.text == "B"]
+    assert len(sub) == 1 and float(sub[0].get("dy")) > 0
+    assert float(sub[0].get("font-size")) < float(label.get("font-size"))
 
 
 def test_stress_pole_marker_sits_on_the_surface_at_theta(hip_a):
@@ -130,14 +134,21 @@ def test_peak_label_and_profile_match_the_result(hip_a):
     assert f"{results['stress']['pmax_bw']:.0f} m⁻²" in text
     assert "3582" in text  # hip A, cf. 3595 m⁻² published (Daniel 2004, Tab. 5.5)
     assert f"{results['stress']['pmax_mpa']:.2f} MPa" in text
-    # the deepest point of the radial profile is at the pole (intact hip, pole inside)
+    # the deepest point of the radial profile is at the pole (intact hip, pole inside);
+    # the profile is flat there (cos ν), so its argmin is known to about 2°, the marker
+    # of p_max exactly
     cx, cy, r = _centre(root)
     (profile,) = _by_class(root, "stress-profile")
     pts = np.array([[float(c) for c in p.split(",")] for p in profile.get("points").split()])
     dist = np.hypot(pts[:, 0] - cx, pts[:, 1] - cy)
     k = int(np.argmin(dist))
     theta = results["stress"]["pole_theta_deg"]
-    assert _frontal_angle(cx, cy, *pts[k]) == pytest.approx(theta, abs=0.5)
+    assert _frontal_angle(cx, cy, *pts[k]) == pytest.approx(theta, abs=2.0)
+    (marker,) = _by_class(root, "peak-marker")
+    mark = marker.find(f"{SVG}circle")
+    mx, my = float(mark.get("cx")), float(mark.get("cy"))
+    assert _frontal_angle(cx, cy, mx, my) == pytest.approx(theta, abs=0.1)
+    assert math.hypot(mx - cx, my - cy) == pytest.approx(dist[k], abs=0.05)
     # depth ∝ p; by default one scale for the intact and the necrotic drawing of a record
     scale = max(results["stress"]["pmax_bw"], results["necrosis_stress"]["pmax_bw"])
     assert r - dist[k] == pytest.approx(0.52 * r * results["stress"]["pmax_bw"] / scale,
@@ -246,7 +257,8 @@ def test_stress_map_png_is_a_real_png(hip_a):
     png = figures.stress_map_png(inputs, results, dpi=100)
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     img = imread(io.BytesIO(png))
-    assert img.shape[:2] == (440, 520)
+    # drawn at the size the report prints it: 58 mm × 2.5 in
+    assert img.shape[:2] == (250, round(58 / 25.4 * 100))
     assert len(png) < 300_000
     fig, same = _render(inputs, results, dpi=100)
     np.testing.assert_array_equal(img[..., :3], same)
@@ -275,7 +287,7 @@ def test_top_view_pole_has_the_top_colour_and_unloaded_area_is_grey(hip_a):
         np.testing.assert_allclose(_pixel(fig, img, h, v), expected, atol=0.03)
     # the grey region is a real part of the picture, not a stray pixel
     grey_fraction = np.mean(np.all(np.abs(img - grey) < 0.01, axis=-1))
-    assert grey_fraction > 0.05
+    assert grey_fraction > 0.03
 
 
 def test_frontal_view_and_fixed_scale(hip_a_no_weight):
@@ -286,7 +298,7 @@ def test_frontal_view_and_fixed_scale(hip_a_no_weight):
     pmax = results["stress"]["pmax_bw"]
     h, v, visible = figures.project_to_view(pole, "frontal")
     assert visible  # the pole is in the frontal plane: on the outline of this view
-    hh, vv = 0.9 * float(h), 0.9 * float(v)
+    hh, vv = 0.8 * float(h), 0.8 * float(v)  # clear of the pole and peak markers
     p = stress_field(_model_point("frontal", hh, vv)[None], pole, p0, axis)[0]
     fig, img = _render(inputs, results, view="frontal")
     np.testing.assert_allclose(_pixel(fig, img, hh, vv),
@@ -295,7 +307,7 @@ def test_frontal_view_and_fixed_scale(hip_a_no_weight):
     np.testing.assert_allclose(_pixel(fig, img, 0.0, -0.6),
                                to_rgb(figures.ZERO_STRESS_COLOUR), atol=0.01)
     # colour bar in m⁻² without a weight; a fixed scale moves the pole colour down
-    assert "m$^{-2}$" in fig.axes[1].get_ylabel()
+    assert "[m⁻²]" in fig.axes[1].get_ylabel()
     fig2, img2 = _render(inputs, results, view="frontal", vmax=2 * pmax)
     np.testing.assert_allclose(_pixel(fig2, img2, hh, vv),
                                colormaps[figures.COLORMAP](p / (2 * pmax))[:3], atol=0.03)
@@ -446,7 +458,7 @@ def test_any_record_gives_a_map(raw, view):
     inputs, results = _force_record(raw)
     png = figures.stress_map_png(inputs, results, view=view, with_necrosis=True, dpi=40)
     img = imread(io.BytesIO(png))
-    assert img.shape[:2] == (176, 208)
+    assert img.shape[:2] == (100, round(58 / 25.4 * 40))
 
 
 def test_pole_on_the_far_side_is_said_not_drawn():
@@ -456,7 +468,10 @@ def test_pole_on_the_far_side_is_said_not_drawn():
     assert nec["valid"] and nec["pole_vector"][1] > 0  # y posterior
     fig = figures.stress_map_figure(inputs, results, view="frontal", with_necrosis=True)
     texts = [t.get_text() for t in fig.axes[0].texts]
-    assert any("on the far side" in t for t in texts)
-    assert not any(t.startswith("pole, Θ") for t in texts)
+    assert any(t == "stress pole on the far side" for t in texts)
+    assert len(fig.axes[0].lines) == 0  # neither the pole nor the peak (= pole) drawn
     fig_top = figures.stress_map_figure(inputs, results, view="top", with_necrosis=True)
-    assert any(t.get_text().startswith("pole, Θ") for t in fig_top.axes[0].texts)
+    assert not any("far side" in t.get_text() for t in fig_top.axes[0].texts)
+    assert len(fig_top.axes[0].lines) == 3  # pole ring and peak
+    legend = [t.get_text() for t in fig_top.axes[0].get_legend().get_texts()]
+    assert f"pole, Θ = {nec['pole_theta_deg']:.1f}°" in legend and "peak = pole" in legend

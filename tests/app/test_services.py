@@ -239,9 +239,9 @@ def test_figure_prefetch_fills_the_cache(db: Database) -> None:
     assert reports.prefetch_figures(a) is True
     assert reports.prefetch_figures(a) is False  # already queued
     for _ in range(600):  # wait for the background thread (not a timing assertion)
-        if reports._figure_cache.get(reports._figure_key(a, True)) is not None:
+        if reports._figure_cache.get(reports._figure_key(a, True, None)) is not None:
             break
         time.sleep(0.05)
     figs = reports.figures_for(a, pngs=True)
-    assert figs["png_top"].startswith("data:image/png;base64,")
+    assert figs["map_top"].startswith("data:image/svg+xml;base64,")
     assert reports.prefetch_figures(a) is False  # cached now
