@@ -9,7 +9,10 @@ hip). The viewer shows a world frame with viser's +Z up:
 
     world X = lateral = −z_model,  world Y = anterior = −y_model,  world Z = superior = −x_model
 
-which is a proper rotation (determinant +1), so nothing is mirrored. Lengths are in
+which is a proper rotation (determinant +1), so nothing is mirrored. A left hip (the
+patient record's side) is then mirrored across the sagittal plane (world X → −X), so that
+it is seen as it is in the patient, lateral on the viewer's right from the front; the
+model itself always computes in the right-hip convention. Lengths are in
 units of the head radius r (the sphere has radius 1), the force arrow in units of r per
 body weight.
 
@@ -38,6 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hipmodel.geometry import acetabular_frame, anatomical_to_model, unit_from_angles
+from hipmodel.peak import peak_location
 from hipmodel.stress import stress_field
 
 __all__ = [
@@ -285,6 +289,14 @@ class StressScene:
         Text of the pole marker.
     pole_in_weight_bearing_area : bool
         Whether the pole lies on the loaded hemisphere.
+    peak : ndarray (3,)
+        Unit vector to the point of p_max (:func:`hipmodel.peak.peak_location`): the
+        pole, the nearest rim point, or the nearest point of the necrotic cap's border.
+    peak_where : {"pole", "rim", "cap border"}
+        Which of these it is.
+    side : {"left", "right"} or None
+        The patient's hip; a left hip is drawn mirrored, None is the right-hip
+        convention (said in the legend).
     rim : ndarray (k, 2, 3) float32
         Segments of the acetabular rim (slightly outside the sphere).
     cap_outline : ndarray (k, 2, 3) float32 or None
@@ -315,6 +327,9 @@ class StressScene:
     pole: NDArray[np.float64]
     pole_label: str
     pole_in_weight_bearing_area: bool
+    peak: NDArray[np.float64]
+    peak_where: str
+    side: str | None
     rim: NDArray[np.float32]
     cap_outline: NDArray[np.float32] | None
     force: NDArray[np.float32]
@@ -461,7 +476,8 @@ def _circle(
 
 
 def _legend_html(
-    scale: tuple[float, float], unit: str, state: State, necrosis: bool, auto: bool
+    scale: tuple[float, float], unit: str, state: State, necrosis: bool, auto: bool,
+    side: str | None = None,
 ) -> str:
     lut = colour_lut()
     stops = ", ".join(
@@ -484,6 +500,11 @@ def _legend_html(
     elif necrosis:
         items.append("dark red circle: border of the necrotic cap (loaded in this view)")
     items.append("black circle: acetabular rim")
+    items.append("red ball: stress pole; white ball: peak p<sub>max</sub> (where not at the "
+                 "pole)")
+    items.append("right-hip convention (side not recorded)" if side is None
+                 else f"{side} hip" + (" (mirrored from the model's right-hip convention)"
+                                       if side == "left" else ""))
     mode = "automatic (0 … p<sub>max</sub>)" if auto else "fixed"
     return (
         '<div style="font:13px/1.35 system-ui,sans-serif;padding:2px 0">'
@@ -498,7 +519,8 @@ def _legend_html(
 
 
 def build_stress_scene(
-    inputs: Mapping[str, Any], results: Mapping[str, Any], options: SceneOptions | None = None
+    inputs: Mapping[str, Any], results: Mapping[str, Any], options: SceneOptions | None = None,
+    *, side: str | None = None,
 ) -> StressScene:
     """Build the stress scene of one analysis.
 
@@ -512,6 +534,8 @@ def build_stress_scene(
         ``stress.pole_vector``, ``stress.p0_bw`` [m⁻²], ``necrosis_stress``, ...).
     options : SceneOptions, optional
         Resolution, state and colour scale; defaults to :class:`SceneOptions()`.
+    side : {"left", "right"} or None, optional
+        The patient's hip; a left hip is mirrored across the sagittal plane.
 
     Returns
     -------
@@ -524,6 +548,8 @@ def build_stress_scene(
         result.
     """
     options = options or SceneOptions()
+    if side not in (None, "left", "right"):
+        raise ValueError(f"side must be 'left', 'right' or None, {side!r} was given")
     necrosis = has_necrosis(inputs, results)
     if options.state == "necrosis" and not necrosis:
         raise ValueError("this analysis has no valid necrosis result to show")
@@ -572,10 +598,22 @@ def build_stress_scene(
 
     pole_w = model_to_world(pole)
     in_wba = bool(stress.get("pole_in_weight_bearing_area", float(pole @ axis) >= 0))
-    where = "" if in_wba else " (pole outside the weight-bearing area; peak at the rim)"
-    pole_label = f"stress pole: p_max = {_fmt(p_max, unit)}{where}"
+    peak = peak_location(
+        pole, axis, cap_centre=cap_centre if with_cap else None,
+        cap_radius=cap_radius if with_cap else 0.0, pole_in_weight_bearing_area=in_wba,
+        pole_in_cap=bool(stress.get("pole_in_cap", False)) if with_cap else False)
+    # The label of the peak value sits at the peak (node "/hip/pole_label", at the pole
+    # when the peak is there): a pole in the unloaded cap or beyond the rim carries no
+    # stress, so p_max is never written on it.
+    where = {
+        "pole": "",
+        "rim": " on the rim (stress pole outside the weight-bearing area)",
+        "cap border": " on the border of the necrotic cap (stress pole inside the cap)",
+    }[peak.where]
+    prefix = "stress pole: " if peak.where == "pole" else ""
+    pole_label = f"{prefix}pₘₐₓ = {_fmt(p_max, unit)}{where}"
     if unit == "MPa":
-        pole_label += f" (p_max/W_B = {float(stress['pmax_bw']):.0f} m⁻²)"
+        pole_label += f" (pₘₐₓ/W_B = {float(stress['pmax_bw']):.0f} m⁻²)"
 
     axis_w = model_to_world(axis)
     acetabular_axis = np.array([[axis_w * 1.0, axis_w * 1.55]], dtype=np.float32)
@@ -594,9 +632,25 @@ def build_stress_scene(
         _circle(model_to_world(cap_centre), cap_radius, 1.006) if cap_centre is not None else None
     )
 
+    vertices = model_to_world(points)
+    peak_w = model_to_world(peak.point)
+    faces = np.asarray(faces)
+    if side == "left":
+        # mirror across the sagittal plane; the flip reverses the triangles' winding, so
+        # swap two corners to keep them counter-clockwise seen from outside
+        m = np.array([-1.0, 1.0, 1.0])
+        vertices, pole_w, peak_w, axis_w = vertices * m, pole_w * m, peak_w * m, axis_w * m
+        force = (force * m).astype(np.float32)
+        acetabular_axis = (acetabular_axis * m).astype(np.float32)
+        rim = (rim * m).astype(np.float32)
+        cap_outline = None if cap_outline is None else (cap_outline * m).astype(np.float32)
+        axes = tuple(dataclasses.replace(a, points=(a.points * m).astype(np.float32))
+                     for a in axes)
+        faces = faces[:, [0, 2, 1]]
+
     return StressScene(
         state=options.state,
-        vertices=model_to_world(points).astype(np.float32),
+        vertices=vertices.astype(np.float32),
         faces=faces.astype(np.uint32),
         stress=values,
         vertex_colours=colours,
@@ -606,6 +660,9 @@ def build_stress_scene(
         pole=pole_w,
         pole_label=pole_label,
         pole_in_weight_bearing_area=in_wba,
+        peak=peak_w,
+        peak_where=peak.where,
+        side=side,
         rim=rim,
         cap_outline=cap_outline,
         force=force,
@@ -617,7 +674,7 @@ def build_stress_scene(
         camera_up=CAMERA_UP,
         legend_html=_legend_html(
             (float(scale[0]), float(scale[1])), unit, options.state, necrosis,
-            options.scale is None,
+            options.scale is None, side,
         ),
     )
 

@@ -85,6 +85,8 @@ class SceneRequest:
         Heading of the control panel (no patient data).
     kind : {"stress", "muscles"}
         The stress map of the articular sphere, or the muscle-model scene.
+    side : {"left", "right"} or None
+        The patient's hip: a left hip's stress scene is mirrored (part of the cache key).
     """
 
     analysis_id: int
@@ -92,6 +94,7 @@ class SceneRequest:
     results: Mapping[str, Any]
     title: str = ""
     kind: str = "stress"  # or "muscles"
+    side: str | None = None
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -134,16 +137,17 @@ class _LRU(Generic[K, V]):
             self._items.clear()
 
 
-class _SceneCache(_LRU[tuple[int, SceneOptions], _Built]):
-    """Built stress scenes (description and glTF) by (analysis id, options)."""
+class _SceneCache(_LRU[tuple[int, str | None, SceneOptions], _Built]):
+    """Built stress scenes (description and glTF) by (analysis id, side, options)."""
 
     def scene(self, request: SceneRequest, options: SceneOptions) -> _Built:
         def build() -> _Built:
             t0 = time.perf_counter()
-            scene = build_stress_scene(request.inputs, request.results, options)
+            scene = build_stress_scene(request.inputs, request.results, options,
+                                       side=request.side)
             return _Built(scene, scene.glb(), time.perf_counter() - t0)
 
-        return self.get((request.analysis_id, options), build)
+        return self.get((request.analysis_id, request.side, options), build)
 
 
 class _MuscleCache(_LRU[tuple[int, str, str], MuscleScene]):
@@ -182,7 +186,7 @@ class ViewerService:
         self._views: dict[int, _ClientView | _MuscleView] = {}
         self._export_server: Any = None
         self._export_lock = threading.Lock()
-        self._exports: _LRU[tuple[int, SceneOptions], bytes] = _LRU(16)
+        self._exports: _LRU[tuple[int, str | None, SceneOptions], bytes] = _LRU(16)
 
     # -- life cycle -------------------------------------------------------------------
     @property
@@ -240,7 +244,7 @@ class ViewerService:
         (viser does not record GUI elements); a legend label replaces the colour bar.
         """
         options = options or SceneOptions()
-        return self._exports.get((request.analysis_id, options),
+        return self._exports.get((request.analysis_id, request.side, options),
                                  lambda: self._serialise(request, options))
 
     def _serialise(self, request: SceneRequest, options: SceneOptions) -> bytes:
@@ -415,7 +419,12 @@ def draw_stress_scene(sc: Any, s: StressScene, glb: bytes, vis: Visibility) -> N
         visible=shown["/hip/acetabulum"])
     sc.add_icosphere("/hip/pole", radius=0.045, color=(230, 30, 30), position=s.pole,
                      subdivisions=3, cast_shadow=False, receive_shadow=False)
-    sc.add_label("/hip/pole_label", s.pole_label, position=s.pole * 1.12,
+    # p_max where it is: a white ball at the rim or the cap border when the pole itself
+    # carries no stress, and the value's label there
+    sc.add_icosphere("/hip/pmax", radius=0.04, color=(250, 250, 250), position=s.peak,
+                     subdivisions=3, cast_shadow=False, receive_shadow=False,
+                     visible=s.peak_where != "pole")
+    sc.add_label("/hip/pole_label", s.pole_label, position=s.peak * 1.12,
                  anchor="bottom-center", visible=shown["/hip/pole_label"])
     sc.add_arrows("/hip/force", s.force, (240, 120, 20), shaft_radius=0.03,
                   head_radius=0.08, head_length=0.2, visible=shown["/hip/force"])

@@ -475,3 +475,154 @@ def test_pole_on_the_far_side_is_said_not_drawn():
     assert len(fig_top.axes[0].lines) == 3  # pole ring and peak
     legend = [t.get_text() for t in fig_top.axes[0].get_legend().get_texts()]
     assert f"pole, Θ = {nec['pole_theta_deg']:.1f}°" in legend and "peak = pole" in legend
+
+
+# ------------------------------------------------------- p_max where the peak is
+
+
+def _closure_field(u: np.ndarray, block: dict[str, Any], axis: np.ndarray,
+                   cap: np.ndarray | None, radius: float, tol: float = 1e-6) -> float:
+    """p/W_B at ``u`` on the closed loaded area (its border counts as loaded: the peak
+    of a pole in the cap lies on the cap border, where the strict field says 0)."""
+    u = u / np.linalg.norm(u)
+    if u @ axis < -tol or (cap is not None and u @ cap > math.cos(radius) + tol):
+        return 0.0
+    return float(block["p0_bw"]) * max(0.0, float(u @ np.asarray(block["pole_vector"])))
+
+
+def _peak_case(kind: str) -> tuple[dict[str, Any], dict[str, Any], bool]:
+    if kind == "intact":
+        inputs, results = _record()
+        return inputs, results, False
+    if kind == "pole in cap":  # hip A's necrosis: the pole (Θ 29.9°) lies in the cap
+        inputs, results = _record()
+        assert results["necrosis_stress"]["pole_in_cap"]
+        return inputs, results, True
+    # ϑCE 10°: the pole lies beyond the lateral rim
+    inputs, results = _record(ce_deg=10.0, necrosis=None)
+    assert not results["stress"]["pole_in_weight_bearing_area"]
+    return inputs, results, False
+
+
+@pytest.mark.parametrize("kind", ["intact", "pole in cap", "pole beyond rim"])
+def test_peak_marker_sits_where_the_field_is_highest(kind):
+    inputs, results, nec = _peak_case(kind)
+    block = results["necrosis_stress"] if nec else results["stress"]
+    axis = np.asarray(acetabular_frame(math.radians(inputs["ce_deg"]))[2])
+    cap, radius = None, 0.0
+    if nec:
+        n = inputs["necrosis"]
+        cap = np.asarray(anatomical_to_model(unit_from_angles(
+            math.radians(n["theta_deg"]), math.radians(n["phi_deg"]))))
+        radius = math.radians(n["size_deg"])
+    # the highest stress of the field over a fine grid of the sphere (the oracle)
+    grid = np.random.default_rng(1).normal(size=(300_000, 3))
+    grid /= np.linalg.norm(grid, axis=1)[:, None]
+    field_max = stress_field(grid, block["pole_vector"], block["p0_bw"], axis,
+                             cap_centre=cap, cap_radius=radius).max()
+    assert field_max == pytest.approx(block["pmax_bw"], rel=2e-3)
+
+    # stress map from above: the diamond, back-projected onto the sphere
+    fig = figures.stress_map_figure(inputs, results, view="top", with_necrosis=nec)
+    (marker,) = [ln for ln in fig.axes[0].lines if ln.get_gid() == "peak-marker"]
+    h, v = (float(c[0]) for c in marker.get_data())
+    p_marker = _closure_field(_model_point("top", h, v), block, axis, cap, radius, tol=1e-4)
+    assert p_marker >= field_max * (1 - 1e-4)
+    assert p_marker == pytest.approx(block["pmax_bw"], rel=1e-4)
+    where = {"intact": "peak = pole", "pole in cap": "peak: cap border",
+             "pole beyond rim": "peak: rim"}[kind]
+    assert where in [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+
+    # frontal section: the marker at the frontal angle of that point, at the depth of p_max
+    root = ET.fromstring(figures.frontal_section_svg(inputs, results, with_necrosis=nec))
+    cx, cy, r = _centre(root)
+    (mark,) = _by_class(root, "peak-marker")
+    c = mark.find(f"{SVG}circle")
+    alpha = math.radians(_frontal_angle(cx, cy, float(c.get("cx")), float(c.get("cy"))))
+    u = np.array([-math.cos(alpha), 0.0, -math.sin(alpha)])  # all three peaks are frontal
+    assert _closure_field(u, block, axis, cap, radius, tol=1e-3) >= field_max * (1 - 1e-3)
+    if kind != "intact":  # the pole itself is unloaded: the marker is not on it
+        pole_alpha = math.atan2(-block["pole_vector"][2], -block["pole_vector"][0])
+        assert abs(alpha - pole_alpha) > math.radians(1.0)
+
+    # 3D viewer: the p_max label is at the peak, and no vertex carries more
+    from app.viewer.scene import SceneOptions, build_stress_scene
+    from app.viewer.scene import model_to_world as to_world
+
+    s = build_stress_scene(inputs, results, SceneOptions(
+        resolution=120, state="necrosis" if nec else "intact"))
+    world_axis, world_pole = to_world(axis), to_world(np.asarray(block["pole_vector"]))
+    world_cap = None if cap is None else to_world(cap)
+    p_peak = _closure_field(s.peak, {**block, "pole_vector": world_pole}, world_axis,
+                            world_cap, radius)
+    factor = s.p_max / block["pmax_bw"]
+    assert p_peak * factor >= s.stress.max() * (1 - 1e-9)
+    assert p_peak == pytest.approx(block["pmax_bw"], rel=1e-6)
+    assert s.peak_where == where.removeprefix("peak: ").replace("peak = ", "")
+    assert "pₘₐₓ" in s.pole_label
+    assert ("stress pole:" in s.pole_label) == (kind == "intact")
+
+
+# --------------------------------------------------------------- left and right hips
+
+
+def _text_x(root: ET.Element, text: str) -> float:
+    (t,) = [e for e in root.iter(f"{SVG}text") if _text_of(e) == text]
+    return float(t.get("x"))
+
+
+def test_left_hip_section_is_mirrored(hip_a):
+    inputs, results = hip_a
+    theta = results["stress"]["pole_theta_deg"]
+    assert theta > 0  # a lateral pole
+    for side, lateral_right in (("left", True), ("right", False), (None, False)):
+        root = ET.fromstring(figures.frontal_section_svg(inputs, results, side=side))
+        cx, cy, r = _centre(root)
+        assert (_text_x(root, "lateral") > cx) == lateral_right
+        assert (_text_x(root, "medial") < cx) == lateral_right
+        (pole,) = _by_class(root, "stress-pole")
+        px = float(pole.find(f"{SVG}circle").get("cx"))
+        assert (px > cx) == lateral_right  # the lateral pole is drawn on the lateral side
+        # the force leans laterally too
+        (arrow,) = _by_class(root, "force-arrow")
+        x1 = float(re.findall(r"-?\d+(?:\.\d+)?", arrow.find(f"{SVG}path").get("d"))[2])
+        assert (x1 > cx) == lateral_right
+        (note,) = _by_class(root, "side-note")
+        expected = {"left": "left hip, seen from the front",
+                    "right": "right hip, seen from the front",
+                    None: "right-hip convention (side not recorded)"}[side]
+        assert _text_of(note) == expected
+    left = ET.fromstring(figures.frontal_section_svg(inputs, results, side="left"))
+    right = ET.fromstring(figures.frontal_section_svg(inputs, results, side="right"))
+    cx = _centre(left)[0]
+    lp = float(_by_class(left, "stress-pole")[0].find(f"{SVG}circle").get("cx"))
+    rp = float(_by_class(right, "stress-pole")[0].find(f"{SVG}circle").get("cx"))
+    assert lp - cx == pytest.approx(cx - rp, abs=0.02)  # a mirror image
+    with pytest.raises(ValueError, match="side"):
+        figures.frontal_section_svg(inputs, results, side="both")
+
+
+def test_left_hip_map_is_mirrored(hip_a):
+    inputs, results = hip_a
+    pole = np.array(results["stress"]["pole_vector"])
+    grey = np.array(to_rgb(figures.ZERO_STRESS_COLOUR))
+    fig, img = _render(inputs, results, view="top", side="left")
+    h, v, visible = figures.project_to_view(pole, "top", side="left")
+    assert visible and h > 0  # lateral pole on the right of the picture
+    # beside the pole marker: the stress of the point behind that pixel
+    hh, vv = float(h) + 0.2, float(v)  # clear of the markers
+    u = _model_point("top", -hh, vv)  # mirrored: screen h = −z
+    p = stress_field(u[None], pole, results["stress"]["p0_bw"],
+                     acetabular_frame(math.radians(inputs["ce_deg"]))[2])[0]
+    expected = colormaps[figures.COLORMAP](p / results["stress"]["pmax_bw"])[:3]
+    np.testing.assert_allclose(_pixel(fig, img, hh, vv), expected, atol=0.03)
+    # beyond the lateral rim, now on the right: unloaded
+    np.testing.assert_allclose(_pixel(fig, img, 0.85, 0.0), grey, atol=0.01)
+    right_fig, right = _render(inputs, results, view="top", side="right")
+    np.testing.assert_allclose(_pixel(right_fig, right, -0.85, 0.0), grey, atol=0.01)
+    assert not np.allclose(_pixel(fig, img, -0.3, 0.3), grey, atol=0.01)  # medial loaded
+    labels = {t.get_text(): t.get_position()[0] for t in fig.axes[0].texts}
+    assert labels["lateral"] > 0 > labels["medial"]
+    assert "left hip, seen from the front" in [t.get_text() for t in fig.texts]
+    unknown = figures.stress_map_figure(inputs, results, view="top")
+    assert "right-hip convention (side not recorded)" in [t.get_text() for t in unknown.texts]

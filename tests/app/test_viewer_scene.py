@@ -265,3 +265,52 @@ def test_public_surface_is_explicit() -> None:
         missing = [n for n in names if not hasattr(module, n)]
         assert not missing, (module.__name__, missing)
     assert callable(viewer.lifespan_hooks)
+
+
+def test_left_hip_scene_is_mirrored_across_the_sagittal_plane(hip_a: Any) -> None:
+    inputs, results = hip_a
+    right = build_stress_scene(inputs, results, SceneOptions(state="necrosis"), side="right")
+    left = build_stress_scene(inputs, results, SceneOptions(state="necrosis"), side="left")
+    unknown = build_stress_scene(inputs, results, SceneOptions(state="necrosis"))
+    flip = np.array([-1.0, 1.0, 1.0])
+    assert_allclose(left.vertices, right.vertices * flip)
+    assert_allclose(unknown.vertices, right.vertices)
+    for name in ("pole", "peak"):
+        assert_allclose(getattr(left, name), getattr(right, name) * flip, atol=1e-12)
+    assert right.pole[0] > 0 > left.pole[0]  # the lateral pole: world +X, mirrored −X
+    assert_allclose(left.force, right.force * flip, atol=1e-6)
+    assert_allclose(left.rim, right.rim * flip, atol=1e-6)
+    assert left.cap_outline is not None and right.cap_outline is not None
+    assert_allclose(left.cap_outline, right.cap_outline * flip, atol=1e-6)
+    lateral = {a.name: a for a in left.axes}["lateral"]
+    assert lateral.points[0, 1, 0] < 0 and lateral.label.startswith("lateral")
+    assert (left.stress == right.stress).all()
+    assert (left.vertex_colours == right.vertex_colours).all()
+    # the mirror reverses the winding: the faces are swapped to stay outward
+    v = left.vertices.astype(float)[left.faces]
+    normals = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+    keep = np.linalg.norm(normals, axis=1) > 1e-12
+    assert (np.einsum("ij,ij->i", normals[keep], v[keep].mean(axis=1)) > 0).all()
+    assert "left hip" in left.legend_html and "right hip" in right.legend_html
+    assert "side not recorded" in unknown.legend_html
+    with pytest.raises(ValueError, match="side"):
+        build_stress_scene(inputs, results, side="both")
+
+
+def test_peak_label_is_not_on_an_unloaded_pole(hip_a: Any, dysplastic: Any) -> None:
+    inputs, results = hip_a
+    s = build_stress_scene(inputs, results, SceneOptions(state="necrosis"))
+    assert results["necrosis_stress"]["pole_in_cap"] and s.peak_where == "cap border"
+    # the pole carries no stress (in the cap); the peak is on the cap border, p_max there
+    n = inputs["necrosis"]
+    centre = model_to_world(anatomical_to_model(unit_from_angles(
+        math.radians(n["theta_deg"]), math.radians(n["phi_deg"]))))
+    assert float(s.pole @ centre) > math.cos(math.radians(n["size_deg"]))
+    assert math.degrees(math.acos(float(s.peak @ centre))) == pytest.approx(n["size_deg"])
+    assert s.stress[int(np.argmax(s.vertices @ s.pole))] == 0.0  # the pole is unloaded
+    best = int(np.argmax(s.stress))  # the most loaded vertex is next to the peak
+    assert math.degrees(math.acos(min(1.0, float(s.vertices[best] @ s.peak)))) < 4.0
+    assert "on the border of the necrotic cap" in s.pole_label
+    d = build_stress_scene(*dysplastic)
+    assert d.peak_where == "rim" and abs(float(d.peak @ _world_axis(dysplastic[0]))) < 1e-9
+    assert "on the rim" in d.pole_label

@@ -100,7 +100,7 @@ def test_clinician_receives_the_stress_scene(live: LiveApp) -> None:
     assert len(unique) > 100  # a graded map, not a single colour
 
     label = next(m for m in messages if m.get("name") == "/hip/pole_label")
-    assert "p_max = 2.46 MPa" in label["props"]["text"]
+    assert "pₘₐₓ = 2.46 MPa" in label["props"]["text"]
     # The legend names the unit.
     html = [m["props"].get("content", "") for m in messages
             if m["type"] == "GuiHtmlMessage"]
@@ -365,7 +365,7 @@ def test_each_connection_gets_the_analysis_it_asked_for(live: LiveApp) -> None:
     for analysis_id, messages in zip(ids, scenes, strict=True):
         stored = http.get(f"/api/v1/analyses/{analysis_id}").json()["results"]
         label = next(m for m in messages if m.get("name") == "/hip/pole_label")
-        assert f"p_max = {stored['stress']['pmax_mpa']:.2f} MPa" in label["props"]["text"]
+        assert f"pₘₐₓ = {stored['stress']['pmax_mpa']:.2f} MPa" in label["props"]["text"]
         title = [m["props"].get("_markdown", "") for m in messages
                  if m["type"] == "GuiMarkdownMessage"]
         updates = [json.dumps(m.get("updates", {})) for m in messages

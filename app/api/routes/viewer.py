@@ -38,6 +38,7 @@ from app.core.db import get_database
 from app.models import Analysis, User
 from app.services.analyses import get_analysis_for_user
 from app.services.errors import NotFound
+from app.services.reports import side_of
 from app.viewer.service import SUBPROTOCOL, SceneRequest, service_for
 
 __all__ = ["router", "client_html"]
@@ -100,10 +101,10 @@ def _viewable(session: Session, analysis_id: int, user: User, kind: str) -> Anal
     return analysis
 
 
-def _scene_request(analysis: Analysis, kind: str) -> SceneRequest:
+def _scene_request(session: Session, analysis: Analysis, kind: str) -> SceneRequest:
     return SceneRequest(analysis_id=analysis.id, inputs=dict(analysis.inputs),
                         results=dict(analysis.results), title=f"Analysis {analysis.id}",
-                        kind=kind)
+                        kind=kind, side=side_of(session, analysis))
 
 
 def _client_page(request: Request) -> HTMLResponse:
@@ -150,7 +151,8 @@ def viewer_scene_file(
     """The stress scene as a static ``.viser`` file (with Content-Length, as viser's
     playback client requires), for ``/viewer/analyses/{id}/static`` or archiving."""
     analysis = _viewable(session, analysis_id, user, "stress")
-    data = service_for(request.app).export_scene(_scene_request(analysis, "stress"))
+    data = service_for(request.app).export_scene(
+        _scene_request(session, analysis, "stress"))
     return Response(
         data, media_type="application/octet-stream",
         headers={"Cache-Control": "private, max-age=300",
@@ -180,7 +182,7 @@ def _authorise(conn: WebSocket, analysis_id: int, kind: str) -> SceneRequest | N
         if user is None:
             return None
         try:
-            return _scene_request(_viewable(session, analysis_id, user, kind), kind)
+            return _scene_request(session, _viewable(session, analysis_id, user, kind), kind)
         except NotFound:
             return None
 
