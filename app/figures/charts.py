@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -151,6 +152,42 @@ def _zero_crossing(x: FloatArray, y: FloatArray) -> float | None:
 
 # ------------------------------------------------------------ static optimisation
 
+_POWER = re.compile(r"\^(\d+)$")
+_CRITERION_TEX = {
+    "F/Fmax": r"F/F_\mathrm{max}",
+    "F/Mmax": r"F/M_\mathrm{max}",
+    "My(F/Mmax)": r"M_y(F/M_\mathrm{max})",
+    "Rlin": r"R_\mathrm{lin}",
+    "Rnonlin": r"R_\mathrm{nonlin}",
+}
+
+
+def criterion_label(label: str) -> str:
+    """A criterion's published label typeset for a chart (matplotlib mathtext).
+
+    ``"sigma^2"`` → σ², ``"(F/Fmax)^2"`` → (F/F_max)², ``"Rlin"`` → R_lin; names such
+    as ``"GTO-lin"`` or ``"double-LP"`` stay as they are (their hyphen is not a minus).
+    The criterion ids and labels in data and JSON are unchanged.
+    """
+    power = _POWER.search(label)
+    base = label[: power.start()] if power else label
+    bracketed = base.startswith("(") and base.endswith(")")
+    core = base[1:-1] if bracketed else base
+    if core == "sigma":
+        tex = r"\sigma"
+    elif core == "F":
+        tex = "F"
+    elif core in _CRITERION_TEX:
+        tex = _CRITERION_TEX[core]
+    else:
+        return label
+    if bracketed:
+        tex = f"({tex})"
+    if power:
+        tex += f"^{{{power.group(1)}}}"
+    return f"${tex}$"
+
+
 
 def optimisation_figure(
     labels: Sequence[str],
@@ -168,7 +205,8 @@ def optimisation_figure(
     Parameters
     ----------
     labels : sequence of str
-        Criterion names, one per row.
+        Criterion names, one per row, as published (``"sigma^2"``); typeset by
+        :func:`criterion_label` for the axis.
     R_bw : sequence of float
         |R|/W_B per criterion [1]; NaN where the solve failed.
     activations : array_like, shape (criteria, muscles)
@@ -221,7 +259,7 @@ def optimisation_figure(
             ax_r.plot([v for _, v in pub], [i for i, _ in pub], "k|", markersize=11,
                       markeredgewidth=2, label="published (Daniel 2004)")
             ax_r.legend(fontsize=7, loc="upper right")
-    ax_r.set_yticks(y, list(labels), fontsize=8)
+    ax_r.set_yticks(y, [criterion_label(str(lab)) for lab in labels], fontsize=8)
     ax_r.invert_yaxis()
     ax_r.set_xlim(0, xmax)
     ax_r.set_xlabel("$|R|/W_\\mathrm{B}$ [1]", fontsize=9)
@@ -232,9 +270,10 @@ def optimisation_figure(
     im = ax_a.imshow(np.ma.masked_invalid(act), aspect="auto", cmap=cmap, vmin=0.0, vmax=1.0,
                      interpolation="nearest")
     ax_a.set_xticks(np.arange(m), list(muscle_names), rotation=90, fontsize=7)
+    ax_a.set_xlabel("muscle", fontsize=9)
     ax_a.tick_params(axis="y", labelleft=False)
     cb = fig.colorbar(im, cax=cax)
-    cb.set_label("activation σ/σ_max [1]", fontsize=8)
+    cb.set_label("activation $\\sigma/\\sigma_\\mathrm{max}$ [1]", fontsize=8)
     cb.ax.tick_params(labelsize=7)
     if title:
         fig.suptitle(title, fontsize=10)

@@ -210,7 +210,7 @@ def frontal_section_svg(
         ).hexdigest()[:8]
         id_prefix = f"hs{digest}"
     W = _W
-    cx, cy, Rp = W / 2, 100.0, 43.0  # head centre and radius [pt]
+    cx, cy, Rp = W / 2, 96.0, 43.0  # head centre and radius [pt]
     shell_in, shell_out = Rp + 1.5, Rp + 8.0
     fr = _Frame(cx, cy, case.mirrored)
     mpa = case.mpa_per_bw
@@ -244,7 +244,7 @@ def frontal_section_svg(
     foot.append((case.side_note, "side-note"))
     notes = _wrap(case.note, 38) if case.note else []
     n_legend = 2 if case.cap_centre is not None else 1
-    legend_y = cy + shell_out + 24
+    legend_y = cy + Rp + 22
     H = legend_y + 10.5 * (n_legend - 1 + len(foot) + len(notes)) + 4
 
     svg = _Svg()

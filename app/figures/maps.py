@@ -35,10 +35,10 @@ from app.figures.common import (
 )
 
 #: Size of a map as the report prints it [in] (58 mm wide).
-WIDTH_IN, HEIGHT_IN = 58.0 / 25.4, 2.5
+WIDTH_IN, HEIGHT_IN = 58.0 / 25.4, 2.35
 _TEXT_PT = 7.5  # labels, legend, notes [pt]
 _SYMBOL_PT = 10.5  # texts with mathtext subscripts (0.7 × 10.5 = 7.35 pt) [pt]
-_AX = (0.0, 0.17, 0.70, 0.66)  # map axes in figure fractions (left, bottom, w, h)
+_AX = (0.0, 0.175, 0.70, 0.655)  # map axes in figure fractions (left, bottom, w, h)
 
 
 def project_to_view(

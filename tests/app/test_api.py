@@ -155,7 +155,9 @@ def test_store_read_list_analysis_and_pdf(live_server: LiveServer) -> None:
         assert pdf.headers["content-type"] == "application/pdf"
         text = "".join(p.extract_text() for p in PdfReader(io.BytesIO(pdf.content)).pages)
         assert "2.77" in text and "3582" in text
-        assert len(PdfReader(io.BytesIO(pdf.content)).pages) == 1
+        # page 1 the numbers and the reading; with a necrosis the four figures, printed
+        # large enough to read (≥ 7 pt), need a second page
+        assert len(PdfReader(io.BytesIO(pdf.content)).pages) <= 2
         assert c.get("/api/v1/analyses/999999").status_code == 404
         assert c.get("/api/v1/analyses/999999/report.pdf").status_code == 404
         assert c.post("/api/v1/patients/999999/analyses", json=HIP_A).status_code == 404

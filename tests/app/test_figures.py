@@ -257,8 +257,8 @@ def test_stress_map_png_is_a_real_png(hip_a):
     png = figures.stress_map_png(inputs, results, dpi=100)
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     img = imread(io.BytesIO(png))
-    # drawn at the size the report prints it: 58 mm × 2.5 in
-    assert img.shape[:2] == (250, round(58 / 25.4 * 100))
+    # drawn at the size the report prints it: 58 mm wide
+    assert img.shape[:2] == (round(figures.maps.HEIGHT_IN * 100), round(58 / 25.4 * 100))
     assert len(png) < 300_000
     fig, same = _render(inputs, results, dpi=100)
     np.testing.assert_array_equal(img[..., :3], same)
@@ -458,7 +458,7 @@ def test_any_record_gives_a_map(raw, view):
     inputs, results = _force_record(raw)
     png = figures.stress_map_png(inputs, results, view=view, with_necrosis=True, dpi=40)
     img = imread(io.BytesIO(png))
-    assert img.shape[:2] == (100, round(58 / 25.4 * 40))
+    assert img.shape[:2] == (round(figures.maps.HEIGHT_IN * 40), round(58 / 25.4 * 40))
 
 
 def test_pole_on_the_far_side_is_said_not_drawn():
@@ -626,3 +626,23 @@ def test_left_hip_map_is_mirrored(hip_a):
     assert "left hip, seen from the front" in [t.get_text() for t in fig.texts]
     unknown = figures.stress_map_figure(inputs, results, view="top")
     assert "right-hip convention (side not recorded)" in [t.get_text() for t in unknown.texts]
+
+
+def test_optimisation_chart_typesets_the_criteria():
+    from app.figures.charts import criterion_label
+    from hipmodel.optimisation import CRITERIA
+
+    assert criterion_label("sigma^2") == r"$\sigma^{2}$"
+    assert criterion_label("(F/Fmax)^2") == r"$(F/F_\mathrm{max})^{2}$"
+    assert criterion_label("GTO-lin") == "GTO-lin"  # a name: its hyphen is no minus
+    labels = [c.label for c in CRITERIA.values()]
+    n = len(labels)
+    svg = figures.optimisation_svg(labels, [2.3] * n, np.full((n, 3), 0.5), ["a", "b", "c"])
+    fig = figures.optimisation_figure(labels, [2.3] * n, np.full((n, 3), 0.5),
+                                      ["a", "b", "c"])
+    ticks = [t.get_text() for t in fig.axes[0].get_yticklabels()]
+    assert r"$\sigma^{2}$" in ticks and not any(t.startswith("sigma") for t in ticks)
+    assert "σ" in svg and "sigma^" not in svg  # text stays text in the SVG
+    for ax in fig.axes[:2]:
+        assert ax.get_xlabel()  # every axis says what it shows
+    assert "[1]" in fig.axes[0].get_xlabel() and "[1]" in fig.axes[2].get_ylabel()
