@@ -642,7 +642,8 @@ def test_optimisation_chart_typesets_the_criteria():
                                       ["a", "b", "c"])
     ticks = [t.get_text() for t in fig.axes[0].get_yticklabels()]
     assert r"$\sigma^{2}$" in ticks and not any(t.startswith("sigma") for t in ticks)
-    assert "σ" in svg and "sigma^" not in svg  # text stays text in the SVG
+    visible = re.sub(r"<!--.*?-->", "", svg, flags=re.S)  # matplotlib's source comments
+    assert "σ" in visible and "sigma" not in visible  # text stays text in the SVG
     for ax in fig.axes[:2]:
         assert ax.get_xlabel()  # every axis says what it shows
     assert "[1]" in fig.axes[0].get_xlabel() and "[1]" in fig.axes[2].get_ylabel()
