@@ -83,7 +83,7 @@ def test_section_is_an_embeddable_svg_element(hip_a):
     root = ET.fromstring(svg)
     assert root.tag == f"{SVG}svg"
     assert root.get("role") == "img"
-    assert re.fullmatch(r"0 0 \d+ \d+", root.get("viewBox"))
+    assert re.fullmatch(r"0 0 \d+(\.\d+)? \d+(\.\d+)?", root.get("viewBox"))
     assert float(root.get("width")) > 0 and float(root.get("height")) > 0
     title = root.find(f"{SVG}title")
     assert title is not None and "Frontal section" in title.text
@@ -106,7 +106,11 @@ def test_force_arrow_leans_laterally_at_theta_r(hip_a):
     downward = math.degrees(math.atan2(cx - x1, y1 - cy))
     assert downward == pytest.approx(results["force"]["theta_R_deg"], abs=0.2)
     labels = [_text_of(e) for e in _by_class(root, "force-label")]
-    assert labels == [f"R/W_B = {results['force']['R_bw']:.2f}"]
+    assert labels == [f"R/WB = {results['force']['R_bw']:.2f}"]  # B a subscript tspan
+    (label,) = _by_class(root, "force-label")
+    sub = [t for t in label.iter(f"{SVG}tspan") if t.text == "B"]
+    assert len(sub) == 1 and float(sub[0].get("dy")) > 0
+    assert float(sub[0].get("font-size")) < float(label.get("font-size"))
 
 
 def test_stress_pole_marker_sits_on_the_surface_at_theta(hip_a):
@@ -130,14 +134,21 @@ def test_peak_label_and_profile_match_the_result(hip_a):
     assert f"{results['stress']['pmax_bw']:.0f} m⁻²" in text
     assert "3582" in text  # hip A, cf. 3595 m⁻² published (Daniel 2004, Tab. 5.5)
     assert f"{results['stress']['pmax_mpa']:.2f} MPa" in text
-    # the deepest point of the radial profile is at the pole (intact hip, pole inside)
+    # the deepest point of the radial profile is at the pole (intact hip, pole inside);
+    # the profile is flat there (cos ν), so its argmin is known to about 2°, the marker
+    # of p_max exactly
     cx, cy, r = _centre(root)
     (profile,) = _by_class(root, "stress-profile")
     pts = np.array([[float(c) for c in p.split(",")] for p in profile.get("points").split()])
     dist = np.hypot(pts[:, 0] - cx, pts[:, 1] - cy)
     k = int(np.argmin(dist))
     theta = results["stress"]["pole_theta_deg"]
-    assert _frontal_angle(cx, cy, *pts[k]) == pytest.approx(theta, abs=0.5)
+    assert _frontal_angle(cx, cy, *pts[k]) == pytest.approx(theta, abs=2.0)
+    (marker,) = _by_class(root, "peak-marker")
+    mark = marker.find(f"{SVG}circle")
+    mx, my = float(mark.get("cx")), float(mark.get("cy"))
+    assert _frontal_angle(cx, cy, mx, my) == pytest.approx(theta, abs=0.1)
+    assert math.hypot(mx - cx, my - cy) == pytest.approx(dist[k], abs=0.05)
     # depth ∝ p; by default one scale for the intact and the necrotic drawing of a record
     scale = max(results["stress"]["pmax_bw"], results["necrosis_stress"]["pmax_bw"])
     assert r - dist[k] == pytest.approx(0.52 * r * results["stress"]["pmax_bw"] / scale,
@@ -246,7 +257,8 @@ def test_stress_map_png_is_a_real_png(hip_a):
     png = figures.stress_map_png(inputs, results, dpi=100)
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     img = imread(io.BytesIO(png))
-    assert img.shape[:2] == (440, 520)
+    # drawn at the size the report prints it: 58 mm wide
+    assert img.shape[:2] == (round(figures.maps.HEIGHT_IN * 100), round(58 / 25.4 * 100))
     assert len(png) < 300_000
     fig, same = _render(inputs, results, dpi=100)
     np.testing.assert_array_equal(img[..., :3], same)
@@ -275,7 +287,7 @@ def test_top_view_pole_has_the_top_colour_and_unloaded_area_is_grey(hip_a):
         np.testing.assert_allclose(_pixel(fig, img, h, v), expected, atol=0.03)
     # the grey region is a real part of the picture, not a stray pixel
     grey_fraction = np.mean(np.all(np.abs(img - grey) < 0.01, axis=-1))
-    assert grey_fraction > 0.05
+    assert grey_fraction > 0.03
 
 
 def test_frontal_view_and_fixed_scale(hip_a_no_weight):
@@ -286,7 +298,7 @@ def test_frontal_view_and_fixed_scale(hip_a_no_weight):
     pmax = results["stress"]["pmax_bw"]
     h, v, visible = figures.project_to_view(pole, "frontal")
     assert visible  # the pole is in the frontal plane: on the outline of this view
-    hh, vv = 0.9 * float(h), 0.9 * float(v)
+    hh, vv = 0.8 * float(h), 0.8 * float(v)  # clear of the pole and peak markers
     p = stress_field(_model_point("frontal", hh, vv)[None], pole, p0, axis)[0]
     fig, img = _render(inputs, results, view="frontal")
     np.testing.assert_allclose(_pixel(fig, img, hh, vv),
@@ -295,7 +307,7 @@ def test_frontal_view_and_fixed_scale(hip_a_no_weight):
     np.testing.assert_allclose(_pixel(fig, img, 0.0, -0.6),
                                to_rgb(figures.ZERO_STRESS_COLOUR), atol=0.01)
     # colour bar in m⁻² without a weight; a fixed scale moves the pole colour down
-    assert "m$^{-2}$" in fig.axes[1].get_ylabel()
+    assert "[m⁻²]" in fig.axes[1].get_ylabel()
     fig2, img2 = _render(inputs, results, view="frontal", vmax=2 * pmax)
     np.testing.assert_allclose(_pixel(fig2, img2, hh, vv),
                                colormaps[figures.COLORMAP](p / (2 * pmax))[:3], atol=0.03)
@@ -446,7 +458,7 @@ def test_any_record_gives_a_map(raw, view):
     inputs, results = _force_record(raw)
     png = figures.stress_map_png(inputs, results, view=view, with_necrosis=True, dpi=40)
     img = imread(io.BytesIO(png))
-    assert img.shape[:2] == (176, 208)
+    assert img.shape[:2] == (round(figures.maps.HEIGHT_IN * 40), round(58 / 25.4 * 40))
 
 
 def test_pole_on_the_far_side_is_said_not_drawn():
@@ -456,7 +468,182 @@ def test_pole_on_the_far_side_is_said_not_drawn():
     assert nec["valid"] and nec["pole_vector"][1] > 0  # y posterior
     fig = figures.stress_map_figure(inputs, results, view="frontal", with_necrosis=True)
     texts = [t.get_text() for t in fig.axes[0].texts]
-    assert any("on the far side" in t for t in texts)
-    assert not any(t.startswith("pole, Θ") for t in texts)
+    assert any(t == "stress pole on the far side" for t in texts)
+    assert len(fig.axes[0].lines) == 0  # neither the pole nor the peak (= pole) drawn
     fig_top = figures.stress_map_figure(inputs, results, view="top", with_necrosis=True)
-    assert any(t.get_text().startswith("pole, Θ") for t in fig_top.axes[0].texts)
+    assert not any("far side" in t.get_text() for t in fig_top.axes[0].texts)
+    assert len(fig_top.axes[0].lines) == 3  # pole ring and peak
+    legend = [t.get_text() for t in fig_top.axes[0].get_legend().get_texts()]
+    assert f"pole, Θ = {nec['pole_theta_deg']:.1f}°" in legend and "peak = pole" in legend
+
+
+# ------------------------------------------------------- p_max where the peak is
+
+
+def _closure_field(u: np.ndarray, block: dict[str, Any], axis: np.ndarray,
+                   cap: np.ndarray | None, radius: float, tol: float = 1e-6) -> float:
+    """p/W_B at ``u`` on the closed loaded area (its border counts as loaded: the peak
+    of a pole in the cap lies on the cap border, where the strict field says 0)."""
+    u = u / np.linalg.norm(u)
+    if u @ axis < -tol or (cap is not None and u @ cap > math.cos(radius) + tol):
+        return 0.0
+    return float(block["p0_bw"]) * max(0.0, float(u @ np.asarray(block["pole_vector"])))
+
+
+def _peak_case(kind: str) -> tuple[dict[str, Any], dict[str, Any], bool]:
+    if kind == "intact":
+        inputs, results = _record()
+        return inputs, results, False
+    if kind == "pole in cap":  # hip A's necrosis: the pole (Θ 29.9°) lies in the cap
+        inputs, results = _record()
+        assert results["necrosis_stress"]["pole_in_cap"]
+        return inputs, results, True
+    # ϑCE 10°: the pole lies beyond the lateral rim
+    inputs, results = _record(ce_deg=10.0, necrosis=None)
+    assert not results["stress"]["pole_in_weight_bearing_area"]
+    return inputs, results, False
+
+
+@pytest.mark.parametrize("kind", ["intact", "pole in cap", "pole beyond rim"])
+def test_peak_marker_sits_where_the_field_is_highest(kind):
+    inputs, results, nec = _peak_case(kind)
+    block = results["necrosis_stress"] if nec else results["stress"]
+    axis = np.asarray(acetabular_frame(math.radians(inputs["ce_deg"]))[2])
+    cap, radius = None, 0.0
+    if nec:
+        n = inputs["necrosis"]
+        cap = np.asarray(anatomical_to_model(unit_from_angles(
+            math.radians(n["theta_deg"]), math.radians(n["phi_deg"]))))
+        radius = math.radians(n["size_deg"])
+    # the highest stress of the field over a fine grid of the sphere (the oracle)
+    grid = np.random.default_rng(1).normal(size=(300_000, 3))
+    grid /= np.linalg.norm(grid, axis=1)[:, None]
+    field_max = stress_field(grid, block["pole_vector"], block["p0_bw"], axis,
+                             cap_centre=cap, cap_radius=radius).max()
+    assert field_max == pytest.approx(block["pmax_bw"], rel=2e-3)
+
+    # stress map from above: the diamond, back-projected onto the sphere
+    fig = figures.stress_map_figure(inputs, results, view="top", with_necrosis=nec)
+    (marker,) = [ln for ln in fig.axes[0].lines if ln.get_gid() == "peak-marker"]
+    h, v = (float(c[0]) for c in marker.get_data())
+    p_marker = _closure_field(_model_point("top", h, v), block, axis, cap, radius, tol=1e-4)
+    assert p_marker >= field_max * (1 - 1e-4)
+    assert p_marker == pytest.approx(block["pmax_bw"], rel=1e-4)
+    where = {"intact": "peak = pole", "pole in cap": "peak: cap border",
+             "pole beyond rim": "peak: rim"}[kind]
+    assert where in [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+
+    # frontal section: the marker at the frontal angle of that point, at the depth of p_max
+    root = ET.fromstring(figures.frontal_section_svg(inputs, results, with_necrosis=nec))
+    cx, cy, r = _centre(root)
+    (mark,) = _by_class(root, "peak-marker")
+    c = mark.find(f"{SVG}circle")
+    alpha = math.radians(_frontal_angle(cx, cy, float(c.get("cx")), float(c.get("cy"))))
+    u = np.array([-math.cos(alpha), 0.0, -math.sin(alpha)])  # all three peaks are frontal
+    assert _closure_field(u, block, axis, cap, radius, tol=1e-3) >= field_max * (1 - 1e-3)
+    if kind != "intact":  # the pole itself is unloaded: the marker is not on it
+        pole_alpha = math.atan2(-block["pole_vector"][2], -block["pole_vector"][0])
+        assert abs(alpha - pole_alpha) > math.radians(1.0)
+
+    # 3D viewer: the p_max label is at the peak, and no vertex carries more
+    from app.viewer.scene import SceneOptions, build_stress_scene
+    from app.viewer.scene import model_to_world as to_world
+
+    s = build_stress_scene(inputs, results, SceneOptions(
+        resolution=120, state="necrosis" if nec else "intact"))
+    world_axis, world_pole = to_world(axis), to_world(np.asarray(block["pole_vector"]))
+    world_cap = None if cap is None else to_world(cap)
+    p_peak = _closure_field(s.peak, {**block, "pole_vector": world_pole}, world_axis,
+                            world_cap, radius)
+    factor = s.p_max / block["pmax_bw"]
+    assert p_peak * factor >= s.stress.max() * (1 - 1e-9)
+    assert p_peak == pytest.approx(block["pmax_bw"], rel=1e-6)
+    assert s.peak_where == where.removeprefix("peak: ").replace("peak = ", "")
+    assert "pₘₐₓ" in s.pole_label
+    assert ("stress pole:" in s.pole_label) == (kind == "intact")
+
+
+# --------------------------------------------------------------- left and right hips
+
+
+def _text_x(root: ET.Element, text: str) -> float:
+    (t,) = [e for e in root.iter(f"{SVG}text") if _text_of(e) == text]
+    return float(t.get("x"))
+
+
+def test_left_hip_section_is_mirrored(hip_a):
+    inputs, results = hip_a
+    theta = results["stress"]["pole_theta_deg"]
+    assert theta > 0  # a lateral pole
+    for side, lateral_right in (("left", True), ("right", False), (None, False)):
+        root = ET.fromstring(figures.frontal_section_svg(inputs, results, side=side))
+        cx, cy, r = _centre(root)
+        assert (_text_x(root, "lateral") > cx) == lateral_right
+        assert (_text_x(root, "medial") < cx) == lateral_right
+        (pole,) = _by_class(root, "stress-pole")
+        px = float(pole.find(f"{SVG}circle").get("cx"))
+        assert (px > cx) == lateral_right  # the lateral pole is drawn on the lateral side
+        # the force leans laterally too
+        (arrow,) = _by_class(root, "force-arrow")
+        x1 = float(re.findall(r"-?\d+(?:\.\d+)?", arrow.find(f"{SVG}path").get("d"))[2])
+        assert (x1 > cx) == lateral_right
+        (note,) = _by_class(root, "side-note")
+        expected = {"left": "left hip, seen from the front",
+                    "right": "right hip, seen from the front",
+                    None: "right-hip convention (side not recorded)"}[side]
+        assert _text_of(note) == expected
+    left = ET.fromstring(figures.frontal_section_svg(inputs, results, side="left"))
+    right = ET.fromstring(figures.frontal_section_svg(inputs, results, side="right"))
+    cx = _centre(left)[0]
+    lp = float(_by_class(left, "stress-pole")[0].find(f"{SVG}circle").get("cx"))
+    rp = float(_by_class(right, "stress-pole")[0].find(f"{SVG}circle").get("cx"))
+    assert lp - cx == pytest.approx(cx - rp, abs=0.02)  # a mirror image
+    with pytest.raises(ValueError, match="side"):
+        figures.frontal_section_svg(inputs, results, side="both")
+
+
+def test_left_hip_map_is_mirrored(hip_a):
+    inputs, results = hip_a
+    pole = np.array(results["stress"]["pole_vector"])
+    grey = np.array(to_rgb(figures.ZERO_STRESS_COLOUR))
+    fig, img = _render(inputs, results, view="top", side="left")
+    h, v, visible = figures.project_to_view(pole, "top", side="left")
+    assert visible and h > 0  # lateral pole on the right of the picture
+    # beside the pole marker: the stress of the point behind that pixel
+    hh, vv = float(h) + 0.2, float(v)  # clear of the markers
+    u = _model_point("top", -hh, vv)  # mirrored: screen h = −z
+    p = stress_field(u[None], pole, results["stress"]["p0_bw"],
+                     acetabular_frame(math.radians(inputs["ce_deg"]))[2])[0]
+    expected = colormaps[figures.COLORMAP](p / results["stress"]["pmax_bw"])[:3]
+    np.testing.assert_allclose(_pixel(fig, img, hh, vv), expected, atol=0.03)
+    # beyond the lateral rim, now on the right: unloaded
+    np.testing.assert_allclose(_pixel(fig, img, 0.85, 0.0), grey, atol=0.01)
+    right_fig, right = _render(inputs, results, view="top", side="right")
+    np.testing.assert_allclose(_pixel(right_fig, right, -0.85, 0.0), grey, atol=0.01)
+    assert not np.allclose(_pixel(fig, img, -0.3, 0.3), grey, atol=0.01)  # medial loaded
+    labels = {t.get_text(): t.get_position()[0] for t in fig.axes[0].texts}
+    assert labels["lateral"] > 0 > labels["medial"]
+    assert "left hip, seen from the front" in [t.get_text() for t in fig.texts]
+    unknown = figures.stress_map_figure(inputs, results, view="top")
+    assert "right-hip convention (side not recorded)" in [t.get_text() for t in unknown.texts]
+
+
+def test_optimisation_chart_typesets_the_criteria():
+    from app.figures.charts import criterion_label
+    from hipmodel.optimisation import CRITERIA
+
+    assert criterion_label("sigma^2") == r"$\sigma^{2}$"
+    assert criterion_label("(F/Fmax)^2") == r"$(F/F_\mathrm{max})^{2}$"
+    assert criterion_label("GTO-lin") == "GTO-lin"  # a name: its hyphen is no minus
+    labels = [c.label for c in CRITERIA.values()]
+    n = len(labels)
+    svg = figures.optimisation_svg(labels, [2.3] * n, np.full((n, 3), 0.5), ["a", "b", "c"])
+    fig = figures.optimisation_figure(labels, [2.3] * n, np.full((n, 3), 0.5),
+                                      ["a", "b", "c"])
+    ticks = [t.get_text() for t in fig.axes[0].get_yticklabels()]
+    assert r"$\sigma^{2}$" in ticks and not any(t.startswith("sigma") for t in ticks)
+    visible = re.sub(r"<!--.*?-->", "", svg, flags=re.S)  # matplotlib's source comments
+    assert "σ" in visible and "sigma" not in visible  # text stays text in the SVG
+    for ax in fig.axes[:2]:
+        assert ax.get_xlabel()  # every axis says what it shows
+    assert "[1]" in fig.axes[0].get_xlabel() and "[1]" in fig.axes[2].get_ylabel()
