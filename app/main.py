@@ -20,12 +20,13 @@ from starlette.concurrency import run_in_threadpool
 from starlette.middleware.sessions import SessionMiddleware
 
 from app.api.errors import install_exception_handlers
-from app.api.routes import analyses, compute, health, patients
+from app.api.routes import analyses, archive, compute, health, patients
 from app.core.config import Settings, get_settings
 from app.core.db import Database
 from app.core.headers import SecurityHeadersMiddleware
 from app.core.logging import RequestLogMiddleware
 from app.services import reports
+from app.web.archive import router as archive_pages_router
 from app.web.pages import router as pages_router
 from app.web.render import make_templates
 from app.web.research import router as research_router
@@ -38,6 +39,8 @@ TAGS = [
     {"name": "compute", "description": "Force and contact stress, nothing stored."},
     {"name": "patients", "description": "Patient records and their analyses."},
     {"name": "analyses", "description": "Stored, immutable analyses and their reports."},
+    {"name": "archive", "description": "Saved analyses and whole patients: export and "
+                                       "import (recomputed by the current model)."},
     {"name": "health", "description": "Liveness and readiness probes."},
 ]
 
@@ -113,6 +116,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(compute.router)
     app.include_router(patients.router)
     app.include_router(analyses.router)
+    app.include_router(archive.router)
     # --- 3D viewer (app/api/routes/viewer.py, owned by the viewer work) ---------------
     try:
         from app.api.routes.viewer import router as viewer_router
@@ -124,6 +128,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # ----------------------------------------------------------------------------------
     app.include_router(pages_router)
     app.include_router(research_router)
+    app.include_router(archive_pages_router)
     app.mount("/static", StaticFiles(directory=str(settings.static_dir)), name="static")
     return app
 

@@ -24,6 +24,8 @@ __all__ = [
     "ComputeResponse",
     "AnalysisCreate",
     "AnalysisPublic",
+    "Difference",
+    "Provenance",
     "PatientPublic",
     "Page",
     "ErrorResponse",
@@ -172,6 +174,31 @@ class AnalysisCreate(HipInputs):
         return HipInputs.model_validate(self.model_dump(exclude={"previous_id"}))
 
 
+class Difference(BaseModel):
+    """A quantity whose recomputed value differs from the imported file's."""
+
+    quantity: str = Field(description="dotted name as in the saved file, e.g. "
+                                      "results.stress.pmax_bw")
+    old: Any = Field(description="value in the file (null: not in the file)")
+    new: Any = Field(description="value recomputed now (null: not computed any more)")
+
+
+class Provenance(_Open):
+    """Where an imported analysis came from; its results are the recomputation."""
+
+    format: str = Field(description="json, csv (a saved analysis) or patient (a patient "
+                                    "file)")
+    original_id: int | None = Field(None, description="id in the installation that saved it")
+    original_previous_id: int | None = None
+    original_created_at: str | None = None
+    original_created_by: str | None = None
+    original_model_version: str = Field(description="model version of the file's results")
+    tolerance: dict[str, float] = Field(
+        description="relative (and, near zero, absolute) tolerance of the comparison")
+    n_differences: int = Field(description="number of quantities that differ")
+    differences: list[Difference] = Field(description="the first 200 of them")
+
+
 class AnalysisPublic(BaseModel):
     """A stored analysis."""
 
@@ -186,6 +213,8 @@ class AnalysisPublic(BaseModel):
     inputs: HipInputs
     results: Results
     summary: Summary
+    provenance: Provenance | None = Field(
+        None, description="set when the analysis was imported from a saved file")
 
 
 class PatientPublic(BaseModel):

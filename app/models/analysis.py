@@ -20,7 +20,9 @@ class Analysis(Base):
 
     ``inputs`` holds the :class:`app.schemas.inputs.HipInputs` fields in the clinician's
     units (``l_mm`` ... ``ce_deg``, ``weight_kg``, ``necrosis``); ``results`` the result
-    object of :func:`app.services.compute.compute`.
+    object of :func:`app.services.compute.compute`. ``provenance`` is set on analyses
+    imported from a saved file (:mod:`app.services.archive`): the original id, date and
+    model version, and the quantities whose recomputed values differ from the file's.
     """
 
     __tablename__ = "analyses"
@@ -36,6 +38,7 @@ class Analysis(Base):
     created_by: Mapped[int] = mapped_column(ForeignKey("users.id"))
     previous_id: Mapped[int | None] = mapped_column(
         ForeignKey("analyses.id"), index=True, default=None)
+    provenance: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
 
     author: Mapped[User] = relationship(foreign_keys=[created_by], lazy="joined")
     if TYPE_CHECKING:

@@ -68,7 +68,7 @@ def get_analysis_for_user(session: Session, analysis_id: int, user: User) -> Ana
 
 def create_analysis(session: Session, inputs: HipInputs, *, user: User,
                     patient_id: int | None = None, previous_id: int | None = None,
-                    channel: str = "web") -> Analysis:
+                    channel: str = "web", commit: bool = True) -> Analysis:
     """Compute and store an analysis.
 
     Parameters
@@ -80,6 +80,9 @@ def create_analysis(session: Session, inputs: HipInputs, *, user: User,
     previous_id : int, optional
         Analysis this one corrects; it must be visible and of the same patient (the patient
         is taken from it when ``patient_id`` is not given).
+    commit : bool, default True
+        False leaves the transaction open, so that an import of several records is
+        stored all together or not at all (the caller commits or rolls back).
 
     Raises
     ------
@@ -116,7 +119,8 @@ def create_analysis(session: Session, inputs: HipInputs, *, user: User,
     session.flush()
     audit.record(session, user=user, action="analysis.create", entity="analysis",
                  entity_id=a.id, channel=channel)
-    session.commit()
+    if commit:
+        session.commit()
     return a
 
 
@@ -175,7 +179,8 @@ def history(session: Session, a: Analysis, user: User) -> list[Analysis]:
 def analysis_public(a: Analysis) -> dict[str, Any]:
     """The stored analysis as the API returns it and ``export.json`` saves it: the record,
     ``superseded_by`` (id of the analysis that corrects it, or None), the results with
-    the current reading and the ``summary`` of the patient's state."""
+    the current reading, the ``summary`` of the patient's state and the ``provenance`` of
+    an imported analysis (None otherwise)."""
     results = current_results(a.inputs, a.results)
     return {
         "id": a.id,
@@ -188,4 +193,5 @@ def analysis_public(a: Analysis) -> dict[str, Any]:
         "inputs": a.inputs,
         "results": results,
         "summary": summary(results),
+        "provenance": a.provenance,
     }

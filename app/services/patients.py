@@ -72,8 +72,9 @@ def find_by_identifier(session: Session, identifier: str, user: User) -> Patient
 
 
 def create_patient(session: Session, data: PatientData, *, user: User,
-                   channel: str = "web") -> Patient:
-    """Store a new patient (raises :class:`Conflict` on a duplicate MRN)."""
+                   channel: str = "web", commit: bool = True) -> Patient:
+    """Store a new patient (raises :class:`Conflict` on a duplicate MRN); ``commit=False``
+    leaves the transaction open for an import that stores several records at once."""
     require_patient_access(user)
     if session.scalar(select(Patient.id).where(Patient.identifier == data.identifier)):
         raise Conflict("a patient with this identifier already exists")
@@ -86,7 +87,8 @@ def create_patient(session: Session, data: PatientData, *, user: User,
         raise Conflict("a patient with this identifier already exists") from exc
     audit.record(session, user=user, action="patient.create", entity="patient", entity_id=p.id,
                  channel=channel)
-    session.commit()
+    if commit:
+        session.commit()
     return p
 
 

@@ -25,7 +25,7 @@ from app.api.deps import (
 from app.models import Analysis, Patient
 from app.schemas.inputs import HipInputs
 from app.services import analyses as analyses_service
-from app.services import audit, reports
+from app.services import archive, audit, reports
 from app.services import patients as patients_service
 from app.services.errors import DomainError, Forbidden, InvalidInput
 from app.services.patients import PatientData
@@ -459,11 +459,11 @@ _EXPORTS = {"json": (reports.export_json, "application/json"),
 def analysis_export(analysis_id: Id, fmt: Literal["json", "csv"], user: PageUser,
                     session: SessionDep) -> Response:
     """The stored analysis as a file other programs read (JSON, or CSV rows
-    ``quantity,value,unit``)."""
+    ``quantity,value,unit``) and the import reads back (with the patient block)."""
     a = analyses_service.get_analysis_for_user(session, analysis_id, user)
     _audit_read(session, user, a, f"analysis.export_{fmt}")
     writer, media_type = _EXPORTS[fmt]
-    body = writer(analyses_service.analysis_public(a))
+    body = writer(archive.saved_analysis(session, a, user))  # importable again
     return attachment(body.encode(), media_type, f"hipstress-analysis-{a.id}.{fmt}")
 
 
