@@ -131,6 +131,10 @@ class LiveServer:
             "HIPSTRESS_ADMIN_PASSWORD": ADMIN_PASSWORD,
             "HIPSTRESS_SECRET_KEY": "k" * 48,
             "HIPSTRESS_ENVIRONMENT": "test",
+            # Serve this checkout's code even when the venv's editable install points at
+            # another checkout (a git worktree); in a plain clone it is the same code.
+            "PYTHONPATH": os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH"))
+                                          if p),
         })
         return env
 
