@@ -15,6 +15,7 @@ from sqlalchemy.orm import Session
 from starlette.datastructures import UploadFile
 
 from app.api.deps import PageUser, SessionDep
+from app.core.db import get_database
 from app.core.uploads import declared_length
 from app.models import Patient, User
 from app.services import analyses as analyses_service
@@ -42,25 +43,14 @@ def _patient_page(request: Request, session: Session, user: User, p: Patient,
         "n_superseded": len(items) - len(current), "import_error": error}, status_code)
 
 
-@router.post("/patients/{patient_id}/import")
-async def patient_import_analysis(request: Request, patient_id: Id, user: PageUser,
-                                  session: SessionDep) -> Response:
-    """Import a saved analysis (JSON or CSV) into this patient; to its page on success."""
+def _import_into(request: Request, session: Session, user: User, patient_id: int,
+                 data: bytes | None, kind: str | None, too_large: bool = False) -> Response:
+    # The blocking part of the upload (database work), run off the event loop.
     p = patients_service.get_patient_for_user(session, patient_id, user)
-    length = declared_length(request)
-    if length is not None and length > archive.MAX_FILE_BYTES + _FORM_OVERHEAD:
-        # Refused before the form is parsed (which would spool the whole upload to disk);
-        # the CSRF token is in that form, but nothing is read or stored either way.
+    if too_large:
         return _patient_page(request, session, user, p, archive.FileTooLarge().message, 413)
-    form = await request.form(max_files=1, max_fields=5)
-    token = form.get("csrf_token")
-    check_csrf(request, token if isinstance(token, str) else None)
-    upload = form.get("file")
-    if not isinstance(upload, UploadFile):
+    if data is None:
         return _patient_page(request, session, user, p, "choose a file to import", 422)
-    data = await upload.read(archive.MAX_FILE_BYTES + 1)
-    name = (upload.filename or "").lower()
-    kind = "csv" if name.endswith(".csv") else "json" if name.endswith(".json") else None
     try:
         saved, kind = archive.parse_analysis_file(data, kind)
         a = archive.import_analysis(session, saved, kind, user=user, patient_id=p.id)
@@ -69,6 +59,30 @@ async def patient_import_analysis(request: Request, patient_id: Id, user: PageUs
     except DomainError as exc:
         return _patient_page(request, session, user, p, exc.message, exc.status_code)
     return RedirectResponse(f"/analyses/{a.id}", status_code=303)
+
+
+@router.post("/patients/{patient_id}/import")
+async def patient_import_analysis(request: Request, patient_id: Id, user: PageUser,
+                                  session: SessionDep) -> Response:
+    """Import a saved analysis (JSON or CSV) into this patient; to its page on success."""
+    db = get_database(request)
+    length = declared_length(request)
+    if length is not None and length > archive.MAX_FILE_BYTES + _FORM_OVERHEAD:
+        # Refused before the form is parsed (which would spool the whole upload to disk);
+        # nothing is read or stored, so the missing CSRF check changes nothing.
+        return await db.run(_import_into, request, session, user, patient_id, None, None,
+                            too_large=True)
+    form = await request.form(max_files=1, max_fields=5)
+    token = form.get("csrf_token")
+    check_csrf(request, token if isinstance(token, str) else None)
+    upload = form.get("file")
+    data: bytes | None = None
+    kind = None
+    if isinstance(upload, UploadFile):
+        data = await upload.read(archive.MAX_FILE_BYTES + 1)
+        name = (upload.filename or "").lower()
+        kind = "csv" if name.endswith(".csv") else "json" if name.endswith(".json") else None
+    return await db.run(_import_into, request, session, user, patient_id, data, kind)
 
 
 @router.get("/patients/{patient_id}/export")

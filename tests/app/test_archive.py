@@ -388,6 +388,10 @@ def test_web_upload_on_patient_page(live_server: LiveServer, fresh_server: LiveS
         assert "another patient" in r.text
         r = upload("a.json", text[:100])  # truncated
         assert r.status_code == 422 and "not valid JSON" in r.text
+        r = upload("big.json", "{" + " " * (2 * 1024 * 1024 + 70 * 1024) + "}")
+        assert r.status_code == 413 and "2 MiB" in r.text
+        r = upload("big.json", "{" + " " * (2 * 1024 * 1024) + "}")  # inside the form limit
+        assert r.status_code == 413 and "2 MiB" in r.text
         assert _counts(fresh_server) == before
 
         # a file without patient block goes to this patient
