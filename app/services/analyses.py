@@ -74,7 +74,7 @@ def _already_corrected(previous_id: int, current: int | None) -> Conflict:
 
 def create_analysis(session: Session, inputs: HipInputs, *, user: User,
                     patient_id: int | None = None, previous_id: int | None = None,
-                    channel: str = "web") -> Analysis:
+                    channel: str = "web", commit: bool = True) -> Analysis:
     """Compute and store an analysis.
 
     Parameters
@@ -86,6 +86,9 @@ def create_analysis(session: Session, inputs: HipInputs, *, user: User,
     previous_id : int, optional
         Analysis this one corrects; it must be visible and of the same patient (the patient
         is taken from it when ``patient_id`` is not given).
+    commit : bool, default True
+        False leaves the transaction open, so that an import of several records is
+        stored all together or not at all (the caller commits or rolls back).
 
     Raises
     ------
@@ -136,7 +139,8 @@ def create_analysis(session: Session, inputs: HipInputs, *, user: User,
             raise _already_corrected(previous_id, current) from None
     audit.record(session, user=user, action="analysis.create", entity="analysis",
                  entity_id=a.id, channel=channel)
-    session.commit()
+    if commit:
+        session.commit()
     return a
 
 
@@ -195,7 +199,8 @@ def history(session: Session, a: Analysis, user: User) -> list[Analysis]:
 def analysis_public(a: Analysis) -> dict[str, Any]:
     """The stored analysis as the API returns it and ``export.json`` saves it: the record,
     ``superseded_by`` (id of the analysis that corrects it, or None), the results with
-    the current reading and the ``summary`` of the patient's state."""
+    the current reading, the ``summary`` of the patient's state and the ``provenance`` of
+    an imported analysis (None otherwise)."""
     results = current_results(a.inputs, a.results)
     return {
         "id": a.id,
@@ -208,4 +213,5 @@ def analysis_public(a: Analysis) -> dict[str, Any]:
         "inputs": a.inputs,
         "results": results,
         "summary": summary(results),
+        "provenance": a.provenance,
     }
