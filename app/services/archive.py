@@ -243,7 +243,25 @@ def _load_csv(data: bytes) -> dict[str, Any]:
         if leaf in node:
             raise _reject([f"row {n}"], f"{row[0]} is given twice", "csv_row")
         node[leaf] = row[1] if row[1] != "" else None
+    if isinstance(root.get("inputs"), dict):
+        root["inputs"] = _numbers(root["inputs"])
     return root
+
+
+def _numbers(node: dict[str, Any]) -> dict[str, Any]:
+    # CSV cells are text; the inputs are strict JSON numbers, so a cell that reads as a
+    # finite number becomes one (anything else stays text and is refused by the schema,
+    # naming the field, its unit and range).
+    out: dict[str, Any] = {}
+    for k, v in node.items():
+        if isinstance(v, dict):
+            out[k] = _numbers(v)
+            continue
+        try:
+            out[k] = _finite(v) if isinstance(v, str) else v
+        except ValueError:
+            out[k] = v
+    return out
 
 
 def _sniff(data: bytes) -> str:

@@ -5,7 +5,7 @@ they are — analyses are never changed — and the first correction of each is 
 the current line; the migration logs how many analyses had more than one.
 
 Revision ID: 0006
-Revises: 0002
+Revises: 0003_provenance
 Create Date: 2026-12-16 15:20:00
 """
 
@@ -16,7 +16,7 @@ import sqlalchemy as sa
 from alembic import op
 
 revision: str = "0006"
-down_revision: str | None = "0002"
+down_revision: str | None = "0003_provenance"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
