@@ -26,6 +26,7 @@ from app.core.db import Database
 from app.core.headers import SecurityHeadersMiddleware
 from app.core.logging import RequestLogMiddleware
 from app.services import reports
+from app.web.admin import router as admin_router
 from app.web.pages import router as pages_router
 from app.web.render import make_templates
 from app.web.research import router as research_router
@@ -122,6 +123,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     else:
         app.include_router(viewer_router)
     # ----------------------------------------------------------------------------------
+    app.include_router(admin_router)
     app.include_router(pages_router)
     app.include_router(research_router)
     app.mount("/static", StaticFiles(directory=str(settings.static_dir)), name="static")

@@ -39,7 +39,7 @@ HIP_A: dict[str, Any] = {
 }
 HIP_A_NECROSIS = {**HIP_A, "necrosis": {"theta_deg": 4.0, "phi_deg": 180.0, "size_deg": 28.0}}
 PASSWORD = "test-password-1"
-ADMIN_PASSWORD = "admin-password-1"
+ADMIN_PASSWORD = "kestrel-hip-2026"
 
 
 def _required(var: str) -> bool:

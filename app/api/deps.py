@@ -88,7 +88,14 @@ def user_from_connection(conn: HTTPConnection, session: Session) -> User | None:
             key = auth[7:].strip()
     if key:
         return user_for_api_key(session, key)
-    return _session_user(conn, session)
+    return _cookie_user(conn, session)
+
+
+def _cookie_user(conn: HTTPConnection, session: Session) -> User | None:
+    """The session user outside the pages: none while a one-time password is unchanged
+    (API keys are not affected; they have no password)."""
+    user = _session_user(conn, session)
+    return None if user is not None and user.must_change_password else user
 
 
 def _remember(conn: HTTPConnection, user: User) -> User:
@@ -111,7 +118,7 @@ async def get_current_user(
     if key:
         user = await db.run(user_for_api_key, session, key)
     else:
-        user = await db.run(_session_user, request, session)
+        user = await db.run(_cookie_user, request, session)
     if user is None:
         raise NotAuthenticated()
     return _remember(request, user)

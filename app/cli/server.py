@@ -35,6 +35,11 @@ def register(sub: Any) -> None:
     r.add_argument("username")
     r.add_argument("--password-stdin", action="store_true")
     r.set_defaults(handler=_users_reset)
+    for action, text in (("deactivate", "stop an account from logging in (ends its sessions)"),
+                         ("reactivate", "allow a deactivated account to log in again")):
+        d = usub.add_parser(action, help=text)
+        d.add_argument("username")
+        d.set_defaults(handler=_users_set_active, active=action == "reactivate")
     ls = usub.add_parser("list", help="list accounts")
     ls.set_defaults(handler=_users_list)
 
@@ -78,6 +83,7 @@ def _serve(args: argparse.Namespace) -> int:
 
     from app.core.config import get_settings
     from app.core.logging import configure_logging
+    from app.services.errors import InvalidInput
     from app.services.users import ensure_admin
 
     settings = get_settings()
@@ -87,12 +93,16 @@ def _serve(args: argparse.Namespace) -> int:
         return _fail(exc)
     configure_logging(settings.log_level, json_lines=settings.log_json)
     db = _database()
-    with db.session() as session:
-        pw = ensure_admin(session, settings.admin_password)
-    db.dispose()
+    try:
+        with db.session() as session:
+            pw = ensure_admin(session, settings.admin_password)
+    except InvalidInput as exc:  # HIPSTRESS_ADMIN_PASSWORD breaks the password policy
+        return _fail(ValueError(f"HIPSTRESS_ADMIN_PASSWORD: {exc}"))
+    finally:
+        db.dispose()
     if pw is not None:
         print("Created the administrator account 'admin' with the one-time password:\n"
-              f"    {pw}\nChange it after logging in (hipstress users reset admin).",
+              f"    {pw}\nIt must be changed at the first login.",
               flush=True)
     print(f"HIPSTRESS serving on http://{args.host}:{args.port}/", flush=True)
     uvicorn.run("app.main:app", host=args.host, port=args.port, workers=args.workers,
@@ -138,6 +148,21 @@ def _users_reset(args: argparse.Namespace) -> int:
     return 0
 
 
+def _users_set_active(args: argparse.Namespace) -> int:
+    from app.services.users import deactivate_user, get_user, reactivate_user
+
+    def change(session: Any, *, username: str) -> Any:
+        fn = reactivate_user if args.active else deactivate_user
+        return fn(session, user_id=get_user(session, username).id, actor=None,
+                  channel="cli")
+
+    _, code = _call(change, username=args.username)
+    if code:
+        return code
+    print(f"{args.username!r} {'reactivated' if args.active else 'deactivated'}")
+    return 0
+
+
 def _users_list(args: argparse.Namespace) -> int:
     from app.services.users import list_users
 
@@ -145,6 +170,8 @@ def _users_list(args: argparse.Namespace) -> int:
         for u in list_users(session):
             kind = "service" if u.is_service else "person"
             state = "active" if u.is_active else "disabled"
+            if u.must_change_password:
+                state += ", one-time password"
             print(f"{u.username}\t{u.role}\t{kind}\t{state}")
     return 0
 
@@ -176,5 +203,6 @@ def _keys_list(args: argparse.Namespace) -> int:
     with _database().session() as session:
         for k in list_api_keys(session):
             state = f"revoked {k.revoked_at:%Y-%m-%d}" if k.revoked_at else "active"
-            print(f"{k.name}\t{k.prefix}…\t{k.user.role}\t{state}")
+            used = f"{k.last_used_at:%Y-%m-%d %H:%M}" if k.last_used_at else "never used"
+            print(f"{k.name}\t{k.prefix}…\t{k.user.role}\t{state}\t{used}")
     return 0

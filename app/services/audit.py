@@ -2,14 +2,23 @@
 
 from __future__ import annotations
 
-from typing import cast
+import csv
+import io
+from collections.abc import Iterable
+from dataclasses import dataclass
+from datetime import UTC, date, datetime, time, timedelta
+from typing import Any, cast
 
-from sqlalchemy import Table, insert, select
+from sqlalchemy import Select, Table, func, insert, or_, select
 from sqlalchemy.orm import Session
 
 from app.models import AuditEvent, User, utcnow
 
-__all__ = ["record", "record_access", "recent"]
+__all__ = ["record", "record_access", "recent", "AuditFilter", "search", "export_csv",
+           "csv_cell", "EXPORT_MAX_ROWS"]
+
+#: An export larger than this is cut (the page says so); narrow the filter instead.
+EXPORT_MAX_ROWS = 100_000
 
 _TABLE = cast(Table, AuditEvent.__table__)
 
@@ -50,3 +59,89 @@ def recent(session: Session, *, limit: int = 200, offset: int = 0) -> list[Audit
     """The newest audit events first."""
     stmt = select(AuditEvent).order_by(AuditEvent.id.desc()).limit(limit).offset(offset)
     return list(session.scalars(stmt))
+
+
+@dataclass(frozen=True)
+class AuditFilter:
+    """Which audit events to show; every criterion left ``None`` matches all.
+
+    Attributes
+    ----------
+    actor : str or None
+        User name of the actor, exactly (``"system"``, ``"anonymous"`` for those).
+    action : str or None
+        An action (``"user.create"``), or its first part (``"user"``: every ``user.*``).
+    entity : str or None
+        Kind of record (``"patient"``, ``"analysis"``, ``"user"``, ``"api_key"``).
+    entity_id : int or None
+        Id of the record.
+    since, until : date or None
+        First and last day (UTC), both included.
+    """
+
+    actor: str | None = None
+    action: str | None = None
+    entity: str | None = None
+    entity_id: int | None = None
+    since: date | None = None
+    until: date | None = None
+
+    def apply(self, stmt: Select[Any]) -> Select[Any]:
+        """``stmt`` restricted to the matching events."""
+        if self.actor:
+            stmt = stmt.where(AuditEvent.actor == self.actor)
+        if self.action:
+            stmt = stmt.where(or_(AuditEvent.action == self.action,
+                                  AuditEvent.action.startswith(self.action + ".",
+                                                               autoescape=True)))
+        if self.entity:
+            stmt = stmt.where(AuditEvent.entity == self.entity)
+        if self.entity_id is not None:
+            stmt = stmt.where(AuditEvent.entity_id == self.entity_id)
+        if self.since is not None:
+            stmt = stmt.where(AuditEvent.at >= datetime.combine(self.since, time(), UTC))
+        if self.until is not None:
+            end = datetime.combine(self.until + timedelta(days=1), time(), UTC)
+            stmt = stmt.where(AuditEvent.at < end)
+        return stmt
+
+
+def search(session: Session, filt: AuditFilter, *, limit: int = 100,
+           offset: int = 0) -> tuple[list[AuditEvent], int]:
+    """The matching events, newest first, and how many match in all."""
+    total = session.scalar(filt.apply(select(func.count()).select_from(AuditEvent))) or 0
+    stmt = filt.apply(select(AuditEvent)).order_by(AuditEvent.id.desc())
+    return list(session.scalars(stmt.limit(limit).offset(offset))), int(total)
+
+
+#: First characters that make a spreadsheet read a cell as a formula (OWASP's list:
+#: = + - @, and tab / carriage return, which some programs strip before parsing).
+_FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
+
+
+def csv_cell(value: object) -> str:
+    """A CSV cell that no spreadsheet evaluates: text starting like a formula is
+    prefixed with ``'`` (numbers and dates are written as they are)."""
+    if value is None:
+        return ""
+    if isinstance(value, datetime):
+        return value.astimezone(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    text = str(value)
+    if isinstance(value, str) and text.startswith(_FORMULA_START):
+        return "'" + text
+    return text
+
+
+_CSV_COLUMNS = ("id", "at_utc", "actor", "user_id", "action", "entity", "entity_id",
+                "channel")
+
+
+def export_csv(events: Iterable[AuditEvent]) -> str:
+    """Audit events as CSV with a header row, safe to open in a spreadsheet."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\r\n")
+    w.writerow(_CSV_COLUMNS)
+    for e in events:
+        w.writerow([csv_cell(v) for v in (e.id, e.at, e.actor, e.user_id, e.action,
+                                          e.entity, e.entity_id, e.channel)])
+    return buf.getvalue()

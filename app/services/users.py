@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from datetime import timedelta
 
-from sqlalchemy import func, select
+from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from app.core.security import (
@@ -17,7 +18,8 @@ from app.core.security import (
 )
 from app.models import ROLES, ApiKey, User, utcnow
 from app.services import audit
-from app.services.errors import Conflict, InvalidInput, NotFound
+from app.services.errors import Conflict, Forbidden, InvalidInput, NotFound
+from app.services.passwords import check_password
 
 __all__ = [
     "create_user",
@@ -26,13 +28,22 @@ __all__ = [
     "reset_password",
     "list_users",
     "get_user",
+    "get_person",
+    "deactivate_user",
+    "reactivate_user",
     "ensure_admin",
     "create_api_key",
     "revoke_api_key",
     "list_api_keys",
+    "get_api_key",
     "user_for_api_key",
     "NewApiKey",
+    "LAST_USED_RESOLUTION",
 ]
+
+#: ``ApiKey.last_used_at`` is written at most this often per key, so that a busy hospital
+#: system does not turn every API request into a database write.
+LAST_USED_RESOLUTION = timedelta(minutes=1)
 
 _DUMMY_HASH = hash_password("timing-equaliser")
 
@@ -56,20 +67,25 @@ def create_user(session: Session, *, username: str, role: str, password: str | N
                 must_change_password: bool = False) -> tuple[User, str]:
     """Create an account; returns it with its password (a generated one if not given).
 
+    A generated password is a one-time password: the user must choose their own at the
+    first login. A given password must pass :func:`app.services.passwords.check_password`.
+
     Raises
     ------
     Conflict
         When the username is taken.
+    InvalidInput
+        A bad username or role, or a password breaking the policy.
     """
     username = _check_username(username)
     _check_role(role)
     if session.scalar(select(User).where(User.username == username)) is not None:
         raise Conflict(f"user {username!r} already exists")
-    if password is not None and len(password) < 8:
-        raise InvalidInput("password must have at least 8 characters", field="password")
+    if password is not None:
+        check_password(password, username)
     pw = password or new_password()
     user = User(username=username, role=role, password_hash=hash_password(pw),
-                must_change_password=must_change_password)
+                must_change_password=must_change_password or password is None)
     session.add(user)
     session.flush()
     audit.record(session, user=actor, action="user.create", entity="user", entity_id=user.id,
@@ -86,21 +102,47 @@ def get_user(session: Session, username: str) -> User:
     return user
 
 
-def list_users(session: Session) -> list[User]:
-    """Every account, by username."""
-    return list(session.scalars(select(User).order_by(User.username)))
+def get_person(session: Session, user_id: int) -> User:
+    """The (non-service) account with this id (raises :class:`NotFound`).
+
+    Service accounts belong to API keys and are managed through those.
+    """
+    user = session.get(User, user_id)
+    if user is None or user.is_service:
+        raise NotFound(f"no user #{user_id}")
+    return user
+
+
+def list_users(session: Session, *, people_only: bool = False) -> list[User]:
+    """Every account by username; without service accounts with ``people_only``."""
+    stmt = select(User).order_by(User.username)
+    if people_only:
+        stmt = stmt.where(~User.is_service)
+    return list(session.scalars(stmt))
 
 
 def reset_password(session: Session, *, username: str, password: str | None = None,
                    actor: User | None = None, channel: str = "cli") -> str:
-    """Give ``username`` a new password (generated if not given) and return it."""
+    """Give ``username`` a new password (generated if not given) and return it.
+
+    Either way the administrator knows the new password, so it is a one-time password
+    the user must replace at the next login. The account is also reactivated (the CLI's
+    way of unlocking an account; a deactivated account stays deactivated on the web,
+    which refuses to reset it).
+    """
     user = get_user(session, username)
-    if password is not None and len(password) < 8:
-        raise InvalidInput("password must have at least 8 characters", field="password")
+    if user.is_service:
+        raise InvalidInput(f"{username!r} is the account of an API key; it has no password",
+                           field="username")
+    if password is not None:
+        check_password(password, user.username)
     pw = password or new_password()
     user.password_hash = hash_password(pw)
-    user.must_change_password = password is None
-    user.is_active = True
+    user.must_change_password = True
+    if not user.is_active:
+        user.is_active = True
+        audit.record(session, user=actor, action="user.reactivate", entity="user",
+                     entity_id=user.id, channel=channel)
     user.session_epoch += 1  # sessions opened with the old password end
     audit.record(session, user=actor, action="user.reset_password", entity="user",
                  entity_id=user.id, channel=channel)
@@ -115,13 +157,12 @@ def change_password(session: Session, user: User, *, current: str, new: str,
     Raises
     ------
     InvalidInput
-        Wrong current password, a new one shorter than 8 characters or equal to the old.
+        Wrong current password, a new one breaking the policy
+        (:func:`app.services.passwords.check_password`) or equal to the old.
     """
     if not verify_password(user.password_hash, current):
         raise InvalidInput("the current password is wrong", field="current_password")
-    if len(new) < 8:
-        raise InvalidInput("the new password must have at least 8 characters",
-                           field="new_password")
+    check_password(new, user.username, field="new_password")
     if new == current:
         raise InvalidInput("the new password must differ from the current one",
                            field="new_password")
@@ -131,6 +172,43 @@ def change_password(session: Session, user: User, *, current: str, new: str,
     audit.record(session, user=user, action="user.change_password", entity="user",
                  entity_id=user.id, channel=channel)
     session.commit()
+
+
+def _set_active(session: Session, user_id: int, active: bool, actor: User | None,
+                channel: str) -> User:
+    user = get_person(session, user_id)
+    if not active and actor is not None and user.id == actor.id:
+        raise Forbidden("you cannot deactivate your own account")
+    if user.is_active != active:
+        user.is_active = active
+        # Deactivation ends every session at once; bumping the epoch also keeps a cookie
+        # from before the deactivation dead after a reactivation.
+        user.session_epoch += 1
+        audit.record(session, user=actor, action="user.reactivate" if active
+                     else "user.deactivate", entity="user", entity_id=user.id,
+                     channel=channel)
+        session.commit()
+    return user
+
+
+def deactivate_user(session: Session, *, user_id: int, actor: User | None,
+                    channel: str = "web") -> User:
+    """Deactivate an account: it can no longer log in and its sessions end.
+
+    Raises
+    ------
+    Forbidden
+        When ``actor`` is deactivating themself (which could leave no administrator).
+    NotFound
+        No such person (service accounts are managed through their API keys).
+    """
+    return _set_active(session, user_id, False, actor, channel)
+
+
+def reactivate_user(session: Session, *, user_id: int, actor: User | None,
+                    channel: str = "web") -> User:
+    """Allow a deactivated account to log in again (with its existing password)."""
+    return _set_active(session, user_id, True, actor, channel)
 
 
 def authenticate(session: Session, username: str, password: str) -> User | None:
@@ -218,16 +296,38 @@ def revoke_api_key(session: Session, *, name: str, actor: User | None = None,
         session.commit()
 
 
+def get_api_key(session: Session, key_id: int) -> ApiKey:
+    """The API key row with this id (raises :class:`NotFound`)."""
+    row = session.get(ApiKey, key_id)
+    if row is None:
+        raise NotFound(f"no API key #{key_id}")
+    return row
+
+
 def list_api_keys(session: Session) -> list[ApiKey]:
     """Every key (revoked ones too), by name."""
     return list(session.scalars(select(ApiKey).order_by(ApiKey.name)))
 
 
 def user_for_api_key(session: Session, key: str) -> User | None:
-    """The active service user of a valid, unrevoked key, else ``None``."""
+    """The active service user of a valid, unrevoked key, else ``None``.
+
+    Records when the key was last used, to :data:`LAST_USED_RESOLUTION`: most requests
+    only read, and the guarded UPDATE keeps concurrent requests from writing twice.
+    """
     if not key:
         return None
     row = session.scalar(select(ApiKey).where(ApiKey.key_hash == hash_api_key(key)))
     if row is None or row.revoked_at is not None or not row.user.is_active:
         return None
+    now = utcnow()
+    cutoff = now - LAST_USED_RESOLUTION
+    if row.last_used_at is None or row.last_used_at <= cutoff:
+        session.execute(
+            update(ApiKey)
+            .where(ApiKey.id == row.id)
+            .where((ApiKey.last_used_at.is_(None)) | (ApiKey.last_used_at <= cutoff))
+            .values(last_used_at=now)
+            .execution_options(synchronize_session=False))
+        session.commit()
     return row.user

@@ -1,4 +1,5 @@
-"""HTML pages: login, patients, the new-analysis form, results, report, exports, audit.
+"""HTML pages: login, patients, the new-analysis form, results, report, exports
+(the administration pages are in :mod:`app.web.admin`).
 
 Routes are thin: they parse the form, call the services and render a template. Every
 form post carries the session's CSRF token. Invalid input re-renders the form with a
@@ -466,15 +467,3 @@ def analysis_export(analysis_id: Id, fmt: Literal["json", "csv"], user: PageUser
     body = writer(analyses_service.analysis_public(a))
     return attachment(body.encode(), media_type, f"hipstress-analysis-{a.id}.{fmt}")
 
-
-# --- administration ------------------------------------------------------------------
-
-@router.get("/admin/audit")
-def audit_page(request: Request, user: PageUser, session: SessionDep,
-               page: Annotated[int, Query(ge=1, le=100000)] = 1) -> Response:
-    if not user.is_admin:
-        raise Forbidden("only administrators may read the audit trail")
-    per_page = 100
-    events = audit.recent(session, limit=per_page, offset=(page - 1) * per_page)
-    return render(request, "audit.html", {"events": events, "page": page,
-                                          "more": len(events) == per_page})

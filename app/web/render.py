@@ -13,6 +13,7 @@ from markupsafe import Markup, escape
 from app.core.formatting import fmt_criterion, fmt_quantity
 from app.core.security import csrf_matches, new_csrf_token
 from app.services.errors import Forbidden
+from app.services.passwords import POLICY_HINT
 from app.services.readings import current_results, summary
 
 __all__ = ["attachment", "symbol", "typeset", "make_templates", "render", "error_page",
@@ -52,6 +53,7 @@ def make_templates(directory: str) -> Jinja2Templates:
     t = Jinja2Templates(directory=directory)
     t.env.globals["csrf_token"] = csrf_token
     t.env.globals["summary_of"] = _summary_of
+    t.env.globals["password_policy"] = POLICY_HINT
     t.env.filters["symbol"] = symbol
     t.env.filters["typeset"] = typeset
     t.env.filters["q"] = lambda value, key: fmt_quantity(key, value)

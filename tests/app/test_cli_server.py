@@ -55,7 +55,7 @@ def test_users_and_api_keys(tmp_path: Path) -> None:
 
     # the key works over HTTP until it is revoked
     port = free_port()
-    env = _env(tmp_path) | {"HIPSTRESS_ADMIN_PASSWORD": "first-admin-pw"}
+    env = _env(tmp_path) | {"HIPSTRESS_ADMIN_PASSWORD": "first-keeper-pw"}
     proc = subprocess.Popen([HIPSTRESS, "serve", "--port", str(port)], env=env, cwd=tmp_path,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:

@@ -14,7 +14,7 @@ import sys
 import pytest
 from pypdf import PdfReader
 
-from tests.conftest import HIP_A, HIP_A_NECROSIS, LiveServer, csrf_from
+from tests.conftest import ADMIN_PASSWORD, HIP_A, HIP_A_NECROSIS, LiveServer, csrf_from
 
 CRITERIA = ["centre_edge_angle", "stress_gradient", "peak_stress"]
 CLI_HIP_A = ["--l-mm", "199.1", "--c-mm", "60.9", "--h-mm", "143.1", "--z-mm", "60.6",
@@ -127,7 +127,7 @@ def test_necrosis_outside_validity_is_not_the_intact_reading(live_server: LiveSe
     assert all("necrotic head could not be evaluated" in k["reason"] for k in not_eval)
     assert a["summary"]["pmax_bw"] is None and a["summary"]["intact"]["pmax_bw"] > 3000
     assert a["results"]["classification_intact"]["overall"] == "at_risk"
-    with live_server.browser_client("admin", "admin-password-1") as b:
+    with live_server.browser_client("admin", ADMIN_PASSWORD) as b:
         page = b.get(f"/analyses/{a['id']}").text
     assert 'id="reading-incomplete"' in page and "necrotic head not evaluated" in page
 

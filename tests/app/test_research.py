@@ -12,7 +12,7 @@ import httpx
 import pytest
 
 from hipmodel.optimisation import CRITERIA, PatientGeometry, optimise
-from tests.conftest import HIP_A, LiveServer
+from tests.conftest import ADMIN_PASSWORD, HIP_A, LiveServer
 
 HIP_A_PELVIS = {k: HIP_A[k] for k in ("l_mm", "c_mm", "h_mm", "z_mm", "x_mm")}
 
@@ -88,7 +88,7 @@ def test_geometry_from_an_analysis_obeys_record_access(live_server: LiveServer) 
     with live_server.api() as api:
         pid = api.post("/api/v1/patients", json={"identifier": "MUSC-1"}).json()["id"]
         aid = api.post(f"/api/v1/patients/{pid}/analyses", json=HIP_A).json()["id"]
-    with live_server.browser_client("admin", "admin-password-1") as c:
+    with live_server.browser_client("admin", ADMIN_PASSWORD) as c:
         r = c.get("/research/muscles", params={"analysis": aid, "model": "9"})
         assert r.status_code == 200
         assert 'value="199.1"' in r.text and f"analysis #{aid}" in r.text

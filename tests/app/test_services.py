@@ -17,7 +17,7 @@ from app.models import Analysis, AuditEvent
 from app.schemas.inputs import HipInputs
 from app.services import analyses, audit, patients, reports, users
 from app.services.errors import Conflict, Forbidden, InvalidInput, NotFound
-from tests.conftest import HIP_A, HIP_A_NECROSIS, make_database_url
+from tests.conftest import HIP_A, HIP_A_NECROSIS, PASSWORD, make_database_url
 
 BACKENDS = ["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)]
 
@@ -36,7 +36,7 @@ def db(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Database]:
 
 
 def _people(s: Any) -> dict[str, Any]:
-    return {role: users.create_user(s, username=role, role=role, password="password-1")[0]
+    return {role: users.create_user(s, username=role, role=role, password=PASSWORD)[0]
             for role in ("admin", "clinician", "researcher")}
 
 
@@ -44,7 +44,7 @@ def test_visibility_rules(db: Database) -> None:
     with db.session() as s:
         u = _people(s)
         other, _ = users.create_user(s, username="clin2", role="clinician",
-                                     password="password-2")
+                                     password=PASSWORD + "x")
         p = patients.create_patient(s, patients.PatientData(identifier="V-1"),
                                     user=u["clinician"])
         a = analyses.create_analysis(s, HipInputs(**HIP_A), user=u["clinician"],
@@ -148,11 +148,11 @@ def test_accounts_and_keys(db: Database) -> None:
         u, pw = users.create_user(s, username="doc", role="clinician")
         assert users.authenticate(s, "doc", pw) is not None
         with pytest.raises(InvalidInput):
-            users.change_password(s, u, current="nope", new="long-enough")
+            users.change_password(s, u, current="nope", new="orchid-lantern-9")
         with pytest.raises(InvalidInput):
             users.change_password(s, u, current=pw, new="short")
-        users.change_password(s, u, current=pw, new="long-enough")
-        assert users.authenticate(s, "doc", "long-enough") is not None
+        users.change_password(s, u, current=pw, new="orchid-lantern-9")
+        assert users.authenticate(s, "doc", "orchid-lantern-9") is not None
         assert users.authenticate(s, "doc", pw) is None
         k = users.create_api_key(s, name="his", role="researcher")
         stored = users.list_api_keys(s)[0]
@@ -169,7 +169,7 @@ def test_concurrent_writers_on_sqlite(tmp_path: Path) -> None:
     db = Database(f"sqlite:///{tmp_path / 'c.db'}")
     db.migrate()
     with db.session() as s:
-        doc, _ = users.create_user(s, username="doc", role="clinician", password="password-1")
+        doc, _ = users.create_user(s, username="doc", role="clinician", password=PASSWORD)
         pid = patients.create_patient(s, patients.PatientData(identifier="W-1"), user=doc).id
     errors: list[BaseException] = []
 
