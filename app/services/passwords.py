@@ -3,7 +3,7 @@
 Three rules, checked in this order, each with a message that names it:
 
 1. at least :data:`MIN_LENGTH` characters (and at most :data:`MAX_LENGTH`);
-2. not containing the user name (ignoring case);
+2. not containing the user name (ignoring case; names under 3 characters excepted);
 3. not a common or easily guessed password: a `zxcvbn <https://pypi.org/project/zxcvbn/>`_
    strength score of at least :data:`MIN_SCORE` out of 4. zxcvbn ranks a password against
    its frequency lists (common passwords, words, names), keyboard patterns, repeats,
@@ -24,7 +24,7 @@ MAX_LENGTH = 256
 MIN_SCORE = 3
 #: zxcvbn's run time grows with the length; its authors suggest scoring a prefix.
 _SCORED_PREFIX = 100
-#: Shorter user names (``"al"``) occur by chance in good passwords; only equality counts.
+#: Shorter user names (``"al"``) occur by chance in good passwords, so they do not count.
 _MIN_NAME_IN_PASSWORD = 3
 
 #: One line for the password forms.
@@ -56,8 +56,7 @@ def check_password(password: str, username: str, *, field: str = "password") -> 
         raise InvalidInput(f"the password must have at most {MAX_LENGTH} characters",
                            field=field)
     name = username.strip().casefold()
-    folded = password.casefold()
-    if name and (folded == name or (len(name) >= _MIN_NAME_IN_PASSWORD and name in folded)):
+    if len(name) >= _MIN_NAME_IN_PASSWORD and name in password.casefold():
         raise InvalidInput("the password must not contain the user name", field=field)
     result = zxcvbn(password[:_SCORED_PREFIX], user_inputs=[username])
     if int(result["score"]) < MIN_SCORE:

@@ -7,6 +7,7 @@ from datetime import timedelta
 
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
+from sqlalchemy.orm.attributes import set_committed_value
 
 from app.core.security import (
     api_key_prefix,
@@ -330,4 +331,6 @@ def user_for_api_key(session: Session, key: str) -> User | None:
             .values(last_used_at=now)
             .execution_options(synchronize_session=False))
         session.commit()
+        # The row object was not part of the UPDATE; show it the value without a reload.
+        set_committed_value(row, "last_used_at", now)
     return row.user
