@@ -133,6 +133,7 @@ def _users_add(args: argparse.Namespace) -> int:
     print(f"created {user.role} {user.username!r}")
     if not args.password_stdin:
         print(f"password: {pw}")
+        print("(a one-time password: it must be changed at the first login)", file=sys.stderr)
     return 0
 
 
@@ -145,6 +146,7 @@ def _users_reset(args: argparse.Namespace) -> int:
     print(f"password of {args.username!r} reset")
     if not args.password_stdin:
         print(f"password: {pw}")
+    print("(a one-time password: it must be changed at the first login)", file=sys.stderr)
     return 0
 
 
