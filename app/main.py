@@ -26,6 +26,7 @@ from app.core.db import Database
 from app.core.headers import SecurityHeadersMiddleware
 from app.core.logging import RequestLogMiddleware
 from app.services import reports
+from app.web.admin import router as admin_router
 from app.web.archive import router as archive_pages_router
 from app.web.pages import router as pages_router
 from app.web.render import make_templates
@@ -126,6 +127,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     else:
         app.include_router(viewer_router)
     # ----------------------------------------------------------------------------------
+    app.include_router(admin_router)
     app.include_router(pages_router)
     app.include_router(research_router)
     app.include_router(archive_pages_router)

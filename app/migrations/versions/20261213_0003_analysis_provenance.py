@@ -2,7 +2,7 @@
 differs from the file
 
 Revision ID: 0003_provenance
-Revises: 0002
+Revises: 0003
 Create Date: 2026-12-13 09:00:00
 """
 
@@ -12,7 +12,7 @@ import sqlalchemy as sa
 from alembic import op
 
 revision: str = "0003_provenance"
-down_revision: str | None = "0002"
+down_revision: str | None = "0003"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
