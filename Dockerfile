@@ -22,6 +22,9 @@ COPY hipmodel ./hipmodel
 COPY app ./app
 COPY templates ./templates
 COPY static ./static
+# The model documentation that /help cites and /help/models shows.
+COPY docs/models.md ./docs/models.md
+COPY docs/figures ./docs/figures
 COPY alembic.ini ./
 RUN pip install -e . \
     && useradd --system --uid 10001 --home-dir /srv/hipstress hipstress \

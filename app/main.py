@@ -20,15 +20,17 @@ from starlette.concurrency import run_in_threadpool
 from starlette.middleware.sessions import SessionMiddleware
 
 from app.api.errors import install_exception_handlers
-from app.api.routes import analyses, compute, health, patients
+from app.api.routes import analyses, compute, docs, health, patients
 from app.core.config import Settings, get_settings
 from app.core.db import Database
 from app.core.headers import SecurityHeadersMiddleware
 from app.core.logging import RequestLogMiddleware
 from app.services import reports
+from app.web.help import router as help_router
 from app.web.pages import router as pages_router
 from app.web.render import make_templates
 from app.web.research import router as research_router
+from app.web.site import router as site_router
 
 __all__ = ["create_app", "app"]
 
@@ -92,6 +94,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         ),
         openapi_tags=TAGS,
         lifespan=lifespan,
+        docs_url=None,  # served from the product's own files by app/api/routes/docs.py
+        redoc_url=None,
     )
     app.state.settings = settings
     app.state.db = db
@@ -124,6 +128,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # ----------------------------------------------------------------------------------
     app.include_router(pages_router)
     app.include_router(research_router)
+    app.include_router(help_router)
+    app.include_router(site_router)
+    docs.install(app)
     app.mount("/static", StaticFiles(directory=str(settings.static_dir)), name="static")
     return app
 

@@ -5,8 +5,9 @@ from __future__ import annotations
 from datetime import date, datetime
 
 from sqlalchemy import Date, ForeignKey, String, Text
-from sqlalchemy.orm import Mapped, mapped_column
+from sqlalchemy.orm import Mapped, mapped_column, validates
 
+from app.core.text import search_key
 from app.models.base import Base, UTCDateTime, utcnow
 
 __all__ = ["Patient", "SEXES", "SIDES"]
@@ -23,6 +24,10 @@ class Patient(Base):
     id: Mapped[int] = mapped_column(primary_key=True)
     identifier: Mapped[str] = mapped_column(String(64), unique=True)
     name: Mapped[str | None] = mapped_column(String(200), default=None)
+    #: ``name`` without accents and case (:func:`app.core.text.search_key`), kept in step
+    #: by :meth:`_name_changed`, so that a plain LIKE finds "Žiga" for "ziga" on SQLite
+    #: and PostgreSQL alike.
+    name_search: Mapped[str | None] = mapped_column(String(400), default=None)
     sex: Mapped[str | None] = mapped_column(String(16), default=None)
     birth_date: Mapped[date | None] = mapped_column(Date, default=None)
     side: Mapped[str | None] = mapped_column(String(8), default=None)
@@ -32,6 +37,11 @@ class Patient(Base):
     updated_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow, onupdate=utcnow)
     deleted_at: Mapped[datetime | None] = mapped_column(UTCDateTime, default=None)
     deleted_by: Mapped[int | None] = mapped_column(ForeignKey("users.id"), default=None)
+
+    @validates("name")
+    def _name_changed(self, _key: str, value: str | None) -> str | None:
+        self.name_search = search_key(value)
+        return value
 
     @property
     def is_deleted(self) -> bool:

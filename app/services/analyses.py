@@ -30,6 +30,9 @@ __all__ = [
     "get_analysis_for_user",
     "list_patient_analyses",
     "list_analyses_for_user",
+    "patients_of",
+    "SORTS",
+    "READING_RANK",
     "analysis_public",
     "history",
 ]
@@ -121,12 +124,13 @@ def create_analysis(session: Session, inputs: HipInputs, *, user: User,
 
 
 def _page(session: Session, stmt: Select[Analysis], limit: int, offset: int,
-          current_only: bool) -> tuple[list[Analysis], int]:
+          current_only: bool, descending: bool = True) -> tuple[list[Analysis], int]:
     # Current analyses first (newest first), then the superseded ones.
     if current_only:
         stmt = stmt.where(Analysis.superseded_by.is_(None))
     total = session.scalar(select(func.count()).select_from(stmt.subquery())) or 0
-    order = (Analysis.superseded_by.is_not(None), Analysis.id.desc())
+    order = (Analysis.superseded_by.is_not(None),
+             Analysis.id.desc() if descending else Analysis.id.asc())
     rows = session.scalars(stmt.order_by(*order).limit(limit).offset(offset))
     return list(rows), int(total)
 
@@ -141,11 +145,32 @@ def list_patient_analyses(session: Session, patient_id: int, user: User, *,
     return _page(session, stmt, limit, offset, current_only)
 
 
+#: Sort orders of :func:`list_analyses_for_user`.
+SORTS = ("date", "identifier", "reading")
+#: Rank of a reading when sorting by it, most urgent highest: an incomplete reading
+#: (a criterion not evaluated) needs a look first.
+READING_RANK = {"normal": 0, "borderline": 1, "dysplastic": 2, "at_risk": 3, "incomplete": 4}
+
+
 def list_analyses_for_user(session: Session, user: User, *, limit: int = 20,
-                           offset: int = 0,
-                           current_only: bool = False) -> tuple[list[Analysis], int]:
-    """Every analysis ``user`` may see, ordered as :func:`list_patient_analyses`, and the
-    total count."""
+                           offset: int = 0, current_only: bool = False,
+                           sort: str = "date",
+                           descending: bool = True) -> tuple[list[Analysis], int]:
+    """Every analysis ``user`` may see, one page of it, and the total count.
+
+    Parameters
+    ----------
+    sort : {"date", "identifier", "reading"}
+        ``"date"``: current analyses first, then the superseded ones, each by date (as
+        :func:`list_patient_analyses`). ``"identifier"``: by the patient's identifier
+        (analyses without a patient last; only for users who may see patients, else by
+        date). ``"reading"``: by the reading of the hip as it is shown
+        (:data:`READING_RANK`). Ties go newest first.
+    descending : bool
+        Newest / last identifier / most urgent reading first.
+    """
+    if sort not in SORTS:
+        raise InvalidInput(f"sort must be one of {', '.join(SORTS)}", field="sort")
     stmt = select(Analysis)
     if not user.is_admin:
         own_anonymous = (Analysis.patient_id.is_(None)) & (Analysis.created_by == user.id)
@@ -154,7 +179,50 @@ def list_analyses_for_user(session: Session, user: User, *, limit: int = 20,
             stmt = stmt.where(own_anonymous | Analysis.patient_id.in_(live))
         else:
             stmt = stmt.where(own_anonymous)
-    return _page(session, stmt, limit, offset, current_only)
+    if sort == "identifier" and user.may_see_patients:
+        return _page_by_identifier(session, stmt, limit, offset, current_only, descending)
+    if sort == "reading":
+        return _page_by_reading(session, stmt, limit, offset, current_only, descending)
+    return _page(session, stmt, limit, offset, current_only, descending)
+
+
+def _page_by_identifier(session: Session, stmt: Select[Analysis], limit: int, offset: int,
+                        current_only: bool,
+                        descending: bool) -> tuple[list[Analysis], int]:
+    if current_only:
+        stmt = stmt.where(Analysis.superseded_by.is_(None))
+    total = session.scalar(select(func.count()).select_from(stmt.subquery())) or 0
+    ident = Patient.identifier.desc() if descending else Patient.identifier.asc()
+    # Without a patient there is no identifier: such analyses come last either way.
+    stmt = (stmt.outerjoin(Patient, Patient.id == Analysis.patient_id)
+            .order_by(Analysis.patient_id.is_(None), ident, Analysis.id.desc()))
+    return list(session.scalars(stmt.limit(limit).offset(offset))), int(total)
+
+
+def _page_by_reading(session: Session, stmt: Select[Analysis], limit: int, offset: int,
+                     current_only: bool, descending: bool) -> tuple[list[Analysis], int]:
+    # The reading shown may be re-derived from the stored numbers (older records), so it
+    # is not a column: rank every visible analysis here, then load one page of them.
+    if current_only:
+        stmt = stmt.where(Analysis.superseded_by.is_(None))
+    ids = stmt.with_only_columns(Analysis.id, Analysis.inputs, Analysis.results)
+    ranked = []
+    for aid, inputs, results in session.execute(ids):
+        reading = summary(current_results(inputs, results))["reading"]
+        ranked.append((READING_RANK.get(reading, -1), aid))
+    ranked.sort(key=lambda t: (-t[0] if descending else t[0], -t[1]))
+    page = [aid for _, aid in ranked[offset:offset + limit]]
+    found = {a.id: a for a in session.scalars(select(Analysis).where(Analysis.id.in_(page)))}
+    return [found[i] for i in page if i in found], len(ranked)
+
+
+def patients_of(session: Session, analyses: list[Analysis], user: User) -> dict[int, Patient]:
+    """The patients of ``analyses`` by id, for showing their identifier and side (empty
+    for users who may not see patient records)."""
+    ids = {a.patient_id for a in analyses if a.patient_id is not None}
+    if not ids or not user.may_see_patients:
+        return {}
+    return {p.id: p for p in session.scalars(select(Patient).where(Patient.id.in_(ids)))}
 
 
 def history(session: Session, a: Analysis, user: User) -> list[Analysis]:

@@ -13,6 +13,7 @@ from sqlalchemy import func, or_, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from app.core.text import search_key
 from app.models import Patient, User, utcnow
 from app.services import audit
 from app.services.errors import Conflict, Forbidden, NotFound
@@ -99,21 +100,29 @@ def get_patient_for_user(session: Session, patient_id: int, user: User) -> Patie
     return p
 
 
+def _like_escape(text: str) -> str:
+    """``text`` as a literal inside a LIKE pattern (``%``, ``_`` and ``\\`` escaped)."""
+    return text.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_")
+
+
 def search_patients(session: Session, user: User, *, query: str | None = None,
                     limit: int = 20, offset: int = 0,
                     include_deleted: bool = False) -> tuple[list[Patient], int]:
-    """Patients matching ``query`` (identifier prefix or name substring, case-insensitive),
-    newest first, with the total count for pagination."""
+    """Patients matching ``query``, newest first, with the total count for pagination.
+
+    A patient matches when ``query`` is part of the identifier (case-insensitive) or of
+    the name, where accents and case do not matter either ("ziga" finds "Žiga Šimenc",
+    through the normalised column ``name_search``).
+    """
     require_patient_access(user)
     stmt = select(Patient)
     if not (include_deleted and user.is_admin):
         stmt = stmt.where(Patient.deleted_at.is_(None))
     q = (query or "").strip()
     if q:
-        esc = q.lower().replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_")
         stmt = stmt.where(or_(
-            func.lower(Patient.identifier).like(f"{esc}%", escape="\\"),
-            func.lower(Patient.name).like(f"%{esc}%", escape="\\"),
+            func.lower(Patient.identifier).like(f"%{_like_escape(q.lower())}%", escape="\\"),
+            Patient.name_search.like(f"%{_like_escape(search_key(q) or '')}%", escape="\\"),
         ))
     total = session.scalar(select(func.count()).select_from(stmt.subquery())) or 0
     rows = session.scalars(stmt.order_by(Patient.id.desc()).limit(limit).offset(offset))

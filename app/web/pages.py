@@ -337,16 +337,27 @@ def _form_context(user: Any, patient: Patient | None, previous: Analysis | None,
 @router.get("/analyses")
 def analysis_list(request: Request, user: PageUser, session: SessionDep,
                   page: Annotated[int, Query(ge=1, le=100000)] = 1,
-                  show_all: Annotated[bool, Query(alias="all")] = False) -> Response:
+                  show_all: Annotated[bool, Query(alias="all")] = False,
+                  sort: Annotated[Literal["date", "identifier", "reading"], Query()] = "date",
+                  order: Annotated[Literal["asc", "desc"], Query()] = "desc") -> Response:
     per_page = 25
+    if sort == "identifier" and not user.may_see_patients:
+        sort = "date"
     items, total = analyses_service.list_analyses_for_user(
         session, user, limit=per_page, offset=(page - 1) * per_page,
-        current_only=not show_all)
+        current_only=not show_all, sort=sort, descending=order == "desc")
+
+    def query_for(n: int = 1, **change: str) -> str:
+        q = {"page": n, "all": "true" if show_all else "", "sort": sort, "order": order}
+        q.update(change)
+        defaults = {"page": 1, "all": "", "sort": "date", "order": "desc"}
+        return "?" + urlencode({k: v for k, v in q.items() if v != defaults[k]})
+
     return render(request, "analyses.html", {
         "analyses": items, "total": total, "page": page, "show_all": show_all,
-        "pages": max(1, math.ceil(total / per_page)),
-        "query_for": lambda n: "?" + urlencode(
-            {k: v for k, v in {"page": n, "all": "true" if show_all else ""}.items() if v})})
+        "pages": max(1, math.ceil(total / per_page)), "sort": sort, "order": order,
+        "patients": analyses_service.patients_of(session, items, user),
+        "query_for": query_for})
 
 
 @router.get("/analyses/new")

@@ -39,13 +39,15 @@ async def search_patients(
     request: Request,
     user: CurrentUser,
     session: SessionDep,
-    query: Annotated[str | None, Query(max_length=200,
-                                       description="identifier prefix or part of the name")]
+    query: Annotated[str | None, Query(
+        max_length=200,
+        description="part of the identifier or of the name (accents and case ignored)")]
     = None,
     limit: Limit = 20,
     offset: Offset = 0,
 ) -> Any:
-    """Patients whose identifier starts with, or whose name contains, ``query``."""
+    """Patients whose identifier or name contains ``query`` (the name compared without
+    accents and case: ``ziga`` finds "Žiga Šimenc")."""
     items, total = await get_database(request).run(
         patients_service.search_patients, session, user, query=query, limit=limit,
         offset=offset)

@@ -1,0 +1,61 @@
+"""``/docs`` (Swagger UI) and ``/redoc`` without the internet.
+
+FastAPI's own pages load Swagger UI and ReDoc from a CDN, which a hospital network may
+block and which sends every visit to a third party. Here the same pages load their
+scripts and styles from this server: the assets of the maintained ``fastapi-offline``
+package (MIT; Swagger UI Apache-2.0, ReDoc MIT), served under :data:`ASSETS_URL`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import fastapi_offline
+from fastapi import FastAPI
+from fastapi.openapi.docs import (
+    get_redoc_html,
+    get_swagger_ui_html,
+    get_swagger_ui_oauth2_redirect_html,
+)
+from fastapi.responses import HTMLResponse
+from fastapi.staticfiles import StaticFiles
+
+__all__ = ["install", "ASSETS_DIR", "ASSETS_URL"]
+
+#: Swagger UI and ReDoc files shipped by fastapi-offline.
+ASSETS_DIR = Path(fastapi_offline.__file__).resolve().parent / "static"
+#: Where they are served (under /static/, so they are cached like the product's own).
+ASSETS_URL = "/static/api-docs"
+_FAVICON = "/static/favicon.svg"
+
+
+def install(app: FastAPI) -> None:
+    """Add ``/docs``, its OAuth2 redirect page and ``/redoc`` to ``app``, which must be
+    built with ``docs_url=None, redoc_url=None``, and mount their assets.
+
+    Call it before mounting ``/static`` so that :data:`ASSETS_URL` is matched first.
+    """
+    openapi_url = str(app.openapi_url)
+    oauth2_url = str(app.swagger_ui_oauth2_redirect_url)
+    app.mount(ASSETS_URL, StaticFiles(directory=str(ASSETS_DIR)), name="api-docs-assets")
+
+    @app.get("/docs", include_in_schema=False)
+    async def swagger_ui() -> HTMLResponse:
+        return get_swagger_ui_html(
+            openapi_url=openapi_url, title=f"{app.title} – API (Swagger UI)",
+            oauth2_redirect_url=oauth2_url,
+            swagger_js_url=f"{ASSETS_URL}/swagger-ui-bundle.js",
+            swagger_css_url=f"{ASSETS_URL}/swagger-ui.css",
+            swagger_favicon_url=_FAVICON,
+            swagger_ui_parameters=app.swagger_ui_parameters)
+
+    @app.get(oauth2_url, include_in_schema=False)
+    async def swagger_ui_redirect() -> HTMLResponse:
+        return get_swagger_ui_oauth2_redirect_html()
+
+    @app.get("/redoc", include_in_schema=False)
+    async def redoc() -> HTMLResponse:
+        return get_redoc_html(
+            openapi_url=openapi_url, title=f"{app.title} – API (ReDoc)",
+            redoc_js_url=f"{ASSETS_URL}/redoc.standalone.js",
+            redoc_favicon_url=_FAVICON, with_google_fonts=False)
