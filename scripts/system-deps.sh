@@ -1,9 +1,13 @@
 #!/usr/bin/env bash
-# Installs the Debian packages the product and its tests need (Chromium for the browser
-# tests, Pango/HarfBuzz and a font for WeasyPrint) when they are missing and we may.
+# Installs the Debian packages HIPSTRESS needs when they are missing and we may:
+# `system-deps.sh` Pango/HarfBuzz and a font for WeasyPrint (the PDF reports);
+# `system-deps.sh test` also Chromium for the browser tests.
 set -euo pipefail
+want=${1:-serve}
 need=()
-command -v chromium >/dev/null 2>&1 || need+=(chromium)
+if [ "$want" = test ]; then
+    command -v chromium >/dev/null 2>&1 || need+=(chromium)
+fi
 for lib in libpango-1.0-0 libpangoft2-1.0-0 libharfbuzz-subset0 fonts-dejavu-core; do
     dpkg -s "$lib" >/dev/null 2>&1 || need+=("$lib")
 done

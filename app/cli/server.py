@@ -78,7 +78,7 @@ def _serve(args: argparse.Namespace) -> int:
 
     from app.core.config import get_settings
     from app.core.logging import configure_logging
-    from app.services.users import ensure_admin
+    from app.services.users import ensure_admin, list_users
 
     settings = get_settings()
     try:
@@ -88,16 +88,31 @@ def _serve(args: argparse.Namespace) -> int:
     configure_logging(settings.log_level, json_lines=settings.log_json)
     db = _database()
     with db.session() as session:
+        first_start = not any(not u.is_service for u in list_users(session))
         pw = ensure_admin(session, settings.admin_password)
     db.dispose()
-    if pw is not None:
-        print("Created the administrator account 'admin' with the one-time password:\n"
-              f"    {pw}\nChange it after logging in (hipstress users reset admin).",
-              flush=True)
-    print(f"HIPSTRESS serving on http://{args.host}:{args.port}/", flush=True)
+    print(_login_banner(args.host, args.port, pw, first_start), flush=True)
     uvicorn.run("app.main:app", host=args.host, port=args.port, workers=args.workers,
                 access_log=False, log_config=None, proxy_headers=False)
     return 0
+
+
+def _login_banner(host: str, port: int, password: str | None, first_start: bool) -> str:
+    """The first thing ``serve`` prints: where to open the application, as whom to log
+    in and where that account's password is."""
+    shown = "127.0.0.1" if host in ("0.0.0.0", "::", "") else host
+    url = f"http://{shown}:{port}/"
+    head = f"HIPSTRESS serving on {url} - open it in a browser and log in"
+    if password is not None:
+        return (f"{head} as user 'admin' with this one-time password:\n    {password}\n"
+                "You will be asked to replace it at the first login "
+                "(lost it? hipstress users reset admin).")
+    if first_start:
+        return (f"{head} as user 'admin' with the password set in "
+                "HIPSTRESS_ADMIN_PASSWORD.")
+    return (f"{head} with your account. The administrator 'admin' was given a one-time "
+            "password at the first start; lost it? hipstress users reset admin "
+            "(prints a new one).")
 
 
 def _call(fn: Any, **kwargs: Any) -> tuple[Any, int]:
