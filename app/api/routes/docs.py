@@ -8,6 +8,9 @@ package (MIT; Swagger UI Apache-2.0, ReDoc MIT), served under :data:`ASSETS_URL`
 
 from __future__ import annotations
 
+import base64
+import hashlib
+import re
 from pathlib import Path
 
 import fastapi_offline
@@ -29,6 +32,28 @@ ASSETS_URL = "/static/api-docs"
 _FAVICON = "/static/favicon.svg"
 
 
+_INLINE_SCRIPT = re.compile(r"<script>(.*?)</script>", re.S)
+
+
+def _with_csp(page: HTMLResponse) -> HTMLResponse:
+    """``page`` with a Content-Security-Policy that lets it load only from this server.
+
+    The pages' own inline start-up scripts are allowed by their hashes. Nothing else
+    leaves the server either: ReDoc's footer logo, which it fetches from its vendor's
+    CDN, is refused by the browser before any request (the logo hides itself).
+    """
+    body = bytes(page.body).decode()
+    hashes = " ".join(
+        "'sha256-" + base64.b64encode(hashlib.sha256(m.encode()).digest()).decode() + "'"
+        for m in _INLINE_SCRIPT.findall(body))
+    page.headers["Content-Security-Policy"] = (
+        f"default-src 'self'; script-src 'self' {hashes}; "
+        "style-src 'self' 'unsafe-inline'; img-src 'self' data:; font-src 'self' data:; "
+        "worker-src 'self' blob:; connect-src 'self'; frame-ancestors 'self'; "
+        "base-uri 'none'; form-action 'self'")
+    return page
+
+
 def install(app: FastAPI) -> None:
     """Add ``/docs``, its OAuth2 redirect page and ``/redoc`` to ``app``, which must be
     built with ``docs_url=None, redoc_url=None``, and mount their assets.
@@ -41,21 +66,21 @@ def install(app: FastAPI) -> None:
 
     @app.get("/docs", include_in_schema=False)
     async def swagger_ui() -> HTMLResponse:
-        return get_swagger_ui_html(
+        return _with_csp(get_swagger_ui_html(
             openapi_url=openapi_url, title=f"{app.title} – API (Swagger UI)",
             oauth2_redirect_url=oauth2_url,
             swagger_js_url=f"{ASSETS_URL}/swagger-ui-bundle.js",
             swagger_css_url=f"{ASSETS_URL}/swagger-ui.css",
             swagger_favicon_url=_FAVICON,
-            swagger_ui_parameters=app.swagger_ui_parameters)
+            swagger_ui_parameters=app.swagger_ui_parameters))
 
     @app.get(oauth2_url, include_in_schema=False)
     async def swagger_ui_redirect() -> HTMLResponse:
-        return get_swagger_ui_oauth2_redirect_html()
+        return _with_csp(get_swagger_ui_oauth2_redirect_html())
 
     @app.get("/redoc", include_in_schema=False)
     async def redoc() -> HTMLResponse:
-        return get_redoc_html(
+        return _with_csp(get_redoc_html(
             openapi_url=openapi_url, title=f"{app.title} – API (ReDoc)",
             redoc_js_url=f"{ASSETS_URL}/redoc.standalone.js",
-            redoc_favicon_url=_FAVICON, with_google_fonts=False)
+            redoc_favicon_url=_FAVICON, with_google_fonts=False))
