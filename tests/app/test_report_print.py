@@ -36,7 +36,7 @@ def _pdf(db: Database, values: dict[str, Any], side: str | None, mrn: str) -> li
     env = make_templates(str(ROOT / "templates")).env
     with db.session() as s:
         user, _ = users.create_user(s, username=f"clin-{mrn.lower()}", role="clinician",
-                                    password="password-1")
+                                    password="figure-kestrel-29")
         p = patients.create_patient(s, patients.PatientData(identifier=mrn, side=side),
                                     user=user)
         a = analyses.create_analysis(s, HipInputs(**values), user=user, patient_id=p.id)

@@ -82,7 +82,7 @@ def _first_line(tmp: Path, extra: dict[str, str]) -> str:
 
 
 def test_first_message_says_how_to_log_in(tmp_path: Path) -> None:
-    first = _first_line(tmp_path, {"HIPSTRESS_ADMIN_PASSWORD": "given-admin-pw-1"})
+    first = _first_line(tmp_path, {"HIPSTRESS_ADMIN_PASSWORD": "given-kestrel-hips-31"})
     assert "log in as user 'admin'" in first and "HIPSTRESS_ADMIN_PASSWORD" in first
     again = _first_line(tmp_path, {})
     assert "with your account" in again and "hipstress users reset admin" in again
