@@ -6,8 +6,12 @@ equivalent of Daniel 2004, Tab. 5.1); ``--model all`` runs both muscle models. W
 keys ``model``, ``criterion``, ``R_components_bw`` ([x, y, z], model frame),
 ``R_bw``, ``theta_R_deg``, ``synergism_index``, ``muscle_forces_N`` (name → force),
 ``muscle_stresses_MPa``, ``residual`` [N·m], ``objective``, ``method``,
-``global_optimum``, ``solve_time_s``, ``status`` and ``body_weight_n``. An unknown
-model or criterion, bad radiograph parameters, or a failed solve exit with code 2.
+``global_optimum``, ``solve_time_s``, ``status`` and ``body_weight_n``. On the reference
+geometry every result also carries ``published``: the row of Daniel 2004, Tab. 5.1
+(``R_components_bw``, ``R_bw``, ``synergism_index`` as printed), ``reproduced`` (R_x,
+R_y, R_z and |R| within 0.02 W_B), ``S_reproduced`` (S within 0.1), the two tolerances
+and ``reason`` (why not, or null). An unknown model or criterion, bad radiograph
+parameters, or a failed solve exit with code 2.
 """
 
 from __future__ import annotations
@@ -53,9 +57,18 @@ def register(sub: Any) -> None:
     p.set_defaults(handler=_run)
 
 
-def result_json(result: OptimisationResult) -> dict[str, Any]:
-    """JSON-ready dictionary of one optimisation result."""
-    return {
+def result_json(result: OptimisationResult, *, reference: bool = False) -> dict[str, Any]:
+    """JSON-ready dictionary of one optimisation result.
+
+    Parameters
+    ----------
+    result : OptimisationResult
+        The result.
+    reference : bool, optional
+        True when the result is on the reference geometry of the published scripts: then
+        the published row of Tab. 5.1 is added beside ours (key ``published``).
+    """
+    out = {
         "model": result.model,
         "criterion": result.criterion,
         "R_components_bw": [float(v) for v in result.R_bw],
@@ -72,6 +85,28 @@ def result_json(result: OptimisationResult) -> dict[str, Any]:
         "solve_time_s": result.solve_time,
         "status": result.status,
         "body_weight_n": result.body_weight,
+    }
+    if reference:
+        out["published"] = _published_json(result)
+    return out
+
+
+def _published_json(result: OptimisationResult) -> dict[str, Any] | None:
+    from hipmodel.optimisation import R_TOLERANCE_BW, S_TOLERANCE, compare_published
+
+    cmp = compare_published(result)
+    if cmp is None:
+        return None
+    return {
+        "source": "Daniel 2004, Tab. 5.1",
+        "R_components_bw": list(cmp.published[:3]),
+        "R_bw": cmp.published[3],
+        "synergism_index": cmp.published[4],
+        "reproduced": cmp.reproduced,
+        "S_reproduced": cmp.s_reproduced,
+        "tolerance_R_bw": R_TOLERANCE_BW,
+        "tolerance_S": S_TOLERANCE,
+        "reason": cmp.reason,
     }
 
 
@@ -131,7 +166,7 @@ def _run(args: argparse.Namespace) -> int:
         # reason: "infeasible", "solver_failed" or "check_failed"; field: the criterion.
         return _fail(args, exc.reason, exc.criterion or None, str(exc))
     if args.json:
-        data = [result_json(r) for r in results]
+        data = [result_json(r, reference=geometry is None) for r in results]
         out: Any = data[0] if len(data) == 1 else data
         print(json.dumps(out, indent=2, ensure_ascii=False))
     else:

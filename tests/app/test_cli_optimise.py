@@ -99,3 +99,66 @@ def test_patient_scaling_flags(capsys):
     ref = json.loads(capsys.readouterr().out)
     assert scaled["R_bw"] > ref["R_bw"]
     assert scaled["residual"] < 1e-6
+
+
+# Row labels of tests/data/table_5_1.csv (a copy of the specification's whole published
+# Tab. 5.1) → criterion ids of the registry.
+_LABELS = {"F/Fmax": "F_Fmax1", "(F/Fmax)^2": "F_Fmax2", "F/Mmax": "F_Mmax1",
+           "(F/Mmax)^2": "F_Mmax2", "My(F/Mmax)": "My_F_Mmax1", "My(F/Mmax)^2": "My_F_Mmax2",
+           "double_LP": "double_lp", "GTO_lin": "gto_lin", "GTO_nonlin1": "gto_nonlin1",
+           "GTO_nonlin2": "gto_nonlin2"}
+
+
+def _published_table() -> dict[tuple[str, str], list[float]]:
+    import csv
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "data" / "table_5_1.csv"
+    lines = [line for line in path.read_text().splitlines() if not line.startswith("#")]
+    rows = list(csv.DictReader(lines))
+    out = {}
+    for row in rows:
+        cid = _LABELS.get(row["criterion"], row["criterion"].replace("^", ""))
+        for m in ("9", "27"):
+            out[(m, cid)] = [float(row[f"n{m}_{k}"]) for k in ("Rx", "Ry", "Rz", "R", "S")]
+    return out
+
+
+@pytest.fixture(scope="module")
+def all_rows():
+    proc = run("--model", "all", "--all", "--json")
+    assert proc.returncode == 0, proc.stderr
+    return {(r["model"], r["criterion"]): r for r in json.loads(proc.stdout)}
+
+
+def test_every_published_row_is_shown_beside_ours(all_rows):
+    table = _published_table()
+    assert len(table) == 54
+    reproduced = 0
+    for key, pub in table.items():
+        row = all_rows[key]
+        shown = row["published"]
+        assert shown["R_components_bw"] + [shown["R_bw"], shown["synergism_index"]] == pub
+        ours = row["R_components_bw"] + [row["R_bw"]]
+        ok = all(abs(a - b) <= 0.02 + 1e-9 for a, b in zip(ours, pub[:4], strict=True))
+        assert shown["reproduced"] is ok, key
+        assert shown["S_reproduced"] is (abs(row["synergism_index"] - pub[4]) <= 0.1 + 1e-9)
+        assert shown["tolerance_R_bw"] == 0.02 and shown["tolerance_S"] == 0.1
+        # A reason wherever either check fails, and none where both pass.
+        assert (shown["reason"] is None) is (ok and shown["S_reproduced"]), key
+        assert shown["reason"] is None or "not explained" not in shown["reason"], key
+        reproduced += ok
+    assert reproduced >= 38
+
+
+@pytest.mark.parametrize("key", [("9", "F1"), ("9", "sigma2"), ("27", "F1")])
+def test_specification_rows_are_reproduced(all_rows, key):
+    # hip-models.md §9 quotes these three rows: R and S must agree.
+    shown = all_rows[key]["published"]
+    assert shown["reproduced"] and shown["S_reproduced"]
+
+
+def test_patient_geometry_has_no_published_row(capsys):
+    assert main(["optimise", "--model", "9", "--criterion", "F1", "--json", "--l-mm", "199.1",
+                 "--c-mm", "60.9", "--h-mm", "143.1", "--z-mm", "60.6", "--x-mm", "17.4"]) == 0
+    assert "published" not in json.loads(capsys.readouterr().out)

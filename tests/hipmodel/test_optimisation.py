@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from hipmodel import optimisation as opt
+from hipmodel.muscles import REFERENCE_PELVIS_M
 from hipmodel.optimisation import (
     CRITERIA,
     RESIDUAL_TOLERANCE,
@@ -21,6 +22,8 @@ from hipmodel.optimisation import (
     optimise,
     optimise_all,
 )
+from hipmodel.optimisation import lp as opt_lp
+from hipmodel.optimisation import nonlinear as opt_nl
 from hipmodel.validation import InputRangeError, ModelDomainError
 
 # Daniel M (2004), Mathematical simulation of the hip joint loading, Tab. 5.1, as quoted
@@ -87,7 +90,7 @@ def test_every_result_balances_and_respects_bounds(table, problems, model, crite
     # Recompute the equilibrium from the attachment points, independently of the solver.
     e = (p.femoral - p.pelvic) / np.linalg.norm(p.femoral - p.pelvic, axis=1)[:, None]
     moment = np.cross(p.pelvic, F[:, None] * e).sum(axis=0)
-    l_ref = opt.REFERENCE_PELVIS_M["l"]
+    l_ref = REFERENCE_PELVIS_M["l"]
     w_leg = 0.16 * 800.0
     a = (800.0 * 0.505 * l_ref - w_leg * 0.24 * l_ref) / (800.0 - w_leg)
     moment += np.cross([0.0, 0.0, a], [800.0 - w_leg, 0.0, 0.0])
@@ -155,28 +158,28 @@ def test_interior_point_agrees_with_slsqp(table, problems, model, criterion):
     # optimise() and SLSQP from three starting points.
     res = table[(model, criterion)]
     assert res.method == "interior point" and res.global_optimum
-    s = opt._scaled(problems[model])
-    sm = opt._smooth(s, criterion)
-    runs = [opt._slsqp(sm, sm.from_u(u0), s.b) for u0 in opt._starts(s, 3, 0)]
+    s = opt_lp._scaled(problems[model])
+    sm = opt_nl._smooth(s, criterion)
+    runs = [opt_nl._slsqp(sm, sm.from_u(u0), s.b) for u0 in opt_nl._starts(s, 3, 0)]
     best = min(criterion_value(criterion, problems[model],
-                               problems[model].upper * opt._polish(s, u))
+                               problems[model].upper * opt_lp._polish(s, u))
                for u in runs if u is not None)
     sign = -1.0 if CRITERIA[criterion].sense == "max" else 1.0
     assert sign * res.objective <= sign * best + 1e-6 * abs(best)
     assert sign * res.objective >= sign * best - 1e-3 * abs(best)
 
 
-@pytest.mark.parametrize("criterion", ["gto_nonlin1", "gto_nonlin2", "My_F_Mmax2"])
+@pytest.mark.parametrize("criterion", ["gto_nonlin1", "gto_nonlin2"])
 def test_vertex_enumeration_proves_the_nine_muscle_optimum(table, problems, criterion):
     # Concave criteria on 9 muscles: the optimum is the best of every vertex; the
     # successive-LP local search alone may not beat it.
     res = table[("9", criterion)]
     assert res.global_optimum and "enumeration" in res.method
-    s = opt._scaled(problems["9"])
-    levels = opt._enumeration_levels(s, criterion)
-    pts = opt._basic_solutions(s, levels)
+    s = opt_lp._scaled(problems["9"])
+    levels = opt_nl._enumeration_levels(s, criterion)
+    pts = opt_nl._basic_solutions(s, levels)
     assert len(pts) >= 10
-    best = min(opt._forces_objective(s, criterion, u) for u in pts)
+    best = min(opt_nl._forces_objective(s, criterion, u) for u in pts)
     assert res.objective <= best + 1e-9 * abs(best)
 
 
@@ -272,3 +275,39 @@ def test_every_criterion_on_a_scaled_geometry(hip_a_table, model, criterion):
     assert np.all(res.forces >= 0) and np.all(res.forces <= p.upper)
     if CRITERIA[criterion].kind == "nonlinear" and criterion != "My_F_Mmax2":
         assert res.method != "slsqp"  # the interior point or SLP handled it
+
+
+def test_every_unreproduced_published_row_has_a_reason(table):
+    for key in opt.PUBLISHED_TABLE_5_1:
+        cmp = opt.compare_published(table[key])
+        assert cmp is not None
+        assert (cmp.reason is None) is (cmp.reproduced and cmp.s_reproduced), key
+        assert (cmp.reason is None) is (key not in opt.REASONS), key
+
+
+def test_my_criteria_sign_follows_the_required_moment(problems):
+    # hip-models.md §6: on 9 muscles every M_y has the sign of the required moment, so
+    # My(F/Mmax) has only positive terms (identical to F/Mmax weighted by |M_y|); on 27
+    # muscles the adductors get negative terms (their force is rewarded).
+    p9, p27 = problems["9"], problems["27"]
+    assert np.all(np.sign(p9.moment_arms[:, 1]) == np.sign(p9.required_moment[1]))
+    r9 = optimise(p9, "My_F_Mmax1")
+    assert_allclose(r9.R_bw, optimise(p9, "F_Mmax1").R_bw, atol=0.02)
+    r27 = optimise(p27, "My_F_Mmax1")
+    against = np.sign(p27.moment_arms[:, 1]) != np.sign(p27.required_moment[1])
+    assert against.any() and np.any(r27.forces[against] > 0.5 * p27.upper[against])
+
+
+def test_published_mmax_rows_follow_the_force_bound_reading(problems):
+    # The documented reason for the F/Mmax rows: with M_max,i = σ_max A_i (r_i × e_i)
+    # the published 9-muscle F/Mmax row (S = 0.27) and both (F/Mmax)^2 rows come out.
+    for model, criterion, s_tol in (("9", "F_Mmax1", 0.02), ("9", "F_Mmax2", None),
+                                    ("27", "F_Mmax2", None)):
+        p = problems[model]
+        q = dataclasses.replace(p, muscles=dataclasses.replace(p.muscles,
+                                                               f_max=np.asarray(p.upper)))
+        res = optimise(q, criterion)
+        pub = opt.PUBLISHED_TABLE_5_1[(model, criterion)]
+        assert_allclose([*res.R_bw, res.R_bw_magnitude], pub[:4], atol=0.015)
+        if s_tol is not None:
+            assert abs(res.synergism_index - pub[4]) <= s_tol
