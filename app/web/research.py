@@ -29,7 +29,13 @@ from app.services import audit
 from app.services.research import GEOMETRY_FIELDS, MuscleStudy, activation_matrix, muscle_study
 from app.web.pages import HIP_FIELDS, form_fields, parse_number
 from app.web.render import attachment, error_page, render
-from hipmodel.optimisation import CRITERIA, MODELS
+from hipmodel.optimisation import (
+    CRITERIA,
+    MODELS,
+    R_TOLERANCE_BW,
+    S_TOLERANCE,
+    compare_published,
+)
 
 __all__ = ["router"]
 
@@ -116,7 +122,7 @@ def muscles_page(request: Request, user: PageUser, session: SessionDep, pelvis: 
         "criteria": [(cid, c.label) for cid, c in CRITERIA.items()],
         "fields": form_fields(_PELVIS_FIELDS), "values": raw, "errors": errors,
         "study": study, "source": source, "chart": None, "detail": None, "query": "",
-        "links": {},
+        "links": {}, "comparisons": {}, "tolerances": (R_TOLERANCE_BW, S_TOLERANCE),
     }
     if study is not None:
         from app import figures  # matplotlib: loaded by the first page that draws
@@ -135,6 +141,11 @@ def muscles_page(request: Request, user: PageUser, session: SessionDep, pelvis: 
         ctx["detail"] = rows[index]
         ctx["query"] = _query(model, criterion, analysis, raw)
         ctx["links"] = {r.criterion: _query(model, r.criterion, analysis, raw) for r in rows}
+        # Published Tab. 5.1 rows exist only for the reference pelvis (r.published is
+        # None otherwise): our value beside it, reproduced or not, and why.
+        ctx["comparisons"] = {r.criterion: compare_published(r.result) for r in rows
+                              if r.published and r.result is not None}
+        ctx["tolerances"] = (R_TOLERANCE_BW, S_TOLERANCE)
     return render(request, "research_muscles.html", ctx, 422 if errors else 200)
 
 
@@ -171,7 +182,7 @@ def muscles_export(request: Request, fmt: str, user: PageUser, session: SessionD
     name = f"hipstress-muscles-{model}"
     if fmt == "csv":
         return attachment(_csv(study).encode(), "text/csv; charset=utf-8", f"{name}.csv")
-    items = [result_json(r.result) if r.result else
+    items = [result_json(r.result, reference=study.geometry_mm is None) if r.result else
              {"model": model, "criterion": r.criterion, "error": r.error}
              for r in study.rows]
     body = json.dumps({"model": model, "geometry_mm": study.geometry_mm, "results": items},

@@ -122,3 +122,25 @@ def test_exports_hold_the_whole_table(live_server: LiveServer) -> None:
 def test_research_page_needs_login(live_server: LiveServer) -> None:
     r = httpx.get(live_server.url + "/research/muscles")
     assert r.status_code == 303 and r.headers["location"].startswith("/login?next=")
+
+
+@pytest.mark.parametrize("model", ["9", "27"])
+def test_every_published_row_is_marked_with_its_reason(live_server: LiveServer,
+                                                       model: str) -> None:
+    from hipmodel.optimisation import PUBLISHED_TABLE_5_1, compare_published
+
+    with live_server.browser_client("res") as c:
+        html = c.get("/research/muscles", params={"model": model}).text
+    assert 'id="reproduction-note"' in html
+    for cid in CRITERIA:
+        cmp = compare_published(optimise(model, cid))
+        assert cmp is not None and cmp.published == PUBLISHED_TABLE_5_1[(model, cid)]
+        m = re.search(rf'<tr data-criterion="{cid}"[^>]*>(.*?)</tr>', html, re.S)
+        assert m, cid
+        row = m.group(1)
+        assert f'data-reproduced="{str(cmp.reproduced).lower()}"' in row, cid
+        if cmp.reason:
+            assert cmp.reason.split(":")[0].replace("&", "&amp;")[:40] in row.replace(
+                "&#39;", "'"), cid
+        else:
+            assert 'class="reason"' not in row, cid
