@@ -29,6 +29,7 @@ from app.services import reports
 from app.web.pages import router as pages_router
 from app.web.render import make_templates
 from app.web.research import router as research_router
+from app.web.validation import router as validation_router
 
 __all__ = ["create_app", "app"]
 
@@ -124,6 +125,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # ----------------------------------------------------------------------------------
     app.include_router(pages_router)
     app.include_router(research_router)
+    app.include_router(validation_router)
     app.mount("/static", StaticFiles(directory=str(settings.static_dir)), name="static")
     return app
 
