@@ -106,8 +106,9 @@ REASONS: dict[tuple[str, str], str] = {
         "rewarded) the optimum co-contracts abductors and adductors up to ~20 W_B, as "
         "published; the remaining gap: " + _MMAX_READING.format(alt="|R| = 21.5, S = 10.2"),
     ("27", "My_F_Mmax2"): "indefinite criterion (convex abductor terms, concave adductor "
-        "terms): ours is the best of eight SLSQP starts, not a proven optimum; the published "
-        "row is another local optimum of the same co-contraction",
+        "terms): ours is the best feasible point of nine SLSQP starts and the vertex of the "
+        "linear My criterion, not a proven optimum; the published |R| = 13.1 W_B is "
+        "another local optimum of the same co-contraction",
     ("9", "F_Fmax2"): "convex criterion, our interior-point optimum is global; the published "
         "row repeats its F^2 row exactly, as if every F_max were equal",
     ("27", "F_Fmax2"): "convex criterion, our interior-point optimum is global with the "
