@@ -125,8 +125,8 @@ def landmarks_svg(points_mm: dict[str, tuple[float, float]],
         An ``<svg>`` element, lateral drawn to the left as on an AP radiograph of a right
         hip viewed from the front.
     """
-    width, height, s = 560, 360, 1.5  # px per mm
-    ox, oy = 170.0, 250.0  # head centre
+    width, height, s = 640, 380, 1.5  # px per mm
+    ox, oy = 300.0, 260.0  # head centre
 
     def p(lat: float, sup: float) -> tuple[float, float]:
         return ox - lat * s, oy - sup * s
@@ -141,8 +141,8 @@ def landmarks_svg(points_mm: dict[str, tuple[float, float]],
     ax, ay = p(*olat)
     out.append(f'<line x1="{hx - 120:.1f}" y1="{hy:.1f}" x2="{min(ax + 10, width):.1f}" '
                f'y2="{ay:.1f}" stroke="#bbb"/>')
-    out.append(f'<text x="{min(ax, width - 80):.1f}" y="{ay + 16:.1f}" fill="#666">'
-               f'→ other head centre, l = {params_mm["l"]:.0f} mm</text>')
+    out.append(f'<text x="{width - 8}" y="{ay - 6:.1f}" fill="#666" text-anchor="end">'
+               f'→ other head centre (l = {params_mm["l"]:.0f} mm)</text>')
 
     def dim(x1: float, y1: float, x2: float, y2: float, label: str, dx: float = 0,
             dy: float = 0) -> None:
@@ -154,10 +154,10 @@ def landmarks_svg(points_mm: dict[str, tuple[float, float]],
     it = p(*points_mm["IT"])
     sic = p(*points_mm["SIC"])
     t = p(*points_mm["T"])
-    dim(hx, it[1], it[0], it[1], f"C = {params_mm['C']:.0f} mm", dy=-6)
+    dim(hx, it[1], it[0], it[1], f"C = {params_mm['C']:.0f} mm", dy=16)
     dim(sic[0] + 30, hy, sic[0] + 30, sic[1], f"H = {params_mm['H']:.0f} mm", dx=48)
     dim(hx, t[1] + 22, t[0], t[1] + 22, f"z = {params_mm['z']:.0f} mm", dy=16)
-    dim(t[0] - 16, hy, t[0] - 16, t[1], f"x = {params_mm['x']:.0f} mm", dx=-40)
+    dim(t[0] - 16, hy, t[0] - 16, t[1], f"x = {params_mm['x']:.0f} mm", dx=-44, dy=4)
     for label, (lat, sup) in points_mm.items():
         if label == "HJC other":
             continue
@@ -165,9 +165,10 @@ def landmarks_svg(points_mm: dict[str, tuple[float, float]],
         colour = "#1f5fa8" if label != "T" else "#c0392b"
         out.append(f'<circle cx="{x:.1f}" cy="{y:.1f}" r="4" fill="{colour}"/>')
         out.append(f'<text x="{x + 7:.1f}" y="{y - 6:.1f}">{escape(label)}</text>')
-    out.append(f'<text x="12" y="{height - 28}" fill="#444">Blue: CT landmarks (head centre '
-               'HJC, iliac tubercle IT, top of the iliac crest SIC, trochanter tip GT).</text>')
-    out.append(f'<text x="12" y="{height - 12}" fill="#444">Red: T, the effective abductor '
-               'attachment point (z = k·z_ref, x = k·x_ref, k = z_GT / 55 mm).</text>')
+    out.append(f'<text x="12" y="{height - 28}" fill="#444">Blue: CT landmarks — head '
+               'centre HJC, iliac tubercle IT, top of the iliac crest SIC, trochanter tip GT.'
+               '</text>')
+    out.append(f'<text x="12" y="{height - 12}" fill="#444">Red: T, effective abductor '
+               'attachment point: z = k·z_ref, x = k·x_ref, k = z_GT / 55 mm.</text>')
     out.append("</svg>")
     return "\n".join(out)
