@@ -26,6 +26,7 @@ from app.core.db import Database
 from app.core.headers import SecurityHeadersMiddleware
 from app.core.logging import RequestLogMiddleware
 from app.services import reports
+from app.web.batch import router as batch_router
 from app.web.pages import router as pages_router
 from app.web.render import make_templates
 from app.web.research import router as research_router
@@ -124,6 +125,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # ----------------------------------------------------------------------------------
     app.include_router(pages_router)
     app.include_router(research_router)
+    app.include_router(batch_router)
     app.mount("/static", StaticFiles(directory=str(settings.static_dir)), name="static")
     return app
 

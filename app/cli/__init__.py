@@ -14,7 +14,7 @@ from collections.abc import Sequence
 __all__ = ["main", "build_parser", "COMMAND_MODULES"]
 
 #: Sub-command modules, registered in this order.
-COMMAND_MODULES = ["app.cli.analyse", "app.cli.optimise", "app.cli.server"]
+COMMAND_MODULES = ["app.cli.analyse", "app.cli.optimise", "app.cli.server", "app.cli.batch"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -28,10 +28,10 @@ import csv
 import io
 import math
 import zipfile
-from xml.sax.saxutils import escape
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
+from xml.sax.saxutils import escape
 
 import numpy as np
 
@@ -421,7 +421,8 @@ def _vectorised(rows: list[BatchRow], cols: dict[str, np.ndarray],
     if not rows:
         return []
     theta_ce = np.radians(cols["ce_deg"])  # == math.radians of compute(), bit for bit
-    b = analyse_batch(*(cols[k] * _MM for k in REQUIRED[:6]), theta_ce)
+    b = analyse_batch(cols["l_mm"] * _MM, cols["c_mm"] * _MM, cols["h_mm"] * _MM,
+                      cols["z_mm"] * _MM, cols["x_mm"] * _MM, cols["r_mm"] * _MM, theta_ce)
     weight_n = weight * GRAVITY  # NaN without a body mass
     R = b.force.magnitude.tolist()
     th = np.degrees(b.force.theta_R).tolist()
@@ -554,16 +555,6 @@ def write_csv(run: BatchRun) -> bytes:
     return buf.getvalue().encode("utf-8")
 
 
-def _xlsx_cell(v: Any) -> Any:
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, str) and v[:1] in ("=", "+", "-", "@"):
-        # text that Excel would take for a formula (CSV/XLSX injection): keep it text
-        num = parse_number(v)
-        return num if num is not None else "'" + v
-    return v
-
-
 _XLSX_PARTS = {
     "[Content_Types].xml": (
         '<?xml version="1.0" encoding="UTF-8" standalone="yes"?>\n'
@@ -676,7 +667,7 @@ def store_rows(session: Any, run: BatchRun, *, user: Any, channel: str = "web",
         for r in good:
             if r.identifier:
                 try:
-                    PatientData(identifier=r.identifier)
+                    PatientData.model_validate({"identifier": r.identifier})
                 except ValidationError as exc:
                     raise BatchFileError(
                         f"row {r.row}: identifier {r.identifier[:70]!r} is not a valid "
@@ -689,9 +680,8 @@ def store_rows(session: Any, run: BatchRun, *, user: Any, channel: str = "web",
             if r.identifier and with_patient:
                 p = patients.find_by_identifier(session, r.identifier, user)
                 if p is None:
-                    p = patients.create_patient(
-                        session, PatientData(identifier=r.identifier), user=user,
-                        channel=channel)
+                    data = PatientData.model_validate({"identifier": r.identifier})
+                    p = patients.create_patient(session, data, user=user, channel=channel)
                     out.patients_created += 1
                 patient_id = p.id
             a = analyses.create_analysis(session, hip_inputs(r.inputs), user=user,
