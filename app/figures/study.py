@@ -16,7 +16,7 @@ from matplotlib import rc_context
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from app.figures.common import FloatArray, figure_bytes
+from app.figures.common import _RENDER_LOCK, FloatArray, figure_bytes
 
 __all__ = ["PALETTE", "scatter_figure", "histogram_figure", "study_figure_bytes",
            "axis_label"]
@@ -31,7 +31,7 @@ _SYMBOLS = {"p_max/W_B": "$p_\\mathrm{max}/W_\\mathrm{B}$",
             "G_p/W_B": "$G_p/W_\\mathrm{B}$", "ϑ_F": "$\\vartheta_\\mathrm{F}$",
             "R/W_B": "$R/W_\\mathrm{B}$"}
 _CE_LABEL = "centre-edge angle $\\vartheta_\\mathrm{CE}$ [°]"
-_RC: dict[str, Any] = {"svg.fonttype": "none", "pdf.fonttype": 42, "font.size": 10,
+_RC: Any = {"svg.fonttype": "none", "pdf.fonttype": 42, "font.size": 10,
        "axes.titlesize": 10, "axes.labelsize": 10, "legend.fontsize": 8}
 
 
@@ -83,7 +83,8 @@ def scatter_figure(ce_deg: Any, y: Any, labels: Sequence[str | None], *, symbol:
     dpi : int
         Resolution of raster output [dots per inch].
     """
-    with rc_context(_RC):
+    # matplotlib's text layout is not thread-safe: one figure at a time per process
+    with _RENDER_LOCK, rc_context(_RC):
         x = np.asarray(ce_deg, dtype=float)
         v = np.asarray(y, dtype=float)
         ok = np.isfinite(x) & np.isfinite(v)
@@ -114,7 +115,7 @@ def histogram_figure(values: Any, labels: Sequence[str | None], *, symbol: str, 
                      group_title: str = "group", bins: int = 20, dpi: int = 100) -> Figure:
     """Histogram of one quantity per group (common bins, outlined steps so that the
     groups stay readable where they overlap)."""
-    with rc_context(_RC):
+    with _RENDER_LOCK, rc_context(_RC):
         v = np.asarray(values, dtype=float)
         ok = np.isfinite(v)
         fig, ax = _new((6.0, 3.6), dpi)
