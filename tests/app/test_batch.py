@@ -147,7 +147,7 @@ def test_bad_rows_and_only_they_are_errors(run: batch.BatchRun) -> None:
     assert [r.row for r in run.rows] == list(range(2, N_HIPS + 2))  # header is row 1
     errors = {i: r for i, r in enumerate(run.rows) if not r.ok}
     assert set(errors) == set(BAD)
-    for i, (_col, value, field) in BAD.items():
+    for i, (_col, _value, field) in BAD.items():
         r = errors[i]
         assert r.error_field == field, (i, r.error)
         assert all(v is None for v in r.values.values()) and r.reading is None
@@ -296,7 +296,7 @@ def test_cli_csv_stats_plots(study_csv: Path, tmp_path: Path, run: batch.BatchRu
     for stem in ("pmax_bw_vs_ce", "gradient_index_bw_vs_ce", "functional_angle_deg_vs_ce",
                  "pmax_bw_histogram", "column_harris_histogram"):
         svg = (plots / f"{stem}.svg").read_text()
-        assert "<text" in svg and "centre-edge angle" in svg or "number of hips" in svg
+        assert "<text" in svg and ("centre-edge angle" in svg or "number of hips" in svg)
         assert (plots / f"{stem}.pdf").read_bytes()[:5] == b"%PDF-"
 
 
