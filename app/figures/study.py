@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 
 from app.figures.common import _RENDER_LOCK, FloatArray, figure_bytes
 
-__all__ = ["PALETTE", "scatter_figure", "histogram_figure", "study_figure_bytes",
+__all__ = ["PALETTE", "VECTOR_POINTS_MAX", "scatter_figure", "histogram_figure", "study_figure_bytes",
            "axis_label"]
 
 #: Okabe & Ito (2008) colours, then markers, one per group in order.
@@ -31,6 +31,10 @@ _SYMBOLS = {"p_max/W_B": "$p_\\mathrm{max}/W_\\mathrm{B}$",
             "G_p/W_B": "$G_p/W_\\mathrm{B}$", "ϑ_F": "$\\vartheta_\\mathrm{F}$",
             "R/W_B": "$R/W_\\mathrm{B}$"}
 _CE_LABEL = "centre-edge angle $\\vartheta_\\mathrm{CE}$ [°]"
+#: Above this many hips the markers are drawn as one embedded image (text, axes and the
+#: curve stay vector): a paper's series are far smaller, and 100,000 vector markers make
+#: files of tens of MB that viewers draw slowly.
+VECTOR_POINTS_MAX = 5000
 _RC: Any = {"svg.fonttype": "none", "pdf.fonttype": 42, "font.size": 10,
        "axes.titlesize": 10, "axes.labelsize": 10, "legend.fontsize": 8}
 
@@ -89,10 +93,14 @@ def scatter_figure(ce_deg: Any, y: Any, labels: Sequence[str | None], *, symbol:
         v = np.asarray(y, dtype=float)
         ok = np.isfinite(x) & np.isfinite(v)
         fig, ax = _new((6.0, 4.2), dpi)
+        raster = int(ok.sum()) > VECTOR_POINTS_MAX
         for i, (name, m) in enumerate(_groups(labels, ok)):
             ax.scatter(x[m], _scaled(v[m], unit), s=18, marker=_MARKERS[i % len(_MARKERS)],
                        color=PALETTE[i % len(PALETTE)], alpha=0.8, linewidths=0.4,
-                       edgecolors="white", label=f"{name} (n = {int(m.sum())})")
+                       edgecolors="white", label=f"{name} (n = {int(m.sum())})",
+                       rasterized=raster)
+        if raster:
+            fig.set_dpi(max(dpi, 200))  # the embedded markers at print resolution
         if curve is not None:
             xs, ys, text = curve
             ax.plot(xs, _scaled(np.asarray(ys, dtype=float), unit), color="#333333",
