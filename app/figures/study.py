@@ -18,8 +18,8 @@ from matplotlib.figure import Figure
 
 from app.figures.common import _RENDER_LOCK, FloatArray, figure_bytes
 
-__all__ = ["PALETTE", "VECTOR_POINTS_MAX", "scatter_figure", "histogram_figure", "study_figure_bytes",
-           "axis_label"]
+__all__ = ["PALETTE", "VECTOR_POINTS_MAX", "scatter_figure", "histogram_figure",
+           "study_figure_bytes", "axis_label"]
 
 #: Okabe & Ito (2008) colours, then markers, one per group in order.
 PALETTE = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000")
