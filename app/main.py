@@ -28,6 +28,7 @@ from app.core.logging import RequestLogMiddleware
 from app.services import reports
 from app.web.admin import router as admin_router
 from app.web.archive import router as archive_pages_router
+from app.web.batch import router as batch_router
 from app.web.help import router as help_router
 from app.web.pages import router as pages_router
 from app.web.render import make_templates
@@ -140,6 +141,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(site_router)
     docs.install(app)
     app.include_router(validation_router)
+    app.include_router(batch_router)
     app.mount("/static", StaticFiles(directory=str(settings.static_dir)), name="static")
     return app
 
