@@ -103,7 +103,12 @@ def test_analyses_list_shows_patient_and_sorts(live_server: LiveServer) -> None:
         assert f">AAA-{tag}</a>" in row and '<td class="side">left</td>' in row
         assert "at risk" in row
         assert f'data-id="{old["id"]}"' not in page  # current only by default
-        everything = c.get("/analyses", params={"all": "true"}).text
+        # superseded ones are listed last: find the page (other tests' analyses share
+        # the server)
+        everything = next(
+            html for n in range(1, 200)
+            if f'<tr data-id="{old["id"]}"' in (html := c.get(
+                "/analyses", params={"all": "true", "page": str(n)}).text))
         old_row = everything[everything.index(f'<tr data-id="{old["id"]}"'):]
         assert f"superseded by #{new['id']}" in old_row[:old_row.index("</tr>")]
         # default order: current analyses first, newest first
