@@ -25,6 +25,16 @@ def test_clinician_path_fits_the_screen(live_server: LiveServer, chromium_browse
                                         width: int) -> None:
     from playwright.sync_api import expect
 
+    from app.core.db import Database
+    from app.services.users import create_user
+
+    # a new account with a generated one-time password, as an administrator makes it
+    username = f"mobile{width}{secrets.token_hex(2)}"
+    db = Database(live_server.database_url)
+    with db.session() as s:
+        _, one_time = create_user(s, username=username, role="clinician")
+        s.commit()
+    db.dispose()
     context = chromium_browser.new_context(viewport={"width": width, "height": 844},
                                            has_touch=True, is_mobile=width < 700)
     page = context.new_page()
@@ -32,9 +42,18 @@ def test_clinician_path_fits_the_screen(live_server: LiveServer, chromium_browse
     try:
         page.goto(live_server.url + "/login")
         _fits(page, "login")
-        page.fill("#username", "clin")
-        page.fill("#password", PASSWORD)
+        page.fill("#username", username)
+        page.fill("#password", one_time)
         page.click("button[type=submit]")
+        expect(page).to_have_url(re.compile(r"/account/password$"))  # forced change
+        _fits(page, "forced password change")
+        page.fill("#current_password", one_time)
+        page.fill("#new_password", PASSWORD + "-kestrel")
+        page.fill("#new_password_again", PASSWORD + "-kestrel")
+        page.locator("button:has-text('Change password')").click(trial=True)
+        page.click("button:has-text('Change password')")
+        expect(page.locator("#password-changed")).to_be_visible()
+        page.goto(live_server.url + "/patients")
         expect(page).to_have_url(re.compile(r"/patients$"))
         _fits(page, "patients")
         if width < 700:  # the menu is collapsed behind a button
