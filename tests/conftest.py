@@ -224,10 +224,10 @@ def backend(request: pytest.FixtureRequest) -> str:
     return str(request.param)
 
 
-@pytest.fixture(scope="session")
-def live_server(backend: str, tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
-    """A running server on a fresh database of ``backend`` (shared by the session)."""
-    tmp = tmp_path_factory.mktemp(f"live-{backend}")
+@contextmanager
+def running_server(backend: str, tmp: Path) -> Iterator[LiveServer]:
+    """A seeded server on a fresh database of ``backend`` in ``tmp``, stopped (and its
+    PostgreSQL schema dropped) on exit."""
     url, schema = make_database_url(backend, tmp)
     server = LiveServer(database_url=url, data_dir=tmp)
     try:
@@ -238,6 +238,13 @@ def live_server(backend: str, tmp_path_factory: pytest.TempPathFactory) -> Itera
         server.stop()
         if schema is not None:
             schema.drop()
+
+
+@pytest.fixture(scope="session")
+def live_server(backend: str, tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    """A running server on a fresh database of ``backend`` (shared by the session)."""
+    with running_server(backend, tmp_path_factory.mktemp(f"live-{backend}")) as server:
+        yield server
 
 
 @pytest.fixture(scope="session")

@@ -20,7 +20,7 @@ from tests.conftest import (
     HIP_A_NECROSIS,
     LiveServer,
     csrf_from,
-    make_database_url,
+    running_server,
 )
 
 PERSON = {"name": "Marija Horvat", "sex": "female", "birth_date": "1948-11-02",
@@ -31,17 +31,8 @@ PERSON = {"name": "Marija Horvat", "sex": "female", "birth_date": "1948-11-02",
 def fresh_server(backend: str, tmp_path_factory: pytest.TempPathFactory
                  ) -> Iterator[LiveServer]:
     """A second live server on its own, fresh database (the "other installation")."""
-    tmp = tmp_path_factory.mktemp(f"archive-{backend}")
-    url, schema = make_database_url(backend, tmp)
-    server = LiveServer(database_url=url, data_dir=tmp)
-    try:
-        server.seed()
-        server.start()
+    with running_server(backend, tmp_path_factory.mktemp(f"archive-{backend}")) as server:
         yield server
-    finally:
-        server.stop()
-        if schema is not None:
-            schema.drop()
 
 
 def _mrn() -> str:
