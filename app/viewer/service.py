@@ -87,6 +87,13 @@ class SceneRequest:
         The stress map of the articular sphere, or the muscle-model scene.
     side : {"left", "right"} or None
         The patient's hip: a left hip's stress scene is mirrored (part of the cache key).
+    caption : tuple of str
+        What a saved image carries under the picture: the record (patient identifier for
+        users who may see patients, else the analysis id), the date, the side and, for a
+        corrected analysis, that it is superseded.
+    model, criterion : str
+        The muscle model and criterion the muscle scene opens on (chosen on the muscle
+        page).
     """
 
     analysis_id: int
@@ -95,6 +102,9 @@ class SceneRequest:
     title: str = ""
     kind: str = "stress"  # or "muscles"
     side: str | None = None
+    caption: tuple[str, ...] = ()
+    model: str = "9"
+    criterion: str = "F3"
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -472,9 +482,10 @@ class _ClientView:
         gui.add_markdown(f"**{title}** — contact stress on the articular sphere")
         g = self.gui
         if self.necrosis:
+            # The necrotic head is the patient's state: it is what the viewer opens on.
             g["state"] = gui.add_dropdown(
-                "Show", tuple(_STATE_LABELS.values()), initial_value="intact",
-                hint="intact head, or with the necrotic cap unloaded")
+                "Show", tuple(_STATE_LABELS.values()), initial_value=_STATE_LABELS["necrosis"],
+                hint="with the necrotic cap unloaded (the patient's state), or the intact head")
         lo, hi = RESOLUTIONS
         g["resolution"] = gui.add_slider(
             "Mesh resolution", min=lo, max=hi, step=6, initial_value=self.options.resolution,
@@ -558,8 +569,11 @@ class _ClientView:
                     handle.visible = visible
 
     def save_image(self) -> None:
-        """Render the client's current view and send it back as a PNG download."""
+        """Render the client's current view and send it back as a PNG download, with the
+        colour legend, the record, the date and the side under the picture."""
         from PIL import Image
+
+        from app.viewer.snapshot import annotate_snapshot
 
         cam = self.client.camera
         width = int(min(max(cam.image_width, 64), 2400))
@@ -570,8 +584,13 @@ class _ClientView:
         except (TimeoutError, RuntimeError) as exc:
             self.gui["status"].content = f"Image not saved: {exc}"
             return
+        picture = Image.fromarray(np.asarray(image, dtype=np.uint8)).convert("RGB")
+        s = self.scene
+        lines = [*self.request.caption,
+                 "intact head" if self.options.state == "intact" else
+                 "with the necrotic cap unloaded"]
         buf = io.BytesIO()
-        Image.fromarray(np.asarray(image, dtype=np.uint8)).save(buf, format="PNG")
+        annotate_snapshot(picture, lines, s.scale[0], s.scale[1], s.unit).save(buf, format="PNG")
         name = f"hipstress-analysis-{self.request.analysis_id}-{self.options.state}.png"
         self.client.send_file_download(name, buf.getvalue(), save_immediately=True)
 
@@ -599,9 +618,11 @@ class _MuscleView:
         title = self.request.title or f"Analysis {self.request.analysis_id}"
         gui.add_markdown(f"**{title}** — muscle model (static optimisation)")
         g = self.gui
-        g["model"] = gui.add_dropdown("Muscle model", tuple(MODELS), initial_value="9")
+        model = self.request.model if self.request.model in MODELS else "9"
+        criterion = self.request.criterion if self.request.criterion in CRITERIA else "F3"
+        g["model"] = gui.add_dropdown("Muscle model", tuple(MODELS), initial_value=model)
         g["criterion"] = gui.add_dropdown(
-            "Criterion", tuple(CRITERIA), initial_value="F3",
+            "Criterion", tuple(CRITERIA), initial_value=criterion,
             hint="optimisation criterion (hipmodel.optimisation.CRITERIA)")
         g["labels"] = gui.add_checkbox("Labels", False)
         g["force"] = gui.add_checkbox("Force arrow R", True)

@@ -116,7 +116,8 @@ def test_viewer_page_shows_the_coloured_sphere(live: LiveApp, browser: Any) -> N
                          accept_downloads=True) as page:
         errors: list[str] = []
         page.on("pageerror", lambda exc: errors.append(str(exc)))
-        page.goto(f"{live.base_url}/viewer/analyses/{live.analysis_id}")
+        # a hip without necrosis: the whole graded map of the intact head
+        page.goto(f"{live.base_url}/viewer/analyses/{live.other_analysis_id}")
         page.wait_for_selector("canvas", timeout=60_000)
         # The scene arrives over the relay after the page; wait until the controls are
         # there and the sphere is drawn (WebGL in software can take a few seconds).
@@ -134,6 +135,13 @@ def test_viewer_page_shows_the_coloured_sphere(live: LiveApp, browser: Any) -> N
         assert data[:8] == b"\x89PNG\r\n\x1a\n"
         assert download.suggested_filename.endswith(".png")
         assert viridis_fraction(data)[0] > 0.03
+        # the saved picture carries its legend and record in a white band below the view
+        from PIL import Image
+
+        img = np.asarray(Image.open(io.BytesIO(data)).convert("RGB"), dtype=int)
+        band = img[-img.shape[0] // 8:]
+        assert (band > 245).all(axis=2).mean() > 0.6  # white background
+        assert (band < 60).all(axis=2).sum() > 200  # dark text on it
 
 
 def test_result_page_embeds_the_viewer(live: LiveApp, browser: Any) -> None:
@@ -144,15 +152,22 @@ def test_result_page_embeds_the_viewer(live: LiveApp, browser: Any) -> None:
         frame = page.frame_locator("iframe#viewer-frame")
         frame.locator("canvas").first.wait_for(timeout=60_000)
         frame.get_by_text("Mesh resolution").first.wait_for(timeout=60_000)
-        # the necrosis toggle is offered for this hip
+        # the necrosis toggle is offered for this hip (it opens on the necrotic head:
+        # test_viewer_ws checks the scene it sends)
         frame.get_by_text("Show", exact=True).first.wait_for(timeout=10_000)
+        # the graded map of a hip without necrosis
+        page.goto(f"{live.base_url}/analyses/{live.other_analysis_id}")
+        frame_el = page.locator("iframe#viewer-frame")
+        frame_el.scroll_into_view_if_needed()
+        page.frame_locator("iframe#viewer-frame").locator("canvas").first.wait_for(
+            timeout=60_000)
         _assert_graded_map(
             _wait_for_sphere(frame_el.screenshot, page, "result-page-viewer.png")[1])
 
 
 def test_static_scene_file_plays_in_the_bundled_client(live: LiveApp, browser: Any) -> None:
     with _logged_in_page(browser, live, viewport={"width": 1000, "height": 750}) as page:
-        page.goto(f"{live.base_url}/viewer/analyses/{live.analysis_id}/static")
+        page.goto(f"{live.base_url}/viewer/analyses/{live.other_analysis_id}/static")
         assert "playbackPath=" in page.url
         page.wait_for_selector("canvas", timeout=60_000)
         _assert_graded_map(_wait_for_sphere(page.screenshot, page, "static-scene.png")[1])

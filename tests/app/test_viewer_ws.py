@@ -22,6 +22,7 @@ from tests.app.viewer_support import (
     messages_from,
     run_async,
 )
+from tests.conftest import HIP_A
 
 pytest.importorskip("msgpack")
 pytest.importorskip("zstandard")
@@ -100,7 +101,8 @@ def test_clinician_receives_the_stress_scene(live: LiveApp) -> None:
     assert len(unique) > 100  # a graded map, not a single colour
 
     label = next(m for m in messages if m.get("name") == "/hip/pole_label")
-    assert "pₘₐₓ = 2.46 MPa" in label["props"]["text"]
+    # hip A with its necrosis: the viewer opens on the necrotic head (the patient's state)
+    assert "pₘₐₓ = 5.34 MPa" in label["props"]["text"]
     # The legend names the unit.
     html = [m["props"].get("content", "") for m in messages
             if m["type"] == "GuiHtmlMessage"]
@@ -150,6 +152,52 @@ def test_muscle_scene_arrives_for_the_clinician(live: LiveApp) -> None:
     widths = {m["name"]: m["props"]["thickness"] for m in messages
               if m["type"] == "LineSegmentsMessage"}
     assert len(set(widths.values())) > 3  # width ∝ PCSA differs between muscles
+
+
+def test_muscle_scene_opens_on_the_criterion_of_the_muscle_page(live: LiveApp) -> None:
+    http = login(live.base_url, "clin")
+    page = http.get(f"/viewer/analyses/{live.analysis_id}/muscles",
+                    params={"model": "27", "criterion": "F1"})
+    assert page.status_code == 200
+    url = f"{live.ws_url}/viewer/analyses/{live.analysis_id}/muscles"
+    expected = {("LineSegmentsMessage", f"/muscles/m{i:02d}") for i in range(27)}
+    messages = run_async(_collect(url, {"Cookie": cookie_header(http)}, until=expected,
+                                    controls={"Muscle model", "Criterion"}))
+    assert expected <= {(m["type"], m.get("name")) for m in messages}
+    values = {m["props"]["label"]: m.get("value") for m in messages
+              if m["type"] == "GuiDropdownMessage"}
+    assert values["Muscle model"] == "27" and values["Criterion"] == "F1"
+
+
+def test_superseded_analysis_says_so_in_the_viewer(live: LiveApp) -> None:
+    http = login(live.base_url, "clin")
+    body = {k: v for k, v in HIP_A.items() if k != "necrosis"}
+    old = http.post("/api/v1/analyses", json=body).json()
+    new = http.post("/api/v1/analyses", json={**body, "ce_deg": 30.0,
+                                              "previous_id": old["id"]}).json()
+    url = f"{live.ws_url}/viewer/analyses/{old['id']}"
+    messages = run_async(_collect(url, {"Cookie": cookie_header(http)},
+                                  until={("LabelMessage", "/hip/pole_label")},
+                                  controls={"Mesh resolution"}))
+    texts = [m["props"].get("_markdown", "") for m in messages
+             if m["type"] == "GuiMarkdownMessage"]
+    assert any(f"SUPERSEDED by analysis {new['id']}" in t for t in texts), texts
+
+
+def test_saved_image_carries_legend_and_record() -> None:
+    from PIL import Image
+
+    from app.viewer.snapshot import annotate_snapshot
+
+    view = Image.new("RGB", (640, 400), (200, 210, 220))
+    out = annotate_snapshot(view, ["HIPSTRESS · analysis #7 · patient P-1",
+                                   "2026-12-16 10:00 UTC · left hip"], 0.0, 5.0, "MPa")
+    assert out.width == 640 and out.height > 400
+    band = np.asarray(out, dtype=int)[400:]
+    assert (band < 60).all(axis=2).sum() > 300  # the caption and tick labels
+    ramp = band[(band[:, :, 2] > 120) & (band[:, :, 0] < 90)]  # viridis blues/purples
+    assert len(ramp) > 200
+    assert (np.asarray(out, dtype=int)[:400] == (200, 210, 220)).all()  # the view intact
 
 
 def test_page_needs_login_and_access(live: LiveApp) -> None:
@@ -212,7 +260,8 @@ def test_service_gives_nothing_without_a_ticket(tmp_path: Path) -> None:
 
 
 def test_controls_switch_to_necrosis_and_change_the_mesh(live: LiveApp) -> None:
-    """The client's GUI updates rebuild this browser's scene: necrosis, resolution."""
+    """The client's GUI updates rebuild this browser's scene: it opens on the necrotic
+    head (the patient's state), switches to the intact head, changes resolution."""
     import msgpack
 
     http = login(live.base_url, "clin")
@@ -248,8 +297,8 @@ def test_controls_switch_to_necrosis_and_change_the_mesh(live: LiveApp) -> None:
                     break
             assert first and {"Show", "Mesh resolution", "Force arrow R"} <= set(uuids)
             await ws.send(msgpack.packb({"type": "GuiUpdateMessage", "uuid": uuids["Show"],
-                                         "updates": {"value": "with necrosis"}}))
-            necrotic = await next_glb(ws)
+                                         "updates": {"value": "intact"}}))
+            intact = await next_glb(ws)
             await ws.send(msgpack.packb({"type": "GuiUpdateMessage",
                                          "uuid": uuids["Mesh resolution"],
                                          "updates": {"value": 24}}))
@@ -269,9 +318,9 @@ def test_controls_switch_to_necrosis_and_change_the_mesh(live: LiveApp) -> None:
             assert all(v for k, v in hidden.items()
                        if not k.startswith("/hip/force") and k != "/hip/acetabulum")
             _, c0 = glb_colours(first)
-            _, c1 = glb_colours(necrotic)
+            _, c1 = glb_colours(intact)
             _, c2 = glb_colours(coarse)
-            return c0, c1, len(c2)
+            return c1, c0, len(c2)
 
     intact, necrotic, coarse_vertices = run_async(session())
     assert not (intact == cap).all(axis=1).any()
@@ -365,7 +414,8 @@ def test_each_connection_gets_the_analysis_it_asked_for(live: LiveApp) -> None:
     for analysis_id, messages in zip(ids, scenes, strict=True):
         stored = http.get(f"/api/v1/analyses/{analysis_id}").json()["results"]
         label = next(m for m in messages if m.get("name") == "/hip/pole_label")
-        assert f"pₘₐₓ = {stored['stress']['pmax_mpa']:.2f} MPa" in label["props"]["text"]
+        shown = (stored["necrosis_stress"] or {}).get("pmax_mpa") or stored["stress"]["pmax_mpa"]
+        assert f"pₘₐₓ = {shown:.2f} MPa" in label["props"]["text"]
         title = [m["props"].get("_markdown", "") for m in messages
                  if m["type"] == "GuiMarkdownMessage"]
         updates = [json.dumps(m.get("updates", {})) for m in messages

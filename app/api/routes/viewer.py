@@ -35,7 +35,7 @@ from starlette.websockets import WebSocketDisconnect
 
 from app.api.deps import PageUser, SessionDep, user_from_connection
 from app.core.db import get_database
-from app.models import Analysis, User
+from app.models import Analysis, Patient, User
 from app.services.analyses import get_analysis_for_user
 from app.services.errors import NotFound
 from app.services.reports import side_of
@@ -101,10 +101,26 @@ def _viewable(session: Session, analysis_id: int, user: User, kind: str) -> Anal
     return analysis
 
 
-def _scene_request(session: Session, analysis: Analysis, kind: str) -> SceneRequest:
+def _scene_request(session: Session, analysis: Analysis, kind: str, user: User,
+                   muscle_view: Any = None) -> SceneRequest:
+    side = side_of(session, analysis)
+    title = f"Analysis {analysis.id}"
+    record = f"HIPSTRESS · analysis #{analysis.id}"
+    if analysis.patient_id is not None and user.may_see_patients:
+        patient = session.get(Patient, analysis.patient_id)
+        if patient is not None:
+            record += f" · patient {patient.identifier}"
+    caption = [record, f"{analysis.created_at.strftime('%Y-%m-%d %H:%M')} UTC · "
+                       + (f"{side} hip" if side else "side not recorded (right-hip convention)")]
+    if analysis.superseded_by is not None:
+        # A corrected analysis says so wherever it is shown, the 3D view included.
+        title += f" — SUPERSEDED by analysis {analysis.superseded_by}"
+        caption.append(f"SUPERSEDED by analysis #{analysis.superseded_by}")
+    view = muscle_view if isinstance(muscle_view, dict) else {}
     return SceneRequest(analysis_id=analysis.id, inputs=dict(analysis.inputs),
-                        results=dict(analysis.results), title=f"Analysis {analysis.id}",
-                        kind=kind, side=side_of(session, analysis))
+                        results=dict(analysis.results), title=title, kind=kind, side=side,
+                        caption=tuple(caption), model=str(view.get("model", "9")),
+                        criterion=str(view.get("criterion", "F3")))
 
 
 def _client_page(request: Request) -> HTMLResponse:
@@ -137,10 +153,18 @@ def viewer_page(
 @router.get("/analyses/{analysis_id}/muscles", response_class=HTMLResponse,
             name="viewer_muscles_page")
 def viewer_muscles_page(
-    request: Request, analysis_id: int, user: PageUser, session: SessionDep
+    request: Request, analysis_id: int, user: PageUser, session: SessionDep,
+    model: str | None = None, criterion: str | None = None,
 ) -> HTMLResponse:
-    """The muscle-model scene of one analysis' pelvis (static optimisation)."""
+    """The muscle-model scene of one analysis' pelvis (static optimisation); ``model``
+    and ``criterion`` (as chosen on the muscle page) are what it opens on."""
+    from hipmodel.optimisation import CRITERIA, MODELS
+
     _viewable(session, analysis_id, user, "muscles")
+    # viser's client connects its websocket to the page's path without the query: the
+    # choice travels in the (signed) session cookie.
+    if model in MODELS and criterion in CRITERIA:
+        request.session["muscle_view"] = {"model": model, "criterion": criterion}
     return _client_page(request)
 
 
@@ -152,7 +176,7 @@ def viewer_scene_file(
     playback client requires), for ``/viewer/analyses/{id}/static`` or archiving."""
     analysis = _viewable(session, analysis_id, user, "stress")
     data = service_for(request.app).export_scene(
-        _scene_request(session, analysis, "stress"))
+        _scene_request(session, analysis, "stress", user))
     return Response(
         data, media_type="application/octet-stream",
         headers={"Cache-Control": "private, max-age=300",
@@ -182,7 +206,8 @@ def _authorise(conn: WebSocket, analysis_id: int, kind: str) -> SceneRequest | N
         if user is None:
             return None
         try:
-            return _scene_request(session, _viewable(session, analysis_id, user, kind), kind)
+            return _scene_request(session, _viewable(session, analysis_id, user, kind), kind,
+                                  user, conn.session.get("muscle_view"))
         except NotFound:
             return None
 
