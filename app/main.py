@@ -26,10 +26,12 @@ from app.core.db import Database
 from app.core.headers import SecurityHeadersMiddleware
 from app.core.logging import RequestLogMiddleware
 from app.services import reports
+from app.web.activity import router as activity_router
 from app.web.admin import router as admin_router
 from app.web.archive import router as archive_pages_router
 from app.web.batch import router as batch_router
 from app.web.help import router as help_router
+from app.web.nomograms import router as nomograms_router
 from app.web.pages import router as pages_router
 from app.web.render import make_templates
 from app.web.research import router as research_router
@@ -142,6 +144,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     docs.install(app)
     app.include_router(validation_router)
     app.include_router(batch_router)
+    app.include_router(nomograms_router)
+    app.include_router(activity_router)
     app.mount("/static", StaticFiles(directory=str(settings.static_dir)), name="static")
     return app
 

@@ -248,7 +248,7 @@ def reading_errors(cohort: dict[str, FloatArray], *, use_chart_x: bool = False,
     out = []
     for i in range(len(cohort["l"])):
         x = CHART_X if use_chart_x else float(cohort["x"][i])
-        rd = read_nomograms(*(float(cohort[k][i]) for k in ("l", "C", "H", "z",
-                                                             "theta_ce", "r")), W_B, x)
+        v = [float(cohort[k][i]) for k in ("l", "C", "H", "z", "theta_ce", "r")]
+        rd = read_nomograms(v[0], v[1], v[2], v[3], v[4], v[5], W_B, x)
         out.append(abs(rd.relative_difference))
     return np.asarray(out)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
 from matplotlib import rc_context
@@ -41,7 +42,7 @@ _PATH_COLOUR = "#d73027"
 _CM = 100.0
 
 
-def _curve_style(i: int) -> dict[str, object]:
+def _curve_style(i: int) -> dict[str, Any]:
     return {"color": f"C{i % 10}", "linewidth": 1.4}
 
 
