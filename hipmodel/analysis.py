@@ -9,14 +9,15 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, DTypeLike
 
+from hipmodel._kernel import Scratch, allocate, solve_block
 from hipmodel._scalar import contact_stress_frontal_scalar, resultant_force_scalar
 from hipmodel.force import ForceResult, resultant_force
 from hipmodel.indices import GRAVITY, Classification, read_hip
 from hipmodel.necrosis import NecrosisResult, necrosis_stress
 from hipmodel.stress import StressResult, contact_stress, contact_stress_frontal, frontal_force
-from hipmodel.validation import check_range
+from hipmodel.validation import PARAMETERS, check_range
 
 __all__ = ["NecroticCap", "HipAnalysis", "BatchResult", "analyse_hip", "analyse_force",
            "analyse_batch"]
@@ -228,53 +229,119 @@ class BatchResult:
     valid: np.ndarray
 
 
-def _batch_block(args):
-    l, C, H, z, x, r, ce = args
-    force = resultant_force(l, C, H, z, x, strict=False, chunk=l.size)
-    R = np.where(force.valid, force.magnitude, 1.0)
-    stress = contact_stress_frontal(R, np.where(force.valid, force.theta_R, 0.1), ce, r,
-                                    strict=False)
-    return force, stress
+# Hips per kernel call: its ~400 in-place ufunc calls cost ~0.3 ms of overhead, and its
+# ~70 work buffers (8 B/hip each) should stay within the per-core cache.
+_KERNEL_BLOCK = 8192
+# Up to this many hips, the one-hip float path per hip (same bits) beats the kernel's
+# fixed cost.
+_SMALL = 8
+_INPUT_NAMES = ("l_mm", "c_mm", "h_mm", "z_mm", "x_mm", "r_mm", "ce_deg")
+
+
+def _within(name: str, lo: float, hi: float) -> bool:
+    """Whether [lo, hi] (SI; NaN fails) lies within the range of ``name``, with the
+    tolerance of :func:`~hipmodel.validation.check_range` (which then explains)."""
+    p = PARAMETERS[name]
+    tol = 1e-9 * max(abs(p.minimum), abs(p.maximum), 1.0)
+    # Division by a positive factor is monotonic: min(v)/f = min(v/f).
+    return p.minimum - tol <= lo / p.si_factor and hi / p.si_factor <= p.maximum + tol
+
+
+def _small_batch(flat):
+    """The one-hip float path hip by hip (None if a hip is outside a model)."""
+    rows = [f.tolist() for f in flat]
+    fo, so = allocate(len(rows[0]), np.dtype(np.float64))
+    for i, (l, C, H, z, x, r, ce) in enumerate(zip(*rows, strict=True)):
+        force = resultant_force_scalar(l, C, H, z, x)
+        if force is None:
+            return None
+        stress = contact_stress_frontal_scalar(float(force.magnitude), float(force.theta_R),
+                                               ce, r)
+        if stress is None:
+            return None
+        for k in fo:
+            fo[k][i] = getattr(force, k)
+        for k in so:
+            so[k][i] = getattr(stress, k)
+    return fo, so
 
 
 def analyse_batch(
     l: ArrayLike, C: ArrayLike, H: ArrayLike, z: ArrayLike, x: ArrayLike, r: ArrayLike,
     theta_ce: ArrayLike, *, block: int = 16384, workers: int | None = None,
+    dtype: DTypeLike = np.float64,
 ) -> BatchResult:
     """Vectorised force and stress for arrays of hips (population studies).
 
     Parameters are as for :func:`analyse_hip`, as broadcastable arrays. Hips outside
     a model's validity are NaN and ``valid`` is False for them; inputs outside their
     physiological range raise, as everywhere. The work is done in blocks of ``block``
-    hips (small arrays stay in cache) spread over ``workers`` threads (numpy releases
-    the GIL inside its loops); by default one thread per core, at most 4.
-    The results are identical to those of :func:`analyse_hip` hip by hip.
+    hips spread over ``workers`` threads (numpy releases the GIL inside its loops); by
+    default one thread per core, at most 4. Each block goes through the single-pass
+    kernel of :mod:`hipmodel._kernel`, which writes into the preallocated outputs.
+
+    ``dtype`` is ``float64`` (default: the results are identical to those of
+    :func:`analyse_hip` hip by hip) or ``float32`` (about twice as fast, half the
+    memory of the numbers; every result within
+    :data:`hipmodel._kernel.FLOAT32_RTOL` = 1e-4 relative of float64, and a hip within
+    float32 round-off of a validity limit may be classified differently).
     """
+    dt = np.dtype(dtype)
+    if dt not in (np.dtype(np.float64), np.dtype(np.float32)):
+        raise ValueError(f"dtype must be float64 or float32, not {dt}")
     arrays = np.broadcast_arrays(
         *(np.asarray(v, dtype=float) for v in (l, C, H, z, x, r, theta_ce))
     )
-    for name, v in zip(("l_mm", "c_mm", "h_mm", "z_mm", "x_mm", "r_mm", "ce_deg"), arrays,
-                       strict=True):
-        check_range(name, v)
     shape = arrays[0].shape
     flat = [np.ascontiguousarray(a).ravel() for a in arrays]
     n = flat[0].size
-    blocks = [tuple(f[s:s + block] for f in flat) for s in range(0, max(n, 1), block)]
+    out = None
+    if n <= _SMALL:
+        for name, v in zip(_INPUT_NAMES, flat, strict=True):
+            vals = v.tolist()
+            if vals and not _within(name, min(vals), max(vals)):
+                check_range(name, v)  # raises with the explanation
+        if dt == np.float64 and n:
+            out = _small_batch(flat)
+    if out is None:
+        out = _kernel_batch(flat, n, dt, block, workers)
+    fo, so = out
+
+    def shaped(d):
+        return {k: v.reshape(shape + v.shape[1:]) for k, v in d.items()}
+
+    force = ForceResult(**shaped(fo))
+    stress = StressResult(**shaped(so))
+    return BatchResult(force, stress, force.valid & stress.valid)
+
+
+def _kernel_batch(flat, n, dt, block, workers):
+    """Range checks and the kernel over blocks of hips, in threads, in place."""
+    fo, so = allocate(n, dt)
+    starts = list(range(0, n, max(1, min(block, _KERNEL_BLOCK))))
     if workers is None:
         workers = min(4, os.cpu_count() or 1)
-    if workers > 1 and len(blocks) > 1:
+    workers = max(1, min(workers, len(starts)))
+    failed: list[bool] = []
+
+    def run(w: int) -> None:
+        scratch = Scratch(min(n, _KERNEL_BLOCK), dt)
+        for s in starts[w::workers]:
+            if failed:
+                return
+            sl = slice(s, min(n, s + _KERNEL_BLOCK))
+            if not all(_within(name, float(a[sl].min()), float(a[sl].max()))
+                       for name, a in zip(_INPUT_NAMES, flat, strict=True)):
+                failed.append(True)
+                return
+            solve_block(flat, fo, so, sl, scratch, dt)
+
+    if workers > 1:
         with ThreadPoolExecutor(workers) as pool:
-            parts = list(pool.map(_batch_block, blocks))
+            list(pool.map(run, range(workers)))
     else:
-        parts = [_batch_block(b) for b in blocks]
-
-    def cat(objs, name):
-        return np.concatenate([getattr(o, name) for o in objs]).reshape(
-            shape + getattr(objs[0], name).shape[1:])
-
-    forces = [p[0] for p in parts]
-    stresses = [p[1] for p in parts]
-    force = ForceResult(**{f: cat(forces, f) for f in ForceResult.__dataclass_fields__})
-    stress = StressResult(**{f: cat(stresses, f) for f in StressResult.__dataclass_fields__})
-    valid = force.valid & stress.valid
-    return BatchResult(force, stress, valid)
+        run(0)
+    if failed:  # the first out-of-range input, explained as check_range does
+        for name, v in zip(_INPUT_NAMES, flat, strict=True):
+            check_range(name, v)
+    return fo, so
