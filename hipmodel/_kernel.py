@@ -14,9 +14,12 @@ very functions of :mod:`hipmodel.stress` on their subset.
 
 In float32 (population studies) the same code runs on float32 buffers; the Newton
 iteration stops at a step below :data:`TOL_FLOAT32` and the near-rim subset is solved in
-float64. The float32 results differ from float64 by less than :data:`FLOAT32_RTOL`
-relative (``tests/hipmodel/test_kernel.py``); a hip whose group tension or functional
-angle lies within float32 round-off of its limit may be classified differently.
+float64. Measured on 1e5 hips over the whole input ranges
+(``tests/hipmodel/test_kernel.py``): |R|, p0, p_max and ϑ_F within 4e-6 relative of
+float64, the angles ϑR, Θ_a, Θ within 2e-7 rad, G_p within 1e-5 · p0/r and the group
+tensions within 1e-5 of the largest one (bounds :data:`FLOAT32_RTOL`,
+:data:`FLOAT32_ATOL_ANGLE`); a hip whose group tension or functional angle lies within
+float32 round-off of its limit may be classified differently (none of those 1e5).
 """
 
 from __future__ import annotations
@@ -27,14 +30,17 @@ from hipmodel import stress as _st
 from hipmodel.force import _GROUP_INDEX, _GROUP_OF, _NINE, _TROCHANTERIC, LEG_WEIGHT_FRACTION
 from hipmodel.muscles import FEMUR_LENGTH_M, REFERENCE_PELVIS_M
 
-__all__ = ["FORCE_FIELDS", "STRESS_FIELDS", "allocate", "solve_block", "FLOAT32_RTOL",
+__all__ = ["FORCE_FIELDS", "STRESS_FIELDS", "allocate", "solve_block", "FLOAT32_RTOL", "FLOAT32_ATOL_ANGLE",
            "TOL_FLOAT32"]
 
 #: Newton step below which the float32 pole iteration stops [rad] (~40 ulp at π/2;
 #: the float64 tolerance of 1e-10 rad is below float32 resolution).
 TOL_FLOAT32 = 1e-5
-#: Relative difference of every float32 result from the float64 one, valid hips [1].
-FLOAT32_RTOL = 1e-4
+#: Bound on the float32 error, relative to the float64 value: |R|, p0, p_max, ϑ_F; to
+#: p0/r for G_p; to the largest tension for the tensions [1].
+FLOAT32_RTOL = 1e-5
+#: Bound on the float32 error of the angles ϑR, Θ_a, Θ [rad].
+FLOAT32_ATOL_ANGLE = 1e-6
 
 _PI = float(np.pi)
 _HALF_PI = _PI / 2

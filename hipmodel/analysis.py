@@ -281,10 +281,10 @@ def analyse_batch(
     kernel of :mod:`hipmodel._kernel`, which writes into the preallocated outputs.
 
     ``dtype`` is ``float64`` (default: the results are identical to those of
-    :func:`analyse_hip` hip by hip) or ``float32`` (about twice as fast, half the
-    memory of the numbers; every result within
-    :data:`hipmodel._kernel.FLOAT32_RTOL` = 1e-4 relative of float64, and a hip within
-    float32 round-off of a validity limit may be classified differently).
+    :func:`analyse_hip` hip by hip) or ``float32`` (faster, half the memory of the
+    numbers; |R|, p0, p_max, ϑ_F within 1e-5 relative of float64, angles within
+    1e-6 rad, see :mod:`hipmodel._kernel`; a hip within float32 round-off of a
+    validity limit may be classified differently).
     """
     dt = np.dtype(dtype)
     if dt not in (np.dtype(np.float64), np.dtype(np.float32)):
