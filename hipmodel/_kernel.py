@@ -30,7 +30,8 @@ from hipmodel import stress as _st
 from hipmodel.force import _GROUP_INDEX, _GROUP_OF, _NINE, _TROCHANTERIC, LEG_WEIGHT_FRACTION
 from hipmodel.muscles import FEMUR_LENGTH_M, REFERENCE_PELVIS_M
 
-__all__ = ["FORCE_FIELDS", "STRESS_FIELDS", "allocate", "solve_block", "FLOAT32_RTOL", "FLOAT32_ATOL_ANGLE",
+__all__ = ["FORCE_FIELDS", "STRESS_FIELDS", "allocate", "solve_block", "FLOAT32_RTOL",
+           "FLOAT32_ATOL_ANGLE",
            "TOL_FLOAT32"]
 
 #: Newton step below which the float32 pole iteration stops [rad] (~40 ulp at π/2;
