@@ -178,7 +178,9 @@ def test_page_over_a_live_server(live_server: LiveServer, report_json) -> None:
     assert r.status_code == 200, r.text
     assert bad.status_code == 422
     html = r.text
-    assert 'href="/validation"' in html  # the menu link
+    assert 'href="/research"' in html  # the menu link to the research pages
+    with live_server.browser_client("res") as c:
+        assert 'href="/validation"' in c.get("/research").text
     assert '<figure class="chart" id="validation-chart"><svg' in html.replace("\n", "")
     assert 'class="identity"' in html and "[% body weight]" in html
     assert "EUPL-1.2" in html and "Bergmann" in html
