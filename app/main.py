@@ -20,10 +20,11 @@ from starlette.concurrency import run_in_threadpool
 from starlette.middleware.sessions import SessionMiddleware
 
 from app.api.errors import install_exception_handlers
-from app.api.routes import analyses, archive, compute, docs, health, patients
+from app.api.routes import analyses, archive, compute, docs, fhir, health, patients
 from app.core.config import Settings, get_settings
 from app.core.db import Database
 from app.core.headers import SecurityHeadersMiddleware
+from app.core.idempotency import IdempotencyMiddleware
 from app.core.logging import RequestLogMiddleware
 from app.services import reports
 from app.web.admin import router as admin_router
@@ -46,6 +47,7 @@ TAGS = [
     {"name": "analyses", "description": "Stored, immutable analyses and their reports."},
     {"name": "archive", "description": "Saved analyses and whole patients: export and "
                                        "import (recomputed by the current model)."},
+    {"name": "fhir", "description": "HL7 FHIR R4B export and import (docs/integration.md)."},
     {"name": "health", "description": "Liveness and readiness probes."},
 ]
 
@@ -107,6 +109,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.db = db
     app.state.templates = make_templates(str(settings.templates_dir))
 
+    # Innermost: it reads the session cookie; replays still get the headers and the log.
+    app.add_middleware(IdempotencyMiddleware)
     app.add_middleware(
         SessionMiddleware,
         secret_key=settings.resolved_secret_key(),
@@ -124,6 +128,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(patients.router)
     app.include_router(analyses.router)
     app.include_router(archive.router)
+    app.include_router(fhir.router)
+    app.include_router(fhir.public_router)
     # --- 3D viewer (app/api/routes/viewer.py, owned by the viewer work) ---------------
     try:
         from app.api.routes.viewer import router as viewer_router

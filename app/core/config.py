@@ -38,6 +38,10 @@ class Settings(BaseSettings):
     cookie_secure: bool = False
     log_level: str = "INFO"
     log_json: bool = True
+    fhir_identifier_system: str = Field(
+        default="urn:hipstress:patient-identifier", min_length=1,
+        description="FHIR Identifier.system of the patient identifier (the hospital's MRN "
+                    "namespace, e.g. urn:oid:... or https://hospital.example/mrn)")
     templates_dir: Path = BASE_DIR / "templates"
     static_dir: Path = BASE_DIR / "static"
 

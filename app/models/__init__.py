@@ -3,6 +3,7 @@
 from app.models.analysis import Analysis, Correction
 from app.models.audit import AuditEvent
 from app.models.base import Base, utcnow
+from app.models.idempotency import IdempotencyKey
 from app.models.patient import SEXES, SIDES, Patient
 from app.models.user import ROLES, ApiKey, User
 
@@ -11,6 +12,7 @@ __all__ = [
     "ApiKey",
     "AuditEvent",
     "Correction",
+    "IdempotencyKey",
     "Base",
     "Patient",
     "ROLES",

@@ -1,0 +1,217 @@
+"""``Idempotency-Key`` for every POST under ``/api/``: a resend returns the first response.
+
+An ASGI middleware, so that no route needs to know about it. For a POST under ``/api/``
+with the header ``Idempotency-Key`` (1–255 visible ASCII characters) from an
+authenticated caller:
+
+- the first request is recorded (user, key, SHA-256 of method, path, query and body) in
+  the table ``idempotency_keys`` *before* the route runs, then its response (status,
+  content type, ``Location``, body) once it has finished;
+- a resend with the same key and the same request gets that response again (header
+  ``Idempotent-Replayed: true``) and the route does not run: nothing new is created;
+- the same key with a different request is refused with 422;
+- a resend while the first is still running gets 409 with ``Retry-After: 1`` (the unique
+  key (user, key) in the database decides which of two simultaneous requests runs, across
+  processes and on SQLite and PostgreSQL alike);
+- responses with status 5xx are not kept (the key is released: the client may retry);
+- keys expire :data:`TTL` (24 h) after the first request; a record left "processing" by
+  a crashed process is taken over after :data:`STALE`.
+
+Requests without the header, or without valid credentials (the route answers 401), pass
+through untouched.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from datetime import timedelta
+from typing import Any
+
+from sqlalchemy import delete, select
+from sqlalchemy.exc import IntegrityError
+from starlette.concurrency import run_in_threadpool
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from app.models import IdempotencyKey, utcnow
+
+__all__ = ["IdempotencyMiddleware", "TTL", "STALE", "HEADER"]
+
+HEADER = "idempotency-key"
+#: How long a key is remembered after its first request.
+TTL = timedelta(hours=24)
+#: A request still "processing" after this long is taken to have died with its process.
+STALE = timedelta(minutes=5)
+_KEY_RE = re.compile(r"^[\x21-\x7e]{1,255}$")
+
+
+def _json(status: int, detail: str, headers: dict[str, str] | None = None
+          ) -> tuple[int, list[tuple[bytes, bytes]], bytes]:
+    hdrs = [(b"content-type", b"application/json")]
+    hdrs += [(k.encode(), v.encode()) for k, v in (headers or {}).items()]
+    return status, hdrs, json.dumps({"detail": detail}).encode()
+
+
+class IdempotencyMiddleware:
+    """ASGI middleware; install inside the session middleware (it reads the session
+    cookie of browser callers) and outside nothing else it depends on."""
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if (scope["type"] != "http" or scope["method"] != "POST"
+                or not scope["path"].startswith("/api/")):
+            await self.app(scope, receive, send)
+            return
+        raw = dict(scope["headers"]).get(HEADER.encode())
+        if raw is None:
+            await self.app(scope, receive, send)
+            return
+        key = raw.decode("latin-1")
+        if not _KEY_RE.match(key):
+            await _send(send, *_json(422, "Idempotency-Key must be 1 to 255 visible ASCII "
+                                          "characters"))
+            return
+        body, more = await _read_body(receive)
+        replay = _replaying(receive, body, more)
+        db = scope["app"].state.db
+        user_id = await run_in_threadpool(_user_id, db, scope)
+        if user_id is None:  # the route answers 401
+            await self.app(scope, replay, send)
+            return
+        digest = hashlib.sha256(b"\0".join([
+            scope["method"].encode(), scope["path"].encode(), scope.get("query_string", b""),
+            body])).hexdigest()
+        verdict = await run_in_threadpool(_claim, db, user_id, key, digest)
+        if verdict is not None:
+            await _send(send, *verdict)
+            return
+        captured: dict[str, Any] = {"status": None, "headers": [], "body": []}
+
+        async def capture(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                captured["status"] = message["status"]
+                captured["headers"] = list(message.get("headers", []))
+            elif message["type"] == "http.response.body":
+                captured["body"].append(message.get("body", b""))
+            await send(message)
+
+        try:
+            await self.app(scope, replay, capture)
+        except BaseException:
+            await run_in_threadpool(_release, db, user_id, key)
+            raise
+        status = captured["status"]
+        if status is None or status >= 500:
+            await run_in_threadpool(_release, db, user_id, key)
+            return
+        hdrs = {k.lower(): v for k, v in captured["headers"]}
+        await run_in_threadpool(
+            _store, db, user_id, key, status,
+            hdrs.get(b"content-type", b"").decode("latin-1") or None,
+            hdrs.get(b"location", b"").decode("latin-1") or None, b"".join(captured["body"]))
+
+
+async def _read_body(receive: Receive) -> tuple[bytes, bool]:
+    chunks: list[bytes] = []
+    while True:
+        message = await receive()
+        if message["type"] == "http.disconnect":
+            return b"".join(chunks), False
+        chunks.append(message.get("body", b""))
+        if not message.get("more_body", False):
+            return b"".join(chunks), True
+
+
+def _replaying(receive: Receive, body: bytes, complete: bool) -> Receive:
+    sent = False
+
+    async def replay() -> Message:
+        nonlocal sent
+        if not sent:
+            sent = True
+            if complete:
+                return {"type": "http.request", "body": body, "more_body": False}
+            return {"type": "http.disconnect"}
+        return await receive()  # the route waits for a disconnect, if at all
+
+    return replay
+
+
+async def _send(send: Send, status: int, headers: list[tuple[bytes, bytes]],
+                body: bytes) -> None:
+    headers = [*headers, (b"content-length", str(len(body)).encode())]
+    await send({"type": "http.response.start", "status": status, "headers": headers})
+    await send({"type": "http.response.body", "body": body})
+
+
+def _user_id(db: Any, scope: Scope) -> int | None:
+    from starlette.requests import Request
+
+    from app.api.deps import user_from_connection
+
+    with db.session() as session:
+        user = user_from_connection(Request(scope), session)
+        uid = None if user is None else int(user.id)
+        session.commit()  # an API key's last use is recorded on lookup
+        return uid
+
+
+def _claim(db: Any, user_id: int, key: str, digest: str
+           ) -> tuple[int, list[tuple[bytes, bytes]], bytes] | None:
+    """Record the key as processing (None: go ahead), or the response to send instead."""
+    now = utcnow()
+    with db.session() as session:
+        session.execute(delete(IdempotencyKey).where(IdempotencyKey.expires_at < now))
+        session.add(IdempotencyKey(user_id=user_id, key=key, request_hash=digest,
+                                   created_at=now, expires_at=now + TTL))
+        try:
+            session.flush()  # the unique (user, key) decides between simultaneous requests
+        except IntegrityError:
+            session.rollback()
+        else:
+            session.commit()
+            return None
+        row = session.scalar(select(IdempotencyKey).where(
+            IdempotencyKey.user_id == user_id, IdempotencyKey.key == key))
+        if row is None:  # released (5xx) meanwhile: the client may simply retry
+            return _json(409, "a request with this Idempotency-Key has just failed; retry",
+                         {"Retry-After": "1"})
+        if row.request_hash != digest:
+            return _json(422, "this Idempotency-Key was used for a different request "
+                              "(method, path or body); use a new key for a new request")
+        if row.status_code is None:
+            if row.created_at < now - STALE:
+                row.created_at = now
+                row.expires_at = now + TTL
+                session.commit()
+                return None
+            return _json(409, "a request with this Idempotency-Key is still being "
+                              "processed; retry shortly", {"Retry-After": "1"})
+        headers = [(b"idempotent-replayed", b"true")]
+        if row.content_type:
+            headers.append((b"content-type", row.content_type.encode("latin-1")))
+        if row.location:
+            headers.append((b"location", row.location.encode("latin-1")))
+        return row.status_code, headers, row.body or b""
+
+
+def _store(db: Any, user_id: int, key: str, status: int, content_type: str | None,
+           location: str | None, body: bytes) -> None:
+    with db.session() as session:
+        row = session.scalar(select(IdempotencyKey).where(
+            IdempotencyKey.user_id == user_id, IdempotencyKey.key == key))
+        if row is not None:
+            row.status_code, row.content_type = status, content_type
+            row.location, row.body = location, body
+            session.commit()
+
+
+def _release(db: Any, user_id: int, key: str) -> None:
+    with db.session() as session:
+        session.execute(delete(IdempotencyKey).where(
+            IdempotencyKey.user_id == user_id, IdempotencyKey.key == key,
+            IdempotencyKey.status_code.is_(None)))
+        session.commit()
