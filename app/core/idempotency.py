@@ -36,7 +36,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app.models import IdempotencyKey, utcnow
 
-__all__ = ["IdempotencyMiddleware", "TTL", "STALE", "HEADER"]
+__all__ = ["IdempotencyMiddleware", "TTL", "STALE", "HEADER", "request_digest"]
 
 HEADER = "idempotency-key"
 #: How long a key is remembered after its first request.
@@ -81,9 +81,8 @@ class IdempotencyMiddleware:
         if user_id is None:  # the route answers 401
             await self.app(scope, replay, send)
             return
-        digest = hashlib.sha256(b"\0".join([
-            scope["method"].encode(), scope["path"].encode(), scope.get("query_string", b""),
-            body])).hexdigest()
+        digest = request_digest(scope["method"], scope["path"],
+                                scope.get("query_string", b""), body)
         verdict = await run_in_threadpool(_claim, db, user_id, key, digest)
         if verdict is not None:
             await _send(send, *verdict)
@@ -112,6 +111,12 @@ class IdempotencyMiddleware:
             _store, db, user_id, key, status,
             hdrs.get(b"content-type", b"").decode("latin-1") or None,
             hdrs.get(b"location", b"").decode("latin-1") or None, b"".join(captured["body"]))
+
+
+def request_digest(method: str, path: str, query: bytes, body: bytes) -> str:
+    """SHA-256 (hex) identifying a request: what must match for a replay."""
+    return hashlib.sha256(b"\0".join([method.encode(), path.encode(), query, body])
+                          ).hexdigest()
 
 
 async def _read_body(receive: Receive) -> tuple[bytes, bool]:
