@@ -87,30 +87,32 @@ class IdempotencyMiddleware:
         if verdict is not None:
             await _send(send, *verdict)
             return
-        captured: dict[str, Any] = {"status": None, "headers": [], "body": []}
+        # The response is held back until it is recorded, so that a resend right after
+        # it gets the replay, not "still being processed".
+        messages: list[Message] = []
 
         async def capture(message: Message) -> None:
-            if message["type"] == "http.response.start":
-                captured["status"] = message["status"]
-                captured["headers"] = list(message.get("headers", []))
-            elif message["type"] == "http.response.body":
-                captured["body"].append(message.get("body", b""))
-            await send(message)
+            messages.append(message)
 
         try:
             await self.app(scope, replay, capture)
         except BaseException:
             await run_in_threadpool(_release, db, user_id, key)
             raise
-        status = captured["status"]
+        start = next((m for m in messages if m["type"] == "http.response.start"), None)
+        status = None if start is None else int(start["status"])
         if status is None or status >= 500:
             await run_in_threadpool(_release, db, user_id, key)
-            return
-        hdrs = {k.lower(): v for k, v in captured["headers"]}
-        await run_in_threadpool(
-            _store, db, user_id, key, status,
-            hdrs.get(b"content-type", b"").decode("latin-1") or None,
-            hdrs.get(b"location", b"").decode("latin-1") or None, b"".join(captured["body"]))
+        else:
+            hdrs = {k.lower(): v for k, v in start["headers"]} if start else {}
+            await run_in_threadpool(
+                _store, db, user_id, key, status,
+                hdrs.get(b"content-type", b"").decode("latin-1") or None,
+                hdrs.get(b"location", b"").decode("latin-1") or None,
+                b"".join(m.get("body", b"") for m in messages
+                         if m["type"] == "http.response.body"))
+        for message in messages:
+            await send(message)
 
 
 def request_digest(method: str, path: str, query: bytes, body: bytes) -> str:
