@@ -21,6 +21,7 @@ from starlette.middleware.sessions import SessionMiddleware
 
 from app.api.errors import install_exception_handlers
 from app.api.routes import analyses, archive, compute, docs, health, patients
+from app.core import limits
 from app.core.config import Settings, get_settings
 from app.core.db import Database
 from app.core.headers import SecurityHeadersMiddleware
@@ -117,6 +118,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.add_middleware(SecurityHeadersMiddleware)
     app.add_middleware(RequestLogMiddleware)
+    limits.install(app)  # body limits outermost; 500s keep the connection alive
     install_exception_handlers(app)
 
     app.include_router(health.router)

@@ -19,7 +19,7 @@ from app.api.schemas import (
 from app.services.errors import DomainError
 from hipmodel.validation import ModelDomainError
 
-__all__ = ["install_exception_handlers", "responses"]
+__all__ = ["install_exception_handlers", "responses", "clean_errors"]
 
 _DESCRIPTIONS: dict[int, tuple[str, Any]] = {
     401: ("Missing or invalid API key / session", ErrorResponse),
@@ -68,6 +68,37 @@ def _safe_input(inp: Any) -> tuple[bool, Any]:
     return False, None
 
 
+def _allowed_methods(request: Request) -> str | None:
+    """The ``Allow`` header of a 405: every method some route accepts on this path (each
+    method has its own route, so the one that raised knows only its own)."""
+    from starlette.routing import Match
+
+    allowed = []
+    for method in ("DELETE", "GET", "HEAD", "OPTIONS", "PATCH", "POST", "PUT"):
+        scope = {**request.scope, "method": method}
+        if any(route.matches(scope)[0] == Match.FULL for route in request.app.router.routes):
+            allowed.append(method)
+    return ", ".join(allowed) or None
+
+
+def clean_errors(raw: Any) -> list[dict[str, Any]]:
+    """Validation errors in the documented shape, safe to serialise: messages and
+    locations without lone surrogates, the input only when :func:`_safe_input` allows."""
+    errors = []
+    for e in raw:
+        msg = _text(e.get("msg", ""))
+        if msg.startswith("Value error, "):
+            msg = msg[len("Value error, "):]
+        item: dict[str, Any] = {"loc": [_text(x) if not isinstance(x, int) else x
+                                        for x in e.get("loc", ())],
+                                "msg": msg, "type": _text(e.get("type", ""))}
+        ok, inp = _safe_input(e.get("input"))
+        if ok:
+            item["input"] = inp
+        errors.append(item)
+    return errors
+
+
 def _is_api(request: Request) -> bool:
     return request.url.path.startswith("/api/")
 
@@ -107,18 +138,7 @@ def install_exception_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError) -> Response:
-        errors = []
-        for e in exc.errors():
-            msg = _text(e.get("msg", ""))
-            if msg.startswith("Value error, "):
-                msg = msg[len("Value error, "):]
-            item: dict[str, Any] = {"loc": [_text(x) if not isinstance(x, int) else x
-                                            for x in e.get("loc", ())],
-                                    "msg": msg, "type": str(e.get("type", ""))}
-            ok, inp = _safe_input(e.get("input"))
-            if ok:
-                item["input"] = inp
-            errors.append(item)
+        errors = clean_errors(exc.errors())
         if not _is_api(request):
             from app.web.render import error_page
 
@@ -127,14 +147,21 @@ def install_exception_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> Response:
+        headers = dict(getattr(exc, "headers", None) or {})
+        if exc.status_code == 405:
+            allow = _allowed_methods(request)
+            if allow:
+                headers["Allow"] = allow
         if not _is_api(request) and exc.status_code in (404, 405):
             from app.web.render import error_page
 
-            return error_page(request, exc.status_code, str(exc.detail))
+            page = error_page(request, exc.status_code, str(exc.detail))
+            page.headers.update(headers)
+            return page
         if exc.status_code == 400:
             # FastAPI's "error parsing the body" (bytes that are not JSON/UTF-8): bad
             # input like any other, so the API answers 422 in the documented shape.
             return JSONResponse({"detail": [{"loc": ["body"], "msg": str(exc.detail),
                                              "type": "body_parsing"}]}, status_code=422)
         return JSONResponse({"detail": exc.detail}, status_code=exc.status_code,
-                            headers=getattr(exc, "headers", None))
+                            headers=headers or None)

@@ -15,6 +15,7 @@ from sqlalchemy.orm import Session
 
 from app.core.text import search_key
 from app.models import Patient, User, utcnow
+from app.schemas.text import MultilineText, SafeText
 from app.services import audit
 from app.services.errors import Conflict, Forbidden, NotFound
 
@@ -35,14 +36,14 @@ class PatientData(BaseModel):
 
     model_config = ConfigDict(extra="forbid", str_strip_whitespace=True)
 
-    identifier: str = Field(min_length=1, max_length=64,
+    identifier: SafeText = Field(min_length=1, max_length=64,
                             description="medical record number (unique)",
                             pattern=r"^[^\s\x00-\x1f][^\x00-\x1f]*$")
-    name: str | None = Field(None, max_length=200)
+    name: SafeText | None = Field(None, max_length=200)
     sex: Literal["female", "male", "other", "unknown"] | None = None
     birth_date: date | None = Field(None, description="ISO date, YYYY-MM-DD")
     side: Literal["left", "right"] | None = Field(None, description="hip examined")
-    notes: str | None = Field(None, max_length=5000)
+    notes: MultilineText | None = Field(None, max_length=5000)
 
     @field_validator("name", "notes", mode="before")
     @classmethod

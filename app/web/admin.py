@@ -18,6 +18,7 @@ from fastapi.responses import RedirectResponse, Response
 
 from app.api.deps import PageUser, SessionDep
 from app.models import ROLES, User
+from app.schemas.text import SafeText, text_problem
 from app.services import audit
 from app.services import users as users_service
 from app.services.errors import Conflict, DomainError, Forbidden, InvalidInput
@@ -50,6 +51,13 @@ async def _form(request: Request) -> dict[str, str]:
 
 
 FormData = Annotated[dict[str, str], Depends(_form)]
+
+
+def _safe_name(value: str, field: str) -> None:
+    # Refused here, before the database: NUL in a PostgreSQL text column is a 500.
+    problem = text_problem(value)
+    if problem:
+        raise InvalidInput(f"the {field} {problem}", field=field)
 
 
 def _done(request: Request, url: str, message: str) -> RedirectResponse:
@@ -89,6 +97,7 @@ def user_create(request: Request, user: AdminUser, session: SessionDep,
     values = {"username": form.get("username", "").strip()[:64],
               "role": form.get("role", "")[:16]}
     try:
+        _safe_name(values["username"], "username")
         new, pw = users_service.create_user(session, username=values["username"],
                                             role=values["role"], actor=user, channel="web")
     except DomainError as exc:
@@ -154,6 +163,7 @@ def api_key_create(request: Request, user: AdminUser, session: SessionDep,
     check_csrf(request, form.get("csrf_token"))
     values = {"name": form.get("name", "").strip()[:64], "role": form.get("role", "")[:16]}
     try:
+        _safe_name(values["name"], "name")
         k = users_service.create_api_key(session, name=values["name"], role=values["role"],
                                          actor=user, channel="web")
     except DomainError as exc:
@@ -177,7 +187,7 @@ def api_key_revoke(request: Request, key_id: Id, user: AdminUser, session: Sessi
 
 # --- audit trail ---------------------------------------------------------------------
 
-_Text = Annotated[str, Query(max_length=64)]
+_Text = Annotated[SafeText, Query(max_length=64)]
 
 
 def _audit_filter(values: dict[str, str]) -> tuple[audit.AuditFilter, dict[str, str]]:
@@ -216,7 +226,7 @@ def _audit_values(user_name: str, action: str, entity: str, record: str, since: 
 
 @router.get("/audit")
 def audit_page(request: Request, user: AdminUser, session: SessionDep,
-               user_name: Annotated[str, Query(alias="user", max_length=64)] = "",
+               user_name: Annotated[SafeText, Query(alias="user", max_length=64)] = "",
                action: _Text = "", entity: _Text = "", record: _Text = "",
                since: Annotated[str, Query(alias="from", max_length=32)] = "",
                until: Annotated[str, Query(alias="to", max_length=32)] = "",
@@ -241,7 +251,7 @@ def audit_page(request: Request, user: AdminUser, session: SessionDep,
 
 @router.get("/audit.csv")
 def audit_export(request: Request, user: AdminUser, session: SessionDep,
-                 user_name: Annotated[str, Query(alias="user", max_length=64)] = "",
+                 user_name: Annotated[SafeText, Query(alias="user", max_length=64)] = "",
                  action: _Text = "", entity: _Text = "", record: _Text = "",
                  since: Annotated[str, Query(alias="from", max_length=32)] = "",
                  until: Annotated[str, Query(alias="to", max_length=32)] = "") -> Response:

@@ -25,6 +25,7 @@ from app.api.deps import (
 )
 from app.models import Analysis, Patient
 from app.schemas.inputs import HipInputs
+from app.schemas.text import SafeText, text_problem
 from app.services import analyses as analyses_service
 from app.services import archive, audit, reports
 from app.services import patients as patients_service
@@ -123,7 +124,9 @@ def login(request: Request, session: SessionDep, form: FormData) -> Response:
     check_csrf(request, form.get("csrf_token"))
     nxt = _safe_next(form.get("next"))
     username = form.get("username", "")[:64]
-    user = authenticate(session, username, form.get("password", "")[:1000])
+    # A NUL in the name would reach the database (a 500 on PostgreSQL): an unknown user.
+    user = (None if text_problem(username) else
+            authenticate(session, username, form.get("password", "")[:1000]))
     if user is None:
         return render(request, "login.html", {"next": nxt, "username": username,
                                               "error": "Unknown user or wrong password."},
@@ -180,7 +183,7 @@ def home(user: PageUser) -> Response:
 @router.get("/patients")
 def patient_list(
     request: Request, user: PageUser, session: SessionDep,
-    q: Annotated[str | None, Query(max_length=200)] = None,
+    q: Annotated[SafeText | None, Query(max_length=200)] = None,
     page: Annotated[int, Query(ge=1, le=100000)] = 1,
     deleted: Annotated[bool, Query()] = False,
 ) -> Response:

@@ -24,6 +24,7 @@ from markupsafe import Markup
 from app.api.deps import PageUser, SessionDep
 from app.cli.optimise import result_json
 from app.models import Analysis, User
+from app.schemas.text import SafeText
 from app.services import analyses as analyses_service
 from app.services import audit
 from app.services.research import GEOMETRY_FIELDS, MuscleStudy, activation_matrix, muscle_study
@@ -45,7 +46,7 @@ router = APIRouter(include_in_schema=False)
 _PELVIS_FIELDS = [f for f in HIP_FIELDS if f[0] in GEOMETRY_FIELDS]
 _LABEL = {name: label for name, _sym, label in _PELVIS_FIELDS}
 
-Text = Annotated[str | None, Query(max_length=40)]
+Text = Annotated[SafeText | None, Query(max_length=40)]
 AnalysisId = Annotated[int | None, Query(ge=1, le=2**31 - 1)]
 
 

@@ -14,7 +14,7 @@ from pydantic import BaseModel, Field
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import CurrentUser, SessionDep
-from app.api.errors import responses
+from app.api.errors import clean_errors, responses
 from app.api.schemas import AnalysisPublic, PatientPublic
 from app.core.db import get_database
 from app.core.uploads import read_limited
@@ -70,7 +70,7 @@ async def _body(request: Request) -> bytes:
 
 def _rejected(exc: archive.FileRejected) -> Response:
     # The shape of the API's other validation errors (field, unit and range in msg).
-    return JSONResponse({"detail": exc.errors}, status_code=422)
+    return JSONResponse({"detail": clean_errors(exc.errors)}, status_code=422)
 
 
 def _kind(request: Request) -> str | None:

@@ -10,6 +10,7 @@ from app.api.deps import CurrentUser, SessionDep
 from app.api.errors import responses
 from app.api.schemas import AnalysisCreate, AnalysisPublic, Page, PatientPublic
 from app.core.db import get_database
+from app.schemas.text import SafeText
 from app.services import analyses as analyses_service
 from app.services import audit
 from app.services import patients as patients_service
@@ -39,7 +40,7 @@ async def search_patients(
     request: Request,
     user: CurrentUser,
     session: SessionDep,
-    query: Annotated[str | None, Query(
+    query: Annotated[SafeText | None, Query(
         max_length=200,
         description="part of the identifier or of the name (accents and case ignored)")]
     = None,
