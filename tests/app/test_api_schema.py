@@ -1,5 +1,6 @@
-"""Property-based API test (schemathesis): generated requests against every documented
-operation never get a 500 nor a status code the OpenAPI document does not declare.
+"""Property-based API test (schemathesis): generated requests (50 per operation) against
+every documented operation never get a 500, nor a status code or a response body the
+OpenAPI document does not declare.
 
 The application runs in-process (ASGI) on its own SQLite file with one API key, one
 patient and one analysis, so that generated ids sometimes hit real records.
@@ -15,7 +16,11 @@ from typing import Any
 
 import schemathesis
 from hypothesis import HealthCheck, settings
-from schemathesis.checks import not_a_server_error, status_code_conformance
+from schemathesis.checks import (
+    not_a_server_error,
+    response_schema_conformance,
+    status_code_conformance,
+)
 
 from tests.conftest import HIP_A
 
@@ -51,8 +56,9 @@ schema = schemathesis.openapi.from_asgi("/openapi.json", APP)
 
 
 @schema.parametrize()
-@settings(max_examples=12, deadline=None,
+@settings(max_examples=50, deadline=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 def test_api_never_500_and_documents_status(case: Any) -> None:
     case.call_and_validate(headers={"X-API-Key": API_KEY},
-                           checks=[not_a_server_error, status_code_conformance])
+                           checks=[not_a_server_error, status_code_conformance,
+                                   response_schema_conformance])
