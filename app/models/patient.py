@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import unicodedata
 from datetime import date, datetime
 
 from sqlalchemy import Date, ForeignKey, String, Text
@@ -10,10 +11,17 @@ from sqlalchemy.orm import Mapped, mapped_column, validates
 from app.core.text import search_key
 from app.models.base import Base, UTCDateTime, utcnow
 
-__all__ = ["Patient", "SEXES", "SIDES"]
+__all__ = ["Patient", "SEXES", "SIDES", "identifier_key"]
 
 SEXES = ("female", "male", "other", "unknown")
 SIDES = ("left", "right")
+
+
+def identifier_key(identifier: str) -> str:
+    """The MRN as compared for uniqueness: trimmed, NFC-normalised and case-folded, so
+    that ``case-a`` and `` CASE-A`` are the same patient. Migration 0007 holds a frozen
+    copy of this rule."""
+    return unicodedata.normalize("NFC", identifier.strip()).casefold()
 
 
 class Patient(Base):
@@ -23,6 +31,9 @@ class Patient(Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     identifier: Mapped[str] = mapped_column(String(64), unique=True)
+    #: :func:`identifier_key` of ``identifier`` (unique): MRNs differing only in case or
+    #: surrounding blanks are one patient. Kept in step by :meth:`_identifier_changed`.
+    identifier_key: Mapped[str] = mapped_column(String(200), unique=True)
     name: Mapped[str | None] = mapped_column(String(200), default=None)
     #: ``name`` without accents and case (:func:`app.core.text.search_key`), kept in step
     #: by :meth:`_name_changed`, so that a plain LIKE finds "Žiga" for "ziga" on SQLite
@@ -37,6 +48,11 @@ class Patient(Base):
     updated_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow, onupdate=utcnow)
     deleted_at: Mapped[datetime | None] = mapped_column(UTCDateTime, default=None)
     deleted_by: Mapped[int | None] = mapped_column(ForeignKey("users.id"), default=None)
+
+    @validates("identifier")
+    def _identifier_changed(self, _key: str, value: str) -> str:
+        self.identifier_key = identifier_key(value)
+        return value
 
     @validates("name")
     def _name_changed(self, _key: str, value: str | None) -> str | None:

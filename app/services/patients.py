@@ -15,6 +15,7 @@ from sqlalchemy.orm import Session
 
 from app.core.text import search_key
 from app.models import Patient, User, utcnow
+from app.models.patient import identifier_key
 from app.schemas.text import MultilineText, SafeText
 from app.services import audit
 from app.services.errors import Conflict, Forbidden, NotFound
@@ -67,7 +68,8 @@ def require_patient_access(user: User) -> None:
 def find_by_identifier(session: Session, identifier: str, user: User) -> Patient | None:
     """The visible patient with this MRN, if any."""
     require_patient_access(user)
-    p = session.scalar(select(Patient).where(Patient.identifier == identifier.strip()))
+    p = session.scalar(select(Patient).where(
+        Patient.identifier_key == identifier_key(identifier)))
     if p is None or (p.is_deleted and not user.is_admin):
         return None
     return p
@@ -78,8 +80,11 @@ def create_patient(session: Session, data: PatientData, *, user: User,
     """Store a new patient (raises :class:`Conflict` on a duplicate MRN); ``commit=False``
     leaves the transaction open for an import that stores several records at once."""
     require_patient_access(user)
-    if session.scalar(select(Patient.id).where(Patient.identifier == data.identifier)):
-        raise Conflict("a patient with this identifier already exists")
+    # Unique after trimming and case-folding: "case-a" and "CASE-A" are one patient.
+    if session.scalar(select(Patient.id).where(
+            Patient.identifier_key == identifier_key(data.identifier))):
+        raise Conflict("a patient with this identifier already exists (identifiers are "
+                       "compared without case)")
     p = Patient(**data.model_dump(), created_by=user.id)
     session.add(p)
     try:
