@@ -1,7 +1,7 @@
 """idempotency_keys: Idempotency-Key of API POST requests and their first response
 
 Revision ID: 0007_idempotency
-Revises: 0006
+Revises: 0007_mrn_casefold
 Create Date: 2026-12-17 10:00:00
 """
 
@@ -13,7 +13,7 @@ from alembic import op
 from app.models.base import UTCDateTime
 
 revision: str = "0007_idempotency"
-down_revision: str | None = "0006"
+down_revision: str | None = "0007_mrn_casefold"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
