@@ -297,11 +297,13 @@ def report_pdf(env: Environment, session: Session, a: Analysis, user: User, *,
     ``base_dir`` is the directory holding ``static/``: WeasyPrint reads the stylesheet
     from disk instead of requesting it from this server.
     """
-    # Per database and record (tests run several databases in one process), and per
-    # successor: a correction must show on the old report at once. Patient records are
-    # never edited, so a cached PDF stays right otherwise.
+    # Per database and record (tests run several databases in one process), per
+    # successor (a correction must show on the old report at once) and per version of
+    # the patient record (a FHIR import may fill in a missing field).
     bind = session.get_bind()
-    key = (str(bind.engine.url), a.id, user.may_see_patients, a.superseded_by)
+    patient = session.get(Patient, a.patient_id) if a.patient_id is not None else None
+    key = (str(bind.engine.url), a.id, user.may_see_patients, a.superseded_by,
+           patient.updated_at if patient is not None else None)
     cached = _pdf_cache.get(key)
     if cached is not None:
         return bytes(cached)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import socket
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 from urllib.parse import quote
 
@@ -313,5 +314,8 @@ def test_500_keeps_the_connection_usable() -> None:
              "root_path": "", "query_string": b"", "headers": [], "scheme": "http",
              "server": ("127.0.0.1", 80), "client": ("127.0.0.1", 1), "http_version": "1.1",
              "asgi": {"version": "3.0"}, "app": inner}
-    asyncio.run(app(scope, receive, send))  # no exception escapes
+    # In a thread of its own: a browser test earlier in the session may leave an event
+    # loop running in this one.
+    with ThreadPoolExecutor(1) as pool:
+        pool.submit(asyncio.run, app(scope, receive, send)).result()  # nothing escapes
     assert sent[0]["status"] == 500
