@@ -8,6 +8,7 @@ database and a generated secret key, both under ``./var/``. One variable,
 
 from __future__ import annotations
 
+import os
 import secrets
 from functools import lru_cache
 from pathlib import Path
@@ -69,10 +70,14 @@ class Settings(BaseSettings):
             return path.read_text().strip()
         if self.environment == "production":
             raise ValueError("set HIPSTRESS_SECRET_KEY in production")
-        self.data_dir.mkdir(parents=True, exist_ok=True)
+        if not self.data_dir.exists():
+            self.data_dir.mkdir(mode=0o700, parents=True)
+            os.chmod(self.data_dir, 0o700)  # mkdir's mode is reduced by the umask
         key = secrets.token_urlsafe(48)
-        path.touch(mode=0o600)
-        path.write_text(key)
+        # Created 0600 atomically (O_EXCL), so the key is never readable by others.
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(key)
         return key
 
 

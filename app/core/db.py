@@ -8,6 +8,7 @@ used as is. The schema is owned by the Alembic migrations in :mod:`app.migration
 
 from __future__ import annotations
 
+import os
 import threading
 from collections.abc import AsyncIterator, Callable
 from pathlib import Path
@@ -19,7 +20,8 @@ from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 from starlette.concurrency import run_in_threadpool
 
-__all__ = ["Database", "get_session", "get_database", "migrations_dir", "alembic_config"]
+__all__ = ["Database", "get_session", "get_database", "migrations_dir", "alembic_config",
+           "private_dir"]
 
 T = TypeVar("T")
 
@@ -98,6 +100,35 @@ class _SerialWriteSession(Session):
             self._release()
 
 
+def private_dir(path: Path) -> None:
+    """Create ``path`` (and missing parents) readable by this user only (0700).
+
+    A directory that already exists keeps its mode: it may be shared on purpose (e.g.
+    the working directory), and the files inside are private anyway.
+    """
+    if not path.exists():
+        path.mkdir(mode=0o700, parents=True, exist_ok=True)
+        os.chmod(path, 0o700)  # mkdir's mode is reduced by the umask
+
+
+def _private_sqlite_file(database: str) -> None:
+    """Create the SQLite file 0600 before SQLite opens it (tightening an existing one).
+
+    SQLite gives its ``-wal`` and ``-shm`` files the mode of the database file, so they
+    are private too; without this the files would get the umask's 0644 and patient data
+    would be readable by every local account.
+    """
+    path = Path(database)
+    private_dir(path.parent)
+    fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o600)
+    os.close(fd)
+    os.chmod(path, 0o600)
+    for suffix in ("-wal", "-shm", "-journal"):
+        side = Path(database + suffix)
+        if side.exists():
+            os.chmod(side, 0o600)
+
+
 def _sqlite_pragmas(dbapi_conn: Any, _record: Any) -> None:
     cur = dbapi_conn.cursor()
     cur.execute("PRAGMA foreign_keys=ON")
@@ -123,14 +154,18 @@ class Database:
         self.is_sqlite = u.get_backend_name() == "sqlite"
         kwargs: dict[str, Any] = {"pool_pre_ping": not self.is_sqlite}
         if self.is_sqlite:
-            if u.database and u.database != ":memory:":
-                Path(u.database).parent.mkdir(parents=True, exist_ok=True)
+            if u.database and u.database != ":memory:" and not u.database.startswith(
+                    "file:"):
+                _private_sqlite_file(u.database)
             kwargs["connect_args"] = {"check_same_thread": False, "timeout": 10}
             kwargs["pool_size"] = 40
             kwargs["max_overflow"] = 10
         else:
             kwargs["pool_size"] = 10
             kwargs["max_overflow"] = 20
+        # Error messages (and so logs) must not carry the statement's parameters: they
+        # hold names, MRNs and user names (``[parameters: ...]`` in SQLAlchemy errors).
+        kwargs["hide_parameters"] = True
         self.engine: Engine = create_engine(url, **kwargs)
         if self.is_sqlite:
             event.listen(self.engine, "connect", _sqlite_pragmas)

@@ -2,45 +2,97 @@
 
 Requests are logged with the route *template* (``/api/v1/patients/{patient_id}``), never
 the raw path or query string, which may hold an MRN or a name; bodies are never logged.
+
+Database errors are the other way personal data reaches a log: SQLAlchemy appends the
+statement's ``[parameters: ...]`` (hidden at the source: ``hide_parameters=True`` on every
+engine, :class:`app.core.db.Database`), and PostgreSQL's messages quote the values that
+broke a constraint (``DETAIL:  Key (identifier)=(MRN-1) already exists``, ``Failing row
+contains (...)``). :func:`scrub` removes both from every message and traceback, whoever
+logs them (our handlers, uvicorn, libraries).
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import re
 import sys
 import time
 import uuid
 from datetime import UTC, datetime
 from typing import Any
 
-__all__ = ["configure_logging", "JsonFormatter", "RequestLogMiddleware"]
+__all__ = ["configure_logging", "JsonFormatter", "PlainFormatter", "RequestLogMiddleware",
+           "scrub"]
 
 _STD = set(vars(logging.makeLogRecord({})).keys()) | {"message", "asctime", "color_message"}
 
 
+#: Parts of database error messages that quote stored values: SQLAlchemy's parameter
+#: list, PostgreSQL's DETAIL line (e.g. the duplicate key) and any line that quotes
+#: a row. Each is replaced by a marker saying it was removed.
+_VALUE_CARRIERS = [
+    (re.compile(r"\[parameters: .*?\](?=\n|$)", re.S), "[parameters removed]"),
+    (re.compile(r"^(\s*DETAIL:).*$", re.M), r"\1 [removed: may quote values]"),
+    (re.compile(r"Failing row contains \(.*?\)(?=\.?\s*(\n|$))", re.S),
+     "Failing row contains (removed)"),
+    (re.compile(r"(Key \([^)]*\)=)\(.*?\)(?= already exists| is not present| "
+                r"conflicts)"), r"\1(removed)"),
+]
+
+
+def scrub(text: str) -> str:
+    """``text`` without the values database errors quote (see the module docstring).
+
+    Parameters
+    ----------
+    text : str
+        A log message or formatted traceback.
+
+    Returns
+    -------
+    str
+        The same text with parameter lists, ``DETAIL:`` lines and quoted rows or keys
+        replaced by markers.
+    """
+    if "parameters:" not in text and "DETAIL:" not in text and "Failing row" not in text \
+            and "Key (" not in text:
+        return text  # the common case costs one scan
+    for pattern, repl in _VALUE_CARRIERS:
+        text = pattern.sub(repl, text)
+    return text
+
+
+class PlainFormatter(logging.Formatter):
+    """Human-readable lines, scrubbed like :class:`JsonFormatter`."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        return scrub(super().format(record))
+
+
 class JsonFormatter(logging.Formatter):
-    """One JSON object per line: ``ts``, ``level``, ``logger``, ``msg`` and extras."""
+    """One JSON object per line: ``ts``, ``level``, ``logger``, ``msg`` and extras (the
+    message and traceback passed through :func:`scrub`)."""
 
     def format(self, record: logging.LogRecord) -> str:
         out: dict[str, Any] = {
             "ts": datetime.fromtimestamp(record.created, UTC).isoformat(timespec="milliseconds"),
             "level": record.levelname.lower(),
             "logger": record.name,
-            "msg": record.getMessage(),
+            "msg": scrub(record.getMessage()),
         }
         for k, v in vars(record).items():
             if k not in _STD and not k.startswith("_"):
                 out[k] = v
         if record.exc_info:
-            out["exc"] = self.formatException(record.exc_info)
+            out["exc"] = scrub(self.formatException(record.exc_info))
         return json.dumps(out, default=str, ensure_ascii=False)
 
 
 def configure_logging(level: str = "INFO", *, json_lines: bool = True) -> None:
     """Send every log record to stderr, as JSON lines (or plain text for humans)."""
     handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(JsonFormatter() if json_lines else logging.Formatter(
+    handler.setFormatter(JsonFormatter() if json_lines else PlainFormatter(
         "%(asctime)s %(levelname)s %(name)s: %(message)s"))
     root = logging.getLogger()
     root.handlers[:] = [handler]

@@ -43,7 +43,7 @@ def run_migrations_online() -> None:
     if conn is not None:
         _run(conn)
         return
-    engine = create_engine(_url())
+    engine = create_engine(_url(), hide_parameters=True)
     with engine.connect() as connection:
         _run(connection)
         connection.commit()

@@ -36,6 +36,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from app.core.csvsafe import csv_uncell
 from app.models import Analysis, Patient, User, utcnow
 from app.schemas.inputs import HipInputs
 from app.services import audit
@@ -242,7 +243,7 @@ def _load_csv(data: bytes) -> dict[str, Any]:
             node = child
         if leaf in node:
             raise _reject([f"row {n}"], f"{row[0]} is given twice", "csv_row")
-        node[leaf] = row[1] if row[1] != "" else None
+        node[leaf] = csv_uncell(row[1]) if row[1] != "" else None
     if isinstance(root.get("inputs"), dict):
         root["inputs"] = _numbers(root["inputs"])
     return root

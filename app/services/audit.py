@@ -12,6 +12,7 @@ from typing import Any, cast
 from sqlalchemy import Select, Table, func, insert, or_, select
 from sqlalchemy.orm import Session
 
+from app.core.csvsafe import csv_cell
 from app.models import AuditEvent, User, utcnow
 
 __all__ = ["record", "record_access", "recent", "AuditFilter", "search", "export_csv",
@@ -112,24 +113,6 @@ def search(session: Session, filt: AuditFilter, *, limit: int = 100,
     total = session.scalar(filt.apply(select(func.count()).select_from(AuditEvent))) or 0
     stmt = filt.apply(select(AuditEvent)).order_by(AuditEvent.id.desc())
     return list(session.scalars(stmt.limit(limit).offset(offset))), int(total)
-
-
-#: First characters that make a spreadsheet read a cell as a formula (OWASP's list:
-#: = + - @, and tab / carriage return, which some programs strip before parsing).
-_FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
-
-
-def csv_cell(value: object) -> str:
-    """A CSV cell that no spreadsheet evaluates: text starting like a formula is
-    prefixed with ``'`` (numbers and dates are written as they are)."""
-    if value is None:
-        return ""
-    if isinstance(value, datetime):
-        return value.astimezone(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
-    text = str(value)
-    if isinstance(value, str) and text.startswith(_FORMULA_START):
-        return "'" + text
-    return text
 
 
 _CSV_COLUMNS = ("id", "at_utc", "actor", "user_id", "action", "entity", "entity_id",

@@ -35,6 +35,7 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
+from app.core.csvsafe import csv_cell
 from app.schemas.inputs import HipInputs
 from hipmodel import ModelDomainError, analyse_batch
 from hipmodel.indices import GRAVITY, read_hip
@@ -550,8 +551,9 @@ def write_csv(run: BatchRun) -> bytes:
     """The output table as UTF-8 CSV (comma separated, full precision)."""
     buf = io.StringIO(newline="")
     w = csv.writer(buf, lineterminator="\r\n")
-    w.writerow(run.columns())
-    w.writerows(run.records())  # csv writes None as "" and a float as repr (round-trips)
+    w.writerow([csv_cell(c) for c in run.columns()])
+    # None → "", a float → repr (round-trips); text that starts like a formula gets "'".
+    w.writerows([csv_cell(v, keep_numbers=True) for v in row] for row in run.records())
     return buf.getvalue().encode("utf-8")
 
 

@@ -21,6 +21,7 @@ from typing import Any
 from jinja2 import Environment
 from sqlalchemy.orm import Session, object_session
 
+from app.core.csvsafe import csv_cell
 from app.core.formatting import fmt_quantity
 from app.models import Analysis, Patient, User
 from app.services.readings import current_results, summary
@@ -290,6 +291,46 @@ def report_html(env: Environment, context: dict[str, Any], *, for_pdf: bool = Fa
     return env.get_template("report.html").render(**context, for_pdf=for_pdf)
 
 
+def restricted_url_fetcher(static_dir: Path) -> Any:
+    """A WeasyPrint URL fetcher that reads only our own static files and ``data:`` URIs.
+
+    A report shows text that users typed (names, notes); should markup ever slip through,
+    ``<img src="file:///etc/passwd">`` or ``http://internal-host/`` must not make the
+    server read local files or send requests (SSRF). Anything else is refused: WeasyPrint
+    logs a warning and leaves the resource out.
+
+    Parameters
+    ----------
+    static_dir : Path
+        The ``static/`` directory; files below it (after resolving symlinks and ``..``)
+        are allowed.
+    """
+    from urllib.parse import unquote, urlsplit
+
+    from weasyprint.urls import URLFetcher
+
+    root = static_dir.resolve()
+
+    class StaticOnlyFetcher(URLFetcher):
+        def __init__(self) -> None:
+            super().__init__(allowed_protocols={"file", "data"}, allow_redirects=False)
+
+        def fetch(self, url: str, headers: Any = None) -> Any:
+            parts = urlsplit(url)
+            scheme = parts.scheme.lower()
+            if scheme == "file":
+                if parts.netloc not in ("", "localhost"):
+                    raise ValueError("only local static files may be read")
+                path = Path(unquote(parts.path)).resolve()
+                if not path.is_relative_to(root) or not path.is_file():
+                    raise ValueError("only HIPSTRESS static files may be read")
+            elif scheme != "data":
+                raise ValueError("only static files and data: URIs may be read")
+            return super().fetch(url, headers)
+
+    return StaticOnlyFetcher()
+
+
 def report_pdf(env: Environment, session: Session, a: Analysis, user: User, *,
                base_dir: Path) -> bytes:
     """The report as a PDF (WeasyPrint), cached per analysis.
@@ -305,13 +346,22 @@ def report_pdf(env: Environment, session: Session, a: Analysis, user: User, *,
     cached = _pdf_cache.get(key)
     if cached is not None:
         return bytes(cached)
+    html = report_html(env, report_context(session, a, user), for_pdf=True)
+    pdf = html_to_pdf(html, base_dir=base_dir)
+    _pdf_cache.put(key, pdf)
+    return bytes(pdf)
+
+
+def html_to_pdf(html: str, *, base_dir: Path) -> bytes:
+    """``html`` (a report) as PDF with the report stylesheet, fetching nothing but the
+    files of ``base_dir/static`` and ``data:`` URIs (:func:`restricted_url_fetcher`)."""
     from weasyprint import CSS, HTML
 
-    html = report_html(env, report_context(session, a, user), for_pdf=True)
-    css = CSS(filename=str(base_dir / "static" / "css" / "report.css"))
-    pdf = HTML(string=html, base_url=str(base_dir)).write_pdf(stylesheets=[css])
+    fetcher = restricted_url_fetcher(base_dir / "static")
+    css = CSS(filename=str(base_dir / "static" / "css" / "report.css"), url_fetcher=fetcher)
+    pdf = HTML(string=html, base_url=str(base_dir), url_fetcher=fetcher).write_pdf(
+        stylesheets=[css])
     assert pdf is not None
-    _pdf_cache.put(key, pdf)
     return bytes(pdf)
 
 
@@ -319,11 +369,7 @@ def warm_up(base_dir: Path) -> None:
     """Load WeasyPrint, its fonts and the plotting module once, so that the first report
     a clinician asks for is not the slow one (run in a background thread at start-up)."""
     try:
-        from weasyprint import CSS, HTML
-
-        css = CSS(filename=str(base_dir / "static" / "css" / "report.css"))
-        HTML(string="<p>HIPSTRESS <b>warm-up</b> 3582 m⁻²</p>",
-             base_url=str(base_dir)).write_pdf(stylesheets=[css])
+        html_to_pdf("<p>HIPSTRESS <b>warm-up</b> 3582 m⁻²</p>", base_dir=base_dir)
         _figures_module()
     except Exception:  # only an optimisation; the real request will report errors
         _log.warning("report warm-up failed", exc_info=True)
@@ -371,7 +417,6 @@ def export_csv(public: dict[str, Any]) -> str:
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["quantity", "value", "unit"])
     for k, v in flatten(public):
-        if isinstance(v, float):
-            v = repr(v)
-        w.writerow([k, "" if v is None else v, _unit(k)])
+        # Names and other text could start like a formula; numbers stay numbers.
+        w.writerow([csv_cell(k), csv_cell(v), _unit(k)])
     return buf.getvalue()

@@ -12,6 +12,7 @@ import base64
 import hashlib
 import re
 from pathlib import Path
+from typing import Any
 
 import fastapi_offline
 from fastapi import FastAPI
@@ -22,6 +23,9 @@ from fastapi.openapi.docs import (
 )
 from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
+from pydantic import BaseModel
+
+from app.api.schemas import ModelDomainErrorResponse
 
 __all__ = ["install", "ASSETS_DIR", "ASSETS_URL"]
 
@@ -54,6 +58,33 @@ def _with_csp(page: HTMLResponse) -> HTMLResponse:
     return page
 
 
+#: Models that responses reference by hand (``$ref`` in a ``content`` schema, e.g. the
+#: 422 "invalid input or outside the model's validity"), which FastAPI therefore does
+#: not collect into ``components``.
+_REFERENCED_MODELS: tuple[type[BaseModel], ...] = (ModelDomainErrorResponse,)
+
+
+def _register_schemas(app: FastAPI) -> None:
+    """Make ``app.openapi()`` carry :data:`_REFERENCED_MODELS` in its components, so that
+    every ``$ref`` of the document resolves."""
+    build = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is not None:
+            return app.openapi_schema
+        doc = build()
+        schemas = doc.setdefault("components", {}).setdefault("schemas", {})
+        for model in _REFERENCED_MODELS:
+            js = model.model_json_schema(ref_template="#/components/schemas/{model}")
+            for name, sub in js.pop("$defs", {}).items():
+                schemas.setdefault(name, sub)
+            schemas.setdefault(model.__name__, js)
+        app.openapi_schema = doc
+        return doc
+
+    app.openapi = openapi  # type: ignore[method-assign]
+
+
 def install(app: FastAPI) -> None:
     """Add ``/docs``, its OAuth2 redirect page and ``/redoc`` to ``app``, which must be
     built with ``docs_url=None, redoc_url=None``, and mount their assets.
@@ -63,6 +94,7 @@ def install(app: FastAPI) -> None:
     openapi_url = str(app.openapi_url)
     oauth2_url = str(app.swagger_ui_oauth2_redirect_url)
     app.mount(ASSETS_URL, StaticFiles(directory=str(ASSETS_DIR)), name="api-docs-assets")
+    _register_schemas(app)
 
     @app.get("/docs", include_in_schema=False)
     async def swagger_ui() -> HTMLResponse:

@@ -22,12 +22,13 @@ import contextlib
 import logging
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 from urllib.parse import urlsplit
 
 import msgspec
 import websockets
 from fastapi import APIRouter, Request, WebSocket
+from fastapi import Path as PathParam
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from sqlalchemy.orm import Session
@@ -84,6 +85,10 @@ def _has_muscles(inputs: Any) -> bool:
     return isinstance(inputs, dict) and all(k in inputs for k in keys)
 
 
+#: Ids beyond PostgreSQL's INTEGER (and SQLite's 64-bit) range are refused before any
+#: query (422 on pages, policy close on websockets) instead of a database error.
+ViewerId = Annotated[int, PathParam(ge=1, le=2**31 - 1, description="analysis id")]
+
 _NOTHING_TO_SHOW = {
     "stress": "this analysis has no contact stress to show",
     "muscles": "this analysis has no pelvic geometry for the muscle model",
@@ -127,7 +132,7 @@ def _client_page(request: Request) -> HTMLResponse:
 
 @router.get("/analyses/{analysis_id}", response_class=HTMLResponse, name="viewer_page")
 def viewer_page(
-    request: Request, analysis_id: int, user: PageUser, session: SessionDep
+    request: Request, analysis_id: ViewerId, user: PageUser, session: SessionDep
 ) -> HTMLResponse:
     """The 3D stress map of one analysis (viser's client, talking to the relay below)."""
     _viewable(session, analysis_id, user, "stress")
@@ -137,7 +142,7 @@ def viewer_page(
 @router.get("/analyses/{analysis_id}/muscles", response_class=HTMLResponse,
             name="viewer_muscles_page")
 def viewer_muscles_page(
-    request: Request, analysis_id: int, user: PageUser, session: SessionDep
+    request: Request, analysis_id: ViewerId, user: PageUser, session: SessionDep
 ) -> HTMLResponse:
     """The muscle-model scene of one analysis' pelvis (static optimisation)."""
     _viewable(session, analysis_id, user, "muscles")
@@ -146,7 +151,7 @@ def viewer_muscles_page(
 
 @router.get("/analyses/{analysis_id}/scene.viser", name="viewer_scene_file")
 def viewer_scene_file(
-    request: Request, analysis_id: int, user: PageUser, session: SessionDep
+    request: Request, analysis_id: ViewerId, user: PageUser, session: SessionDep
 ) -> Response:
     """The stress scene as a static ``.viser`` file (with Content-Length, as viser's
     playback client requires), for ``/viewer/analyses/{id}/static`` or archiving."""
@@ -163,7 +168,7 @@ def viewer_scene_file(
 @router.get("/analyses/{analysis_id}/static", response_class=HTMLResponse,
             name="viewer_static_page")
 def viewer_static_page(
-    request: Request, analysis_id: int, user: PageUser, session: SessionDep
+    request: Request, analysis_id: ViewerId, user: PageUser, session: SessionDep
 ) -> Response:
     """viser's client playing the static scene file (no websocket, no controls)."""
     analysis = _viewable(session, analysis_id, user, "stress")
@@ -208,13 +213,13 @@ def _blocked(data: bytes) -> bool:
 
 
 @router.websocket("/analyses/{analysis_id}")
-async def viewer_socket(websocket: WebSocket, analysis_id: int) -> None:
+async def viewer_socket(websocket: WebSocket, analysis_id: ViewerId) -> None:
     """Relay of the stress map between the browser's viser client and the private server."""
     await _relay(websocket, analysis_id, "stress")
 
 
 @router.websocket("/analyses/{analysis_id}/muscles")
-async def viewer_muscles_socket(websocket: WebSocket, analysis_id: int) -> None:
+async def viewer_muscles_socket(websocket: WebSocket, analysis_id: ViewerId) -> None:
     """Relay of the muscle-model scene."""
     await _relay(websocket, analysis_id, "muscles")
 
