@@ -118,6 +118,7 @@ class LiveServer:
     keys: dict[str, str] = field(default_factory=dict)
     process: subprocess.Popen[bytes] | None = None
     log_path: Path | None = None
+    extra_env: dict[str, str] = field(default_factory=dict)
 
     @property
     def url(self) -> str:
@@ -131,11 +132,16 @@ class LiveServer:
             "HIPSTRESS_ADMIN_PASSWORD": ADMIN_PASSWORD,
             "HIPSTRESS_SECRET_KEY": "k" * 48,
             "HIPSTRESS_ENVIRONMENT": "test",
+            # Every test client comes from 127.0.0.1: the per-address lock-out (20
+            # failures a minute) would lock the whole session out. test_login_throttle
+            # tests that limit on a server of its own.
+            "HIPSTRESS_LOGIN_ADDRESS_MAX_FAILURES": "100000",
             # Serve this checkout's code even when the venv's editable install points at
             # another checkout (a git worktree); in a plain clone it is the same code.
             "PYTHONPATH": os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH"))
                                           if p),
         })
+        env.update(self.extra_env)
         return env
 
     def seed(self) -> None:

@@ -12,7 +12,7 @@ import os
 import secrets
 from functools import lru_cache
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -37,6 +37,18 @@ class Settings(BaseSettings):
         default=None, description="password of the first administrator (else a one-time one)")
     session_max_age_s: int = Field(default=8 * 3600, ge=60, description="browser session [s]")
     cookie_secure: bool = False
+    hsts: bool | None = Field(
+        default=None, description="send Strict-Transport-Security (default: when "
+        "cookie_secure is on, i.e. the site is served over HTTPS)")
+    login_max_failures: int = Field(default=5, ge=1, description="failed logins per "
+                                    "account within login_window_s before a lock-out")
+    login_window_s: int = Field(default=15 * 60, ge=1)
+    login_lockout_s: int = Field(default=15 * 60, ge=1, description="account lock-out [s]")
+    login_address_max_failures: int = Field(default=20, ge=1, description="failed logins "
+                                            "per client address within a minute")
+    login_address_lockout_s: int = Field(default=5 * 60, ge=1)
+    login_hash_queue_timeout_s: float = Field(default=30.0, gt=0, description="longest wait "
+                                              "for a password-hashing slot [s]")
     log_level: str = "INFO"
     log_json: bool = True
     templates_dir: Path = BASE_DIR / "templates"
@@ -49,6 +61,24 @@ class Settings(BaseSettings):
         if v.startswith("postgresql://") or v.startswith("postgres://"):
             return "postgresql+psycopg://" + v.split("://", 1)[1]
         return v
+
+    def login_policy(self) -> Any:
+        """The lock-out limits (:class:`app.services.throttle.Policy`)."""
+        from datetime import timedelta
+
+        from app.services.throttle import Policy
+
+        return Policy(account_failures=self.login_max_failures,
+                      account_window=timedelta(seconds=self.login_window_s),
+                      account_lockout=timedelta(seconds=self.login_lockout_s),
+                      address_failures=self.login_address_max_failures,
+                      address_window=timedelta(minutes=1),
+                      address_lockout=timedelta(seconds=self.login_address_lockout_s))
+
+    @property
+    def send_hsts(self) -> bool:
+        """Whether responses carry Strict-Transport-Security."""
+        return self.cookie_secure if self.hsts is None else self.hsts
 
     @property
     def is_sqlite(self) -> bool:

@@ -4,6 +4,7 @@ from app.models.analysis import Analysis, Correction
 from app.models.audit import AuditEvent
 from app.models.base import Base, utcnow
 from app.models.patient import SEXES, SIDES, Patient
+from app.models.throttle import LoginThrottle
 from app.models.user import ROLES, ApiKey, User
 
 __all__ = [
@@ -11,6 +12,7 @@ __all__ = [
     "ApiKey",
     "AuditEvent",
     "Correction",
+    "LoginThrottle",
     "Base",
     "Patient",
     "ROLES",

@@ -13,7 +13,11 @@ __all__ = ["AuditEvent"]
 
 
 class AuditEvent(Base):
-    """One audited action, e.g. ``analysis.create`` on ``analysis`` 12 by user 3."""
+    """One audited action, e.g. ``analysis.create`` on ``analysis`` 12 by user 3.
+
+    Rows are append-only: the code has no update or delete path, and migration 0007
+    adds database triggers that refuse UPDATE and DELETE (SQLite and PostgreSQL).
+    """
 
     __tablename__ = "audit_events"
 
@@ -25,3 +29,5 @@ class AuditEvent(Base):
     entity: Mapped[str | None] = mapped_column(String(32), default=None)
     entity_id: Mapped[int | None] = mapped_column(Integer, default=None)
     channel: Mapped[str] = mapped_column(String(8), default="web")
+    #: For reads of lists and exports: how many records were returned.
+    record_count: Mapped[int | None] = mapped_column(Integer, default=None)

@@ -15,8 +15,8 @@ from sqlalchemy.orm import Session
 from app.core.csvsafe import csv_cell
 from app.models import AuditEvent, User, utcnow
 
-__all__ = ["record", "record_access", "recent", "AuditFilter", "search", "export_csv",
-           "csv_cell", "EXPORT_MAX_ROWS"]
+__all__ = ["record", "record_access", "record_list", "recent", "AuditFilter", "search",
+           "export_csv", "csv_cell", "EXPORT_MAX_ROWS"]
 
 #: An export larger than this is cut (the page says so); narrow the filter instead.
 EXPORT_MAX_ROWS = 100_000
@@ -26,7 +26,7 @@ _TABLE = cast(Table, AuditEvent.__table__)
 
 def record(session: Session, *, user: User | None, action: str, entity: str | None = None,
            entity_id: int | None = None, channel: str = "web",
-           actor: str | None = None) -> None:
+           actor: str | None = None, record_count: int | None = None) -> None:
     """Add an audit event (committed with the caller's transaction).
 
     Parameters
@@ -37,6 +37,13 @@ def record(session: Session, *, user: User | None, action: str, entity: str | No
         Kind and id of the record acted on; never names or other personal data.
     channel : str
         ``"web"``, ``"api"`` or ``"cli"``.
+    record_count : int or None
+        For a list or export: how many records it returned.
+
+    Notes
+    -----
+    The trail is append-only: this module only inserts, and database triggers
+    (migration 0007) refuse UPDATE and DELETE of ``audit_events``.
     """
     # A plain INSERT in the caller's transaction: audit rows are never read back in the
     # same request, so they need none of the ORM's bookkeeping (a second flush).
@@ -45,6 +52,7 @@ def record(session: Session, *, user: User | None, action: str, entity: str | No
         user_id=user.id if user is not None else None,
         actor=actor or (user.username if user is not None else "system"),
         action=action, entity=entity, entity_id=entity_id, channel=channel,
+        record_count=record_count,
     ))
 
 
@@ -53,6 +61,17 @@ def record_access(session: Session, *, user: User, action: str, entity: str,
     """Audit a read of a record (view, report, export) and commit at once."""
     record(session, user=user, action=action, entity=entity, entity_id=entity_id,
            channel=channel)
+    session.commit()
+
+
+def record_list(session: Session, *, user: User, action: str, count: int,
+                entity: str | None = None, entity_id: int | None = None,
+                channel: str = "web") -> None:
+    """Audit a read of a list of records (``patient.list``, ``analysis.list``) with the
+    number returned, and commit at once; ``entity``/``entity_id`` name the parent (the
+    patient whose analyses were listed)."""
+    record(session, user=user, action=action, entity=entity, entity_id=entity_id,
+           channel=channel, record_count=count)
     session.commit()
 
 
@@ -116,7 +135,7 @@ def search(session: Session, filt: AuditFilter, *, limit: int = 100,
 
 
 _CSV_COLUMNS = ("id", "at_utc", "actor", "user_id", "action", "entity", "entity_id",
-                "channel")
+                "channel", "record_count")
 
 
 def export_csv(events: Iterable[AuditEvent]) -> str:
@@ -126,5 +145,6 @@ def export_csv(events: Iterable[AuditEvent]) -> str:
     w.writerow(_CSV_COLUMNS)
     for e in events:
         w.writerow([csv_cell(v) for v in (e.id, e.at, e.actor, e.user_id, e.action,
-                                          e.entity, e.entity_id, e.channel)])
+                                          e.entity, e.entity_id, e.channel,
+                                          e.record_count)])
     return buf.getvalue()

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from datetime import timedelta
+from datetime import datetime, timedelta
 
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
@@ -18,13 +18,15 @@ from app.core.security import (
     verify_password,
 )
 from app.models import ROLES, ApiKey, User, utcnow
-from app.services import audit
+from app.services import audit, throttle
 from app.services.errors import Conflict, Forbidden, InvalidInput, NotFound
 from app.services.passwords import check_password
 
 __all__ = [
     "create_user",
     "authenticate",
+    "unlock_user",
+    "locked_users",
     "change_password",
     "reset_password",
     "list_users",
@@ -85,7 +87,9 @@ def create_user(session: Session, *, username: str, role: str, password: str | N
     if password is not None:
         check_password(password, username)
     pw = password or new_password()
-    user = User(username=username, role=role, password_hash=hash_password(pw),
+    with throttle.hashing_slot():
+        pw_hash = hash_password(pw)
+    user = User(username=username, role=role, password_hash=pw_hash,
                 must_change_password=must_change_password or password is None)
     session.add(user)
     session.flush()
@@ -138,7 +142,8 @@ def reset_password(session: Session, *, username: str, password: str | None = No
     if password is not None:
         check_password(password, user.username)
     pw = password or new_password()
-    user.password_hash = hash_password(pw)
+    with throttle.hashing_slot():
+        user.password_hash = hash_password(pw)
     user.must_change_password = True
     if not user.is_active:
         user.is_active = True
@@ -161,13 +166,16 @@ def change_password(session: Session, user: User, *, current: str, new: str,
         Wrong current password, a new one breaking the policy
         (:func:`app.services.passwords.check_password`) or equal to the old.
     """
-    if not verify_password(user.password_hash, current):
+    with throttle.hashing_slot():
+        right = verify_password(user.password_hash, current)
+    if not right:
         raise InvalidInput("the current password is wrong", field="current_password")
     check_password(new, user.username, field="new_password")
     if new == current:
         raise InvalidInput("the new password must differ from the current one",
                            field="new_password")
-    user.password_hash = hash_password(new)
+    with throttle.hashing_slot():
+        user.password_hash = hash_password(new)
     user.must_change_password = False
     user.session_epoch += 1  # other sessions opened with the old password end
     audit.record(session, user=user, action="user.change_password", entity="user",
@@ -212,26 +220,100 @@ def reactivate_user(session: Session, *, user_id: int, actor: User | None,
     return _set_active(session, user_id, True, actor, channel)
 
 
-def authenticate(session: Session, username: str, password: str) -> User | None:
+def _lookup_name(username: str) -> str | None:
+    """``username`` stripped, or ``None`` when it cannot be a user name (too long, a
+    NUL byte or a lone surrogate: PostgreSQL would refuse the query with an error)."""
+    name = username.strip()
+    if not name or len(name) > 64 or "\x00" in name:
+        return None
+    try:
+        name.encode("utf-8")
+    except UnicodeEncodeError:
+        return None
+    return name
+
+
+def authenticate(session: Session, username: str, password: str, *,
+                 address: str | None = None, policy: throttle.Policy | None = None,
+                 hash_timeout: float = 30.0) -> User | None:
     """The active, non-service user with these credentials, else ``None``.
 
-    Records ``user.login`` or ``user.login_failed`` in the audit trail.
+    Records ``user.login`` or ``user.login_failed`` in the audit trail; a failure that
+    reaches a limit of the lock-out policy (:mod:`app.services.throttle`) also records
+    ``user.lockout`` (account) or ``user.address_lockout``, and an attempt refused
+    because of a lock-out ``user.login_locked``.
+
+    Parameters
+    ----------
+    address : str or None
+        The client's address, for the per-address limit.
+    policy : Policy or None
+        Limits of the lock-out (the defaults when ``None``).
+    hash_timeout : float
+        Longest wait for a password-hashing slot [s].
+
+    Raises
+    ------
+    Locked
+        The account or address is locked: even the right password is refused.
+    HashingBusy
+        No hashing slot within ``hash_timeout`` (the server is flooded with logins).
     """
-    user = session.scalar(select(User).where(User.username == username.strip()))
-    if user is None or user.is_service or not user.is_active:
-        verify_password(_DUMMY_HASH, password)  # same time as a real check
-        audit.record(session, user=None, action="user.login_failed", actor="anonymous")
+    policy = policy or throttle.Policy()
+    name = _lookup_name(username)
+    key_name = name if name is not None else "\ufffd"  # every unusable name counts as one
+    try:
+        throttle.check(session, key_name, address)
+    except throttle.Locked:
+        audit.record(session, user=None, action="user.login_locked", actor="anonymous")
         session.commit()
-        return None
-    if not verify_password(user.password_hash, password):
-        audit.record(session, user=user, action="user.login_failed", entity="user",
-                     entity_id=user.id)
+        raise
+    user = None if name is None else session.scalar(select(User).where(User.username == name))
+    known = user is not None and not user.is_service and user.is_active
+    with throttle.hashing_slot(hash_timeout):
+        # Unknown names take the same time as a real check.
+        ok = verify_password(user.password_hash if known and user is not None
+                             else _DUMMY_HASH, password) and known
+    if not ok or user is None:
+        if known and user is not None:
+            audit.record(session, user=user, action="user.login_failed", entity="user",
+                         entity_id=user.id)
+        else:
+            audit.record(session, user=None, action="user.login_failed", actor="anonymous")
+        account_until, address_until = throttle.record_failure(session, key_name, address,
+                                                               policy)
+        if account_until is not None:
+            audit.record(session, user=user if known else None, action="user.lockout",
+                         entity="user" if known and user else None,
+                         entity_id=user.id if known and user else None,
+                         actor=None if known else "anonymous")
+        if address_until is not None:
+            audit.record(session, user=None, action="user.address_lockout",
+                         actor="anonymous")
         session.commit()
         return None
     user.last_login_at = utcnow()
+    throttle.record_success(session, key_name)
     audit.record(session, user=user, action="user.login", entity="user", entity_id=user.id)
     session.commit()
     return user
+
+
+def unlock_user(session: Session, *, user_id: int, actor: User | None,
+                channel: str = "web") -> bool:
+    """Lift the lock-out of an account after failed logins; whether it was locked."""
+    user = get_person(session, user_id)
+    cleared = throttle.clear(session, user.username)
+    if cleared:
+        audit.record(session, user=actor, action="user.unlock", entity="user",
+                     entity_id=user.id, channel=channel)
+    session.commit()
+    return cleared
+
+
+def locked_users(session: Session) -> dict[str, datetime]:
+    """Accounts locked after failed logins: user name (case-folded) → end of the lock."""
+    return throttle.active_locks(session)
 
 
 def ensure_admin(session: Session, password: str | None) -> str | None:

@@ -70,7 +70,8 @@ def _users_page(request: Request, session: Any, *, values: dict[str, str] | None
     return render(request, "admin_users.html", {
         "people": users_service.list_users(session, people_only=True), "roles": ROLES,
         "values": values or {"role": "clinician"}, "errors": errors or {},
-        "flash": _flash(request)}, status_code)
+        "flash": _flash(request), "locks": users_service.locked_users(session)},
+        status_code)
 
 
 def _one_time(request: Request, **ctx: Any) -> Response:
@@ -125,6 +126,17 @@ def user_deactivate(request: Request, user_id: Id, user: AdminUser, session: Ses
                  f"{target.username!r} was deactivated; their sessions have ended.")
 
 
+@router.post("/users/{user_id}/unlock")
+def user_unlock(request: Request, user_id: Id, user: AdminUser, session: SessionDep,
+                form: FormData) -> Response:
+    """Lift a lock-out after failed logins (audited as ``user.unlock``)."""
+    check_csrf(request, form.get("csrf_token"))
+    target = users_service.get_person(session, user_id)
+    cleared = users_service.unlock_user(session, user_id=user_id, actor=user)
+    return _done(request, "/admin/users", f"{target.username!r} was unlocked." if cleared
+                 else f"{target.username!r} was not locked.")
+
+
 @router.post("/users/{user_id}/reactivate")
 def user_reactivate(request: Request, user_id: Id, user: AdminUser, session: SessionDep,
                     form: FormData) -> Response:
@@ -140,7 +152,8 @@ def _keys_page(request: Request, session: Any, *, values: dict[str, str] | None 
     return render(request, "admin_api_keys.html", {
         "keys": users_service.list_api_keys(session), "roles": ROLES,
         "values": values or {"role": "clinician"}, "errors": errors or {},
-        "flash": _flash(request)}, status_code)
+        "flash": _flash(request), "locks": users_service.locked_users(session)},
+        status_code)
 
 
 @router.get("/api-keys")

@@ -30,6 +30,7 @@ from app.services import archive, audit, reports
 from app.services import patients as patients_service
 from app.services.errors import DomainError, Forbidden, InvalidInput
 from app.services.patients import PatientData
+from app.services.throttle import HashingBusy, Locked
 from app.services.users import authenticate, change_password
 from app.web.render import attachment, check_csrf, render
 from hipmodel.validation import PARAMETERS, ModelDomainError
@@ -123,7 +124,17 @@ def login(request: Request, session: SessionDep, form: FormData) -> Response:
     check_csrf(request, form.get("csrf_token"))
     nxt = _safe_next(form.get("next"))
     username = form.get("username", "")[:64]
-    user = authenticate(session, username, form.get("password", "")[:1000])
+    settings = request.app.state.settings
+    try:
+        user = authenticate(session, username, form.get("password", "")[:1000],
+                            address=request.client.host if request.client else None,
+                            policy=settings.login_policy(),
+                            hash_timeout=settings.login_hash_queue_timeout_s)
+    except (Locked, HashingBusy) as exc:
+        page = render(request, "login.html", {"next": nxt, "username": username,
+                                              "error": exc.message}, exc.status_code)
+        page.headers["Retry-After"] = str(exc.retry_after)
+        return page
     if user is None:
         return render(request, "login.html", {"next": nxt, "username": username,
                                               "error": "Unknown user or wrong password."},
@@ -190,6 +201,7 @@ def patient_list(
     items, total = patients_service.search_patients(
         session, user, query=q, limit=per_page, offset=(page - 1) * per_page,
         include_deleted=deleted)
+    audit.record_list(session, user=user, action="patient.list", count=len(items))
     pages = max(1, math.ceil(total / per_page))
     return render(request, "patients.html", {
         "patients": items, "total": total, "q": q or "", "page": page, "pages": pages,
@@ -250,6 +262,8 @@ def patient_page(request: Request, patient_id: Id, user: PageUser, session: Sess
     audit.record_access(session, user=user, action="patient.read", entity="patient",
                         entity_id=p.id)
     items, _ = analyses_service.list_patient_analyses(session, p.id, user, limit=500)
+    audit.record_list(session, user=user, action="analysis.list", count=len(items),
+                      entity="patient", entity_id=p.id)
     current = [a for a in items if a.superseded_by is None]
     return render(request, "patient.html", {
         "patient": p, "analyses": items if show_all else current, "show_all": show_all,
@@ -347,6 +361,7 @@ def analysis_list(request: Request, user: PageUser, session: SessionDep,
     items, total = analyses_service.list_analyses_for_user(
         session, user, limit=per_page, offset=(page - 1) * per_page,
         current_only=not show_all, sort=sort, descending=order == "desc")
+    audit.record_list(session, user=user, action="analysis.list", count=len(items))
 
     def query_for(n: int = 1, **change: str) -> str:
         q = {"page": n, "all": "true" if show_all else "", "sort": sort, "order": order}

@@ -44,9 +44,12 @@ async def list_analyses(request: Request, user: CurrentUser, session: SessionDep
                   current_only: CurrentOnly = False) -> Any:
     """Current analyses first (newest first), then superseded ones (``superseded_by``
     set); ``current_only=true`` leaves those out."""
-    items, total = await get_database(request).run(
+    db = get_database(request)
+    items, total = await db.run(
         analyses_service.list_analyses_for_user, session, user, limit=limit, offset=offset,
         current_only=current_only)
+    await db.run(audit.record_list, session, user=user, action="analysis.list",
+                 count=len(items), channel="api")
     return {"items": [analyses_service.analysis_public(a) for a in items], "total": total,
             "limit": limit, "offset": offset}
 

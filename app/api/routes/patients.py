@@ -48,9 +48,12 @@ async def search_patients(
 ) -> Any:
     """Patients whose identifier or name contains ``query`` (the name compared without
     accents and case: ``ziga`` finds "Žiga Šimenc")."""
-    items, total = await get_database(request).run(
+    db = get_database(request)
+    items, total = await db.run(
         patients_service.search_patients, session, user, query=query, limit=limit,
         offset=offset)
+    await db.run(audit.record_list, session, user=user, action="patient.list",
+                 count=len(items), channel="api")
     return {"items": items, "total": total, "limit": limit, "offset": offset}
 
 
@@ -91,8 +94,11 @@ async def list_analyses(request: Request, patient_id: PatientId, user: CurrentUs
                             description="leave out superseded analyses")] = False) -> Any:
     """The analyses of one patient: current ones first (newest first), then superseded
     ones (``superseded_by`` set)."""
-    items, total = await get_database(request).run(
+    db = get_database(request)
+    items, total = await db.run(
         analyses_service.list_patient_analyses, session, patient_id, user, limit=limit,
         offset=offset, current_only=current_only)
+    await db.run(audit.record_list, session, user=user, action="analysis.list",
+                 count=len(items), entity="patient", entity_id=patient_id, channel="api")
     return {"items": [analyses_service.analysis_public(a) for a in items], "total": total,
             "limit": limit, "offset": offset}

@@ -37,6 +37,7 @@ from starlette.websockets import WebSocketDisconnect
 from app.api.deps import PageUser, SessionDep, user_from_connection
 from app.core.db import get_database
 from app.models import Analysis, User
+from app.services import audit
 from app.services.analyses import get_analysis_for_user
 from app.services.errors import NotFound
 from app.services.reports import side_of
@@ -156,6 +157,8 @@ def viewer_scene_file(
     """The stress scene as a static ``.viser`` file (with Content-Length, as viser's
     playback client requires), for ``/viewer/analyses/{id}/static`` or archiving."""
     analysis = _viewable(session, analysis_id, user, "stress")
+    audit.record_access(session, user=user, action="analysis.view_3d", entity="analysis",
+                        entity_id=analysis.id)
     data = service_for(request.app).export_scene(
         _scene_request(session, analysis, "stress"))
     return Response(
@@ -187,9 +190,14 @@ def _authorise(conn: WebSocket, analysis_id: int, kind: str) -> SceneRequest | N
         if user is None:
             return None
         try:
-            return _scene_request(session, _viewable(session, analysis_id, user, kind), kind)
+            analysis = _viewable(session, analysis_id, user, kind)
         except NotFound:
             return None
+        # The scene shows the patient's geometry and results: a read like the report.
+        audit.record_access(session, user=user, action=f"analysis.view_3d_{kind}"
+                            if kind != "stress" else "analysis.view_3d", entity="analysis",
+                            entity_id=analysis.id, channel="web")
+        return _scene_request(session, analysis, kind)
 
 
 def _same_origin(conn: WebSocket) -> bool:

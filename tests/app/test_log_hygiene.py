@@ -1,0 +1,123 @@
+"""Logs without personal data, proven (issue 12 part 2): error paths — database errors
+provoked on purpose, model errors, validation errors, hostile text — driven with
+recognisable patient values, then the server log is scanned for them; database errors
+never carry their statement parameters or PostgreSQL's quoted values."""
+
+from __future__ import annotations
+
+import logging
+import secrets
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+from sqlalchemy.exc import DBAPIError
+
+from app.core.db import Database
+from app.core.logging import JsonFormatter, PlainFormatter, scrub
+from app.models import Patient
+from tests.conftest import BACKENDS, HIP_A, LiveServer, csrf_from, make_database_url
+
+
+class _Tolerant:
+    """A client whose requests may fail in any way (500, reset): only the log matters
+    here; the answers to hostile input are the subject of test_hostile_input."""
+
+    def __init__(self, client: httpx.Client) -> None:
+        self.client = client
+
+    def __getattr__(self, verb: str) -> Any:
+        def call(*args: Any, **kwargs: Any) -> httpx.Response | None:
+            try:
+                return getattr(self.client, verb)(*args, **kwargs)  # type: ignore[no-any-return]
+            except httpx.TransportError:
+                return None
+        return call
+
+
+def _marker() -> str:
+    return f"Quillby{secrets.token_hex(4)}"
+
+
+def test_error_paths_leave_no_patient_values_in_the_log(live_server: LiveServer) -> None:
+    marks = [_marker() for _ in range(8)]
+    with live_server.api() as api:
+        c = _Tolerant(api)
+        ok = api.post("/api/v1/patients", json={"identifier": marks[0], "name": marks[1]})
+        assert ok.status_code == 201, ok.text
+        pid = ok.json()["id"]
+        # the same identifier again: a unique-key conflict
+        c.post("/api/v1/patients", json={"identifier": marks[0], "name": marks[2]})
+        # NUL bytes and lone surrogates (PostgreSQL refuses them in text)
+        c.post("/api/v1/patients", json={"identifier": f"{marks[3]}\u0000",
+                                         "name": f"{marks[3]}\u0000x"})
+        c.post("/api/v1/patients", content=('{"identifier": "' + marks[4] +
+                                            '", "name": "\\ud800' + marks[4] + '"}').encode(),
+               headers={"content-type": "application/json"})
+        # values far beyond the columns
+        c.post("/api/v1/patients", json={"identifier": marks[5] * 40, "name": marks[5] * 80})
+        # model and validation errors carrying the patient's values in the query and body
+        c.post(f"/api/v1/patients/{pid}/analyses", json={**HIP_A, "ce_deg": -89.0,
+                                                         "note": marks[6]})
+        c.get("/api/v1/patients", params={"query": marks[6] + "\u0000"})
+        c.get("/api/v1/patients", params={"query": marks[6] * 50})
+    with live_server.browser_client() as browser:
+        web = _Tolerant(browser)
+        web.get("/patients", params={"q": marks[7] + "\u0000"})
+        token = csrf_from(browser.get("/patients/new").text)
+        web.post("/patients/new", data={"identifier": marks[7] + "\u0000",
+                                        "name": marks[7], "csrf_token": token})
+    with httpx.Client(base_url=live_server.url) as anon:  # the login user name
+        token = csrf_from(anon.get("/login").text)
+        r = anon.post("/login", data={"username": marks[7] + "\u0000", "password": "x" * 12,
+                                      "csrf_token": token, "next": "/"})
+        assert r.status_code == 401  # not a 500
+    time.sleep(0.5)  # the request log line follows the response
+    log = live_server.log()
+    assert "request" in log
+    for m in marks:
+        assert m not in log, f"{m} in the server log"
+    assert "[parameters:" not in log and "DETAIL:  Key" not in log
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_database_errors_never_carry_values(backend: str, tmp_path: Path) -> None:
+    url, schema = make_database_url(backend, tmp_path)
+    db = Database(url)
+    try:
+        db.migrate()
+        mrn, name = _marker(), _marker()
+        with db.session() as s:
+            s.add(Patient(identifier=mrn, name=name))
+            s.commit()
+        caught: list[BaseException] = []
+        for bad in ({"identifier": mrn, "name": name},  # duplicate key (PG quotes it)
+                    {"identifier": None, "name": name}):  # NOT NULL (PG quotes the row)
+            with db.session() as s:
+                s.add(Patient(**bad))
+                with pytest.raises(DBAPIError) as info:
+                    s.flush()
+                caught.append(info.value)
+        for exc in caught:
+            assert "[parameters:" not in str(exc)
+            record = logging.LogRecord("hipstress", logging.ERROR, __file__, 1,
+                                       "db failed: %s", (exc,), (type(exc), exc, None))
+            for fmt in (JsonFormatter(), PlainFormatter()):
+                out = fmt.format(record)
+                assert mrn not in out and name not in out, out
+    finally:
+        db.dispose()
+        if schema is not None:
+            schema.drop()
+
+
+def test_scrub_removes_quoted_values() -> None:
+    text = ('(psycopg.errors.UniqueViolation) duplicate key value violates unique '
+            'constraint "uq"\nDETAIL:  Key (identifier)=(MRN-77) already exists.\n'
+            '[SQL: INSERT ...]\n[parameters: {\'identifier\': \'MRN-77\'}]\n'
+            'Failing row contains (1, Ana Novak, null).')
+    out = scrub(text)
+    assert "MRN-77" not in out and "Ana Novak" not in out and "[SQL: INSERT ...]" in out
+    assert scrub("plain message") == "plain message"
