@@ -115,7 +115,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         same_site="lax",
         https_only=settings.cookie_secure,
     )
-    app.add_middleware(SecurityHeadersMiddleware)
+    app.add_middleware(SecurityHeadersMiddleware, hsts=settings.send_hsts)
     app.add_middleware(RequestLogMiddleware)
     install_exception_handlers(app)
 

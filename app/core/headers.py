@@ -9,7 +9,20 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["SecurityHeadersMiddleware"]
+__all__ = ["SecurityHeadersMiddleware", "CONTENT_SECURITY_POLICY", "HSTS"]
+
+#: The pages' policy: scripts only from this server (no inline scripts or handlers);
+#: the 3D viewer is a same-origin iframe talking to a same-origin websocket
+#: (``connect-src 'self'`` covers ws:/wss: of this origin); figures are data: URIs.
+#: Inline style *attributes* stay allowed: the inline SVG figures use them. Routes with
+#: their own policy (/docs with script hashes, the viewer's client) keep theirs.
+CONTENT_SECURITY_POLICY = (
+    b"default-src 'self'; script-src 'self'; style-src 'self' 'unsafe-inline'; "
+    b"img-src 'self' data: blob:; font-src 'self' data:; connect-src 'self'; "
+    b"frame-src 'self'; worker-src 'self' blob:; object-src 'none'; base-uri 'none'; "
+    b"form-action 'self'; frame-ancestors 'self'")
+#: Sent only when the site is served over HTTPS (setting ``hsts`` / ``cookie_secure``).
+HSTS = b"max-age=31536000; includeSubDomains"
 
 _FIXED = [
     (b"x-content-type-options", b"nosniff"),
@@ -21,8 +34,11 @@ _FIXED = [
 class SecurityHeadersMiddleware:
     """Pure ASGI middleware adding the headers above."""
 
-    def __init__(self, app: Any) -> None:
+    def __init__(self, app: Any, *, hsts: bool = False) -> None:
         self.app = app
+        self.fixed = [*_FIXED, (b"content-security-policy", CONTENT_SECURITY_POLICY)]
+        if hsts:
+            self.fixed.append((b"strict-transport-security", HSTS))
 
     async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
         if scope["type"] != "http":
@@ -34,7 +50,7 @@ class SecurityHeadersMiddleware:
             if message["type"] == "http.response.start":
                 headers = list(message.get("headers", []))
                 names = {k.lower() for k, _ in headers}
-                headers += [(k, v) for k, v in _FIXED if k not in names]
+                headers += [(k, v) for k, v in self.fixed if k not in names]
                 if not static and b"cache-control" not in names:
                     headers.append((b"cache-control", b"no-store"))
                 message["headers"] = headers

@@ -1,0 +1,58 @@
+"""Content-Security-Policy on every page (issue 12 part 6), checked in chromium: the
+result page with the 3D viewer, the form with the schematic, /docs and /help report no
+CSP violation; HSTS only when configured."""
+
+from __future__ import annotations
+
+import secrets
+from typing import Any
+
+import httpx
+import pytest
+
+from tests.conftest import HIP_A, PASSWORD, LiveServer
+
+pytestmark = pytest.mark.browser
+
+_LISTEN = """() => { window.__csp = [];
+  document.addEventListener('securitypolicyviolation',
+    e => window.__csp.push(e.violatedDirective + ' ' + e.blockedURI)); }"""
+
+
+def test_pages_carry_csp_and_no_hsts_by_default(live_server: LiveServer) -> None:
+    r = httpx.get(live_server.url + "/login")
+    assert "script-src 'self';" in r.headers["content-security-policy"]
+    assert "strict-transport-security" not in r.headers
+    docs = httpx.get(live_server.url + "/docs")
+    assert "sha256-" in docs.headers["content-security-policy"]  # its own policy kept
+
+
+def test_no_csp_violation_in_the_browser(live_server: LiveServer,
+                                         chromium_browser: Any) -> None:
+    with live_server.api() as c:
+        pid = c.post("/api/v1/patients", json={"identifier": f"CSP-{secrets.token_hex(3)}",
+                                               "name": "Ana"}).json()["id"]
+        aid = c.post(f"/api/v1/patients/{pid}/analyses", json=HIP_A).json()["id"]
+    context = chromium_browser.new_context()
+    page = context.new_page()
+    messages: list[str] = []
+    page.on("console", lambda m: messages.append(m.text))
+    page.add_init_script(_LISTEN.replace("() => {", "(() => {", 1) + ")()")
+    try:
+        page.goto(live_server.url + "/login")
+        page.fill("#username", "clin")
+        page.fill("#password", PASSWORD)
+        page.click("button[type=submit]")
+        page.wait_for_load_state("networkidle")
+        for path in (f"/analyses/{aid}", f"/analyses/new?patient={pid}", "/docs", "/help",
+                     f"/analyses/{aid}/report", f"/patients/{pid}"):
+            page.goto(live_server.url + path)
+            page.wait_for_load_state("networkidle")
+            page.wait_for_timeout(500)
+            seen = page.evaluate("window.__csp")
+            assert seen == [], (path, seen)
+        frames = [f.url for f in page.frames]
+    finally:
+        context.close()
+    assert not [m for m in messages if "Content Security Policy" in m], messages
+    assert frames
