@@ -44,9 +44,9 @@ def test_no_csp_violation_in_the_browser(live_server: LiveServer,
         page.fill("#password", PASSWORD)
         page.click("button[type=submit]")
         page.wait_for_load_state("networkidle")
-        for path in (f"/analyses/{aid}", f"/analyses/new?patient={pid}", "/docs", "/help",
+        for path in (f"/analyses/{aid}", f"/analyses/new?patient_id={pid}", "/docs", "/help",
                      f"/analyses/{aid}/report", f"/patients/{pid}"):
-            page.goto(live_server.url + path)
+            assert page.goto(live_server.url + path).status == 200, path
             page.wait_for_load_state("networkidle")
             page.wait_for_timeout(500)
             seen = page.evaluate("window.__csp")
