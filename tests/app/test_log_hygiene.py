@@ -66,9 +66,10 @@ def test_error_paths_leave_no_patient_values_in_the_log(live_server: LiveServer)
     with live_server.browser_client() as browser:
         web = _Tolerant(browser)
         web.get("/patients", params={"q": marks[7] + "\u0000"})
-        token = csrf_from(browser.get("/patients/new").text)
+        form = web.get("/patients/new")  # a reset above may have closed the connection
+        form = form if form is not None else browser.get("/patients/new")
         web.post("/patients/new", data={"identifier": marks[7] + "\u0000",
-                                        "name": marks[7], "csrf_token": token})
+                                        "name": marks[7], "csrf_token": csrf_from(form.text)})
     with httpx.Client(base_url=live_server.url) as anon:  # the login user name
         token = csrf_from(anon.get("/login").text)
         r = anon.post("/login", data={"username": marks[7] + "\u0000", "password": "x" * 12,
