@@ -122,7 +122,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         same_site="lax",
         https_only=settings.cookie_secure,
     )
-    app.add_middleware(SecurityHeadersMiddleware)
+    app.add_middleware(SecurityHeadersMiddleware, hsts=settings.send_hsts)
     app.add_middleware(RequestLogMiddleware)
     limits.install(app)  # body limits outermost; 500s keep the connection alive
     install_exception_handlers(app)

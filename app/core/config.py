@@ -8,10 +8,11 @@ database and a generated secret key, both under ``./var/``. One variable,
 
 from __future__ import annotations
 
+import os
 import secrets
 from functools import lru_cache
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -36,6 +37,18 @@ class Settings(BaseSettings):
         default=None, description="password of the first administrator (else a one-time one)")
     session_max_age_s: int = Field(default=8 * 3600, ge=60, description="browser session [s]")
     cookie_secure: bool = False
+    hsts: bool | None = Field(
+        default=None, description="send Strict-Transport-Security (default: when "
+        "cookie_secure is on, i.e. the site is served over HTTPS)")
+    login_max_failures: int = Field(default=5, ge=1, description="failed logins per "
+                                    "account within login_window_s before a lock-out")
+    login_window_s: int = Field(default=15 * 60, ge=1)
+    login_lockout_s: int = Field(default=15 * 60, ge=1, description="account lock-out [s]")
+    login_address_max_failures: int = Field(default=20, ge=1, description="failed logins "
+                                            "per client address within a minute")
+    login_address_lockout_s: int = Field(default=5 * 60, ge=1)
+    login_hash_queue_timeout_s: float = Field(default=30.0, gt=0, description="longest wait "
+                                              "for a password-hashing slot [s]")
     log_level: str = "INFO"
     log_json: bool = True
     fhir_identifier_system: str = Field(
@@ -52,6 +65,24 @@ class Settings(BaseSettings):
         if v.startswith("postgresql://") or v.startswith("postgres://"):
             return "postgresql+psycopg://" + v.split("://", 1)[1]
         return v
+
+    def login_policy(self) -> Any:
+        """The lock-out limits (:class:`app.services.throttle.Policy`)."""
+        from datetime import timedelta
+
+        from app.services.throttle import Policy
+
+        return Policy(account_failures=self.login_max_failures,
+                      account_window=timedelta(seconds=self.login_window_s),
+                      account_lockout=timedelta(seconds=self.login_lockout_s),
+                      address_failures=self.login_address_max_failures,
+                      address_window=timedelta(minutes=1),
+                      address_lockout=timedelta(seconds=self.login_address_lockout_s))
+
+    @property
+    def send_hsts(self) -> bool:
+        """Whether responses carry Strict-Transport-Security."""
+        return self.cookie_secure if self.hsts is None else self.hsts
 
     @property
     def is_sqlite(self) -> bool:
@@ -73,10 +104,14 @@ class Settings(BaseSettings):
             return path.read_text().strip()
         if self.environment == "production":
             raise ValueError("set HIPSTRESS_SECRET_KEY in production")
-        self.data_dir.mkdir(parents=True, exist_ok=True)
+        if not self.data_dir.exists():
+            self.data_dir.mkdir(mode=0o700, parents=True)
+            os.chmod(self.data_dir, 0o700)  # mkdir's mode is reduced by the umask
         key = secrets.token_urlsafe(48)
-        path.touch(mode=0o600)
-        path.write_text(key)
+        # Created 0600 atomically (O_EXCL), so the key is never readable by others.
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(key)
         return key
 
 

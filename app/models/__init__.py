@@ -5,6 +5,7 @@ from app.models.audit import AuditEvent
 from app.models.base import Base, utcnow
 from app.models.idempotency import IdempotencyKey
 from app.models.patient import SEXES, SIDES, Patient
+from app.models.throttle import LoginThrottle
 from app.models.user import ROLES, ApiKey, User
 
 __all__ = [
@@ -13,6 +14,7 @@ __all__ = [
     "AuditEvent",
     "Correction",
     "IdempotencyKey",
+    "LoginThrottle",
     "Base",
     "Patient",
     "ROLES",

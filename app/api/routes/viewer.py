@@ -22,12 +22,13 @@ import contextlib
 import logging
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 from urllib.parse import urlsplit
 
 import msgspec
 import websockets
 from fastapi import APIRouter, Request, WebSocket
+from fastapi import Path as PathParam
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from sqlalchemy.orm import Session
@@ -36,6 +37,7 @@ from starlette.websockets import WebSocketDisconnect
 from app.api.deps import PageUser, SessionDep, user_from_connection
 from app.core.db import get_database
 from app.models import Analysis, Patient, User
+from app.services import audit
 from app.services.analyses import get_analysis_for_user
 from app.services.errors import NotFound
 from app.services.reports import side_of
@@ -83,6 +85,10 @@ def _has_muscles(inputs: Any) -> bool:
     keys = ("l_mm", "c_mm", "h_mm", "z_mm", "x_mm", "r_mm")
     return isinstance(inputs, dict) and all(k in inputs for k in keys)
 
+
+#: Ids beyond PostgreSQL's INTEGER (and SQLite's 64-bit) range are refused before any
+#: query (422 on pages, policy close on websockets) instead of a database error.
+ViewerId = Annotated[int, PathParam(ge=1, le=2**31 - 1, description="analysis id")]
 
 _NOTHING_TO_SHOW = {
     "stress": "this analysis has no contact stress to show",
@@ -143,7 +149,7 @@ def _client_page(request: Request) -> HTMLResponse:
 
 @router.get("/analyses/{analysis_id}", response_class=HTMLResponse, name="viewer_page")
 def viewer_page(
-    request: Request, analysis_id: int, user: PageUser, session: SessionDep
+    request: Request, analysis_id: ViewerId, user: PageUser, session: SessionDep
 ) -> HTMLResponse:
     """The 3D stress map of one analysis (viser's client, talking to the relay below)."""
     _viewable(session, analysis_id, user, "stress")
@@ -153,7 +159,7 @@ def viewer_page(
 @router.get("/analyses/{analysis_id}/muscles", response_class=HTMLResponse,
             name="viewer_muscles_page")
 def viewer_muscles_page(
-    request: Request, analysis_id: int, user: PageUser, session: SessionDep,
+    request: Request, analysis_id: ViewerId, user: PageUser, session: SessionDep,
     model: str | None = None, criterion: str | None = None,
 ) -> HTMLResponse:
     """The muscle-model scene of one analysis' pelvis (static optimisation); ``model``
@@ -170,11 +176,13 @@ def viewer_muscles_page(
 
 @router.get("/analyses/{analysis_id}/scene.viser", name="viewer_scene_file")
 def viewer_scene_file(
-    request: Request, analysis_id: int, user: PageUser, session: SessionDep
+    request: Request, analysis_id: ViewerId, user: PageUser, session: SessionDep
 ) -> Response:
     """The stress scene as a static ``.viser`` file (with Content-Length, as viser's
     playback client requires), for ``/viewer/analyses/{id}/static`` or archiving."""
     analysis = _viewable(session, analysis_id, user, "stress")
+    audit.record_access(session, user=user, action="analysis.view_3d", entity="analysis",
+                        entity_id=analysis.id)
     data = service_for(request.app).export_scene(
         _scene_request(session, analysis, "stress", user))
     return Response(
@@ -187,7 +195,7 @@ def viewer_scene_file(
 @router.get("/analyses/{analysis_id}/static", response_class=HTMLResponse,
             name="viewer_static_page")
 def viewer_static_page(
-    request: Request, analysis_id: int, user: PageUser, session: SessionDep
+    request: Request, analysis_id: ViewerId, user: PageUser, session: SessionDep
 ) -> Response:
     """viser's client playing the static scene file (no websocket, no controls)."""
     analysis = _viewable(session, analysis_id, user, "stress")
@@ -206,10 +214,14 @@ def _authorise(conn: WebSocket, analysis_id: int, kind: str) -> SceneRequest | N
         if user is None:
             return None
         try:
-            return _scene_request(session, _viewable(session, analysis_id, user, kind), kind,
-                                  user, conn.session.get("muscle_view"))
+            analysis = _viewable(session, analysis_id, user, kind)
         except NotFound:
             return None
+        # The scene shows the patient's geometry and results: a read like the report.
+        audit.record_access(session, user=user, action=f"analysis.view_3d_{kind}"
+                            if kind != "stress" else "analysis.view_3d", entity="analysis",
+                            entity_id=analysis.id, channel="web")
+        return _scene_request(session, analysis, kind, user, conn.session.get("muscle_view"))
 
 
 def _same_origin(conn: WebSocket) -> bool:
@@ -233,13 +245,13 @@ def _blocked(data: bytes) -> bool:
 
 
 @router.websocket("/analyses/{analysis_id}")
-async def viewer_socket(websocket: WebSocket, analysis_id: int) -> None:
+async def viewer_socket(websocket: WebSocket, analysis_id: ViewerId) -> None:
     """Relay of the stress map between the browser's viser client and the private server."""
     await _relay(websocket, analysis_id, "stress")
 
 
 @router.websocket("/analyses/{analysis_id}/muscles")
-async def viewer_muscles_socket(websocket: WebSocket, analysis_id: int) -> None:
+async def viewer_muscles_socket(websocket: WebSocket, analysis_id: ViewerId) -> None:
     """Relay of the muscle-model scene."""
     await _relay(websocket, analysis_id, "muscles")
 
