@@ -39,6 +39,10 @@ def responses(*codes: int) -> dict[int | str, dict[str, Any]]:
         desc, model = _DESCRIPTIONS[c]
         out[c] = {"description": desc, "model": model}
     if 422 in codes:
+        # Either shape, and nothing beside the anyOf: a sibling "$ref" (what "model" adds)
+        # would make validators read the 422 as the validation shape only. Both models
+        # are put into the components by app.api.routes.docs.
+        del out[422]["model"]
         out[422]["content"] = {"application/json": {"schema": {"anyOf": [
             {"$ref": "#/components/schemas/ValidationErrorResponse"},
             {"$ref": "#/components/schemas/ModelDomainErrorResponse"},

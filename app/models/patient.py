@@ -50,8 +50,10 @@ class Patient(Base):
     deleted_by: Mapped[int | None] = mapped_column(ForeignKey("users.id"), default=None)
 
     @validates("identifier")
-    def _identifier_changed(self, _key: str, value: str) -> str:
-        self.identifier_key = identifier_key(value)
+    def _identifier_changed(self, _key: str, value: str | None) -> str | None:
+        # None is left to the database's NOT NULL (a clear integrity error, not a crash
+        # here)
+        self.identifier_key = identifier_key(value) if value is not None else None
         return value
 
     @validates("name")

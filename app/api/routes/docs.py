@@ -25,7 +25,7 @@ from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel
 
-from app.api.schemas import ModelDomainErrorResponse
+from app.api.schemas import ModelDomainErrorResponse, ValidationErrorResponse
 
 __all__ = ["install", "ASSETS_DIR", "ASSETS_URL"]
 
@@ -61,7 +61,8 @@ def _with_csp(page: HTMLResponse) -> HTMLResponse:
 #: Models that responses reference by hand (``$ref`` in a ``content`` schema, e.g. the
 #: 422 "invalid input or outside the model's validity"), which FastAPI therefore does
 #: not collect into ``components``.
-_REFERENCED_MODELS: tuple[type[BaseModel], ...] = (ModelDomainErrorResponse,)
+_REFERENCED_MODELS: tuple[type[BaseModel], ...] = (ModelDomainErrorResponse,
+                                                   ValidationErrorResponse)
 
 
 def _register_schemas(app: FastAPI) -> None:
