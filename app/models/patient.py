@@ -51,9 +51,9 @@ class Patient(Base):
 
     @validates("identifier")
     def _identifier_changed(self, _key: str, value: str | None) -> str | None:
-        # None is left to the database's NOT NULL (a clear integrity error, not a crash
-        # here)
-        self.identifier_key = identifier_key(value) if value is not None else None
+        # None is left to the database's NOT NULL (an integrity error, not a crash here)
+        if value is not None:
+            self.identifier_key = identifier_key(value)
         return value
 
     @validates("name")
