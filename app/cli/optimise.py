@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:  # pragma: no cover
     from hipmodel.optimisation import OptimisationResult
 
-__all__ = ["register", "result_json", "EXIT_INVALID"]
+__all__ = ["register", "EXIT_INVALID"]
 
 #: Exit code for bad input and for failed solves.
 EXIT_INVALID = 2
@@ -55,59 +55,6 @@ def register(sub: Any) -> None:
                    help="body weight W_B [N] (default 800)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(handler=_run)
-
-
-def result_json(result: OptimisationResult, *, reference: bool = False) -> dict[str, Any]:
-    """JSON-ready dictionary of one optimisation result.
-
-    Parameters
-    ----------
-    result : OptimisationResult
-        The result.
-    reference : bool, optional
-        True when the result is on the reference geometry of the published scripts: then
-        the published row of Tab. 5.1 is added beside ours (key ``published``).
-    """
-    out = {
-        "model": result.model,
-        "criterion": result.criterion,
-        "R_components_bw": [float(v) for v in result.R_bw],
-        "R_bw": result.R_bw_magnitude,
-        "theta_R_deg": math.degrees(result.theta_R),
-        "synergism_index": result.synergism_index,
-        "muscle_forces_N": result.muscle_forces(),
-        "muscle_stresses_MPa": {n: float(s) * 1e-6 for n, s in
-                                zip(result.muscle_names, result.stresses, strict=True)},
-        "residual": result.residual,
-        "objective": result.objective,
-        "method": result.method,
-        "global_optimum": result.global_optimum,
-        "solve_time_s": result.solve_time,
-        "status": result.status,
-        "body_weight_n": result.body_weight,
-    }
-    if reference:
-        out["published"] = _published_json(result)
-    return out
-
-
-def _published_json(result: OptimisationResult) -> dict[str, Any] | None:
-    from hipmodel.optimisation import R_TOLERANCE_BW, S_TOLERANCE, compare_published
-
-    cmp = compare_published(result)
-    if cmp is None:
-        return None
-    return {
-        "source": "Daniel 2004, Tab. 5.1",
-        "R_components_bw": list(cmp.published[:3]),
-        "R_bw": cmp.published[3],
-        "synergism_index": cmp.published[4],
-        "reproduced": cmp.reproduced,
-        "S_reproduced": cmp.s_reproduced,
-        "tolerance_R_bw": R_TOLERANCE_BW,
-        "tolerance_S": S_TOLERANCE,
-        "reason": cmp.reason,
-    }
 
 
 def _fail(args: argparse.Namespace, kind: str, field: str | None, message: str) -> int:
@@ -166,6 +113,8 @@ def _run(args: argparse.Namespace) -> int:
         # reason: "infeasible", "solver_failed" or "check_failed"; field: the criterion.
         return _fail(args, exc.reason, exc.criterion or None, str(exc))
     if args.json:
+        from app.services.research import result_json
+
         data = [result_json(r, reference=geometry is None) for r in results]
         out: Any = data[0] if len(data) == 1 else data
         print(json.dumps(out, indent=2, ensure_ascii=False))

@@ -8,9 +8,11 @@ each time a researcher switches the criterion shown in detail.
 
 from __future__ import annotations
 
+import math
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -25,7 +27,8 @@ from hipmodel.optimisation import (
     optimise,
 )
 
-__all__ = ["GEOMETRY_FIELDS", "CriterionRow", "MuscleStudy", "muscle_study", "activation_matrix"]
+__all__ = ["GEOMETRY_FIELDS", "CriterionRow", "MuscleStudy", "muscle_study", "activation_matrix",
+           "result_json"]
 
 #: Radiograph parameters that scale the muscle model, in the order of the form [mm].
 GEOMETRY_FIELDS = ("l_mm", "c_mm", "h_mm", "z_mm", "x_mm")
@@ -149,3 +152,56 @@ def activation_matrix(study: MuscleStudy) -> np.ndarray:
         if act is not None:
             out[i] = act
     return out
+
+
+def result_json(result: OptimisationResult, *, reference: bool = False) -> dict[str, Any]:
+    """JSON-ready dictionary of one optimisation result.
+
+    Parameters
+    ----------
+    result : OptimisationResult
+        The result.
+    reference : bool, optional
+        True when the result is on the reference geometry of the published scripts: then
+        the published row of Tab. 5.1 is added beside ours (key ``published``).
+    """
+    out = {
+        "model": result.model,
+        "criterion": result.criterion,
+        "R_components_bw": [float(v) for v in result.R_bw],
+        "R_bw": result.R_bw_magnitude,
+        "theta_R_deg": math.degrees(result.theta_R),
+        "synergism_index": result.synergism_index,
+        "muscle_forces_N": result.muscle_forces(),
+        "muscle_stresses_MPa": {n: float(s) * 1e-6 for n, s in
+                                zip(result.muscle_names, result.stresses, strict=True)},
+        "residual": result.residual,
+        "objective": result.objective,
+        "method": result.method,
+        "global_optimum": result.global_optimum,
+        "solve_time_s": result.solve_time,
+        "status": result.status,
+        "body_weight_n": result.body_weight,
+    }
+    if reference:
+        out["published"] = _published_json(result)
+    return out
+
+
+def _published_json(result: OptimisationResult) -> dict[str, Any] | None:
+    from hipmodel.optimisation import R_TOLERANCE_BW, S_TOLERANCE, compare_published
+
+    cmp = compare_published(result)
+    if cmp is None:
+        return None
+    return {
+        "source": "Daniel 2004, Tab. 5.1",
+        "R_components_bw": list(cmp.published[:3]),
+        "R_bw": cmp.published[3],
+        "synergism_index": cmp.published[4],
+        "reproduced": cmp.reproduced,
+        "S_reproduced": cmp.s_reproduced,
+        "tolerance_R_bw": R_TOLERANCE_BW,
+        "tolerance_S": S_TOLERANCE,
+        "reason": cmp.reason,
+    }

@@ -10,6 +10,7 @@ from fastapi.responses import HTMLResponse, Response
 from fastapi.templating import Jinja2Templates
 from markupsafe import Markup, escape
 
+from app.core.downloads import attachment
 from app.core.formatting import fmt_criterion, fmt_quantity
 from app.core.security import csrf_matches, new_csrf_token
 from app.services.errors import Forbidden
@@ -87,12 +88,6 @@ def render(request: Request, name: str, context: dict[str, Any] | None = None,
     ctx.setdefault("user", getattr(request.state, "page_user", None))
     templates: Jinja2Templates = request.app.state.templates
     return templates.TemplateResponse(request, name, ctx, status_code=status_code)
-
-
-def attachment(body: bytes, media_type: str, filename: str) -> Response:
-    """A file download (``Content-Disposition: attachment``)."""
-    return Response(body, media_type=media_type,
-                    headers={"Content-Disposition": f'attachment; filename="{filename}"'})
 
 
 def error_page(request: Request, status_code: int, message: str) -> Response:

@@ -22,12 +22,17 @@ from fastapi.responses import Response
 from markupsafe import Markup
 
 from app.api.deps import PageUser, SessionDep
-from app.cli.optimise import result_json
 from app.models import Analysis, User
 from app.schemas.text import SafeText
 from app.services import analyses as analyses_service
 from app.services import audit
-from app.services.research import GEOMETRY_FIELDS, MuscleStudy, activation_matrix, muscle_study
+from app.services.research import (
+    GEOMETRY_FIELDS,
+    MuscleStudy,
+    activation_matrix,
+    muscle_study,
+    result_json,
+)
 from app.web.pages import HIP_FIELDS, form_fields, parse_number
 from app.web.render import attachment, error_page, render
 from hipmodel.optimisation import (

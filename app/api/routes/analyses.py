@@ -11,9 +11,9 @@ from app.api.deps import CurrentUser, SessionDep
 from app.api.errors import responses
 from app.api.schemas import AnalysisCreate, AnalysisPublic, Page
 from app.core.db import get_database
+from app.core.downloads import attachment
 from app.services import analyses as analyses_service
 from app.services import audit, reports
-from app.web.render import attachment
 
 __all__ = ["router"]
 
