@@ -17,24 +17,15 @@ from fhir.resources.R4B.bundle import Bundle
 from fhir.resources.R4B.codesystem import CodeSystem
 
 from app.services.fhir import CODESYSTEM_URL, EXT_SUPERSEDED_BY, LOINC, SNOMED
-from tests.conftest import HIP_A, HIP_A_NECROSIS, LiveServer, make_database_url
+from tests.conftest import HIP_A, HIP_A_NECROSIS, LiveServer, running_server
 
 
 @pytest.fixture(scope="module")
 def fresh_server(backend: str, tmp_path_factory: pytest.TempPathFactory
                  ) -> Iterator[LiveServer]:
     """A second live server on its own, fresh database (the "other installation")."""
-    tmp = tmp_path_factory.mktemp(f"fhir-{backend}")
-    url, schema = make_database_url(backend, tmp)
-    server = LiveServer(database_url=url, data_dir=tmp)
-    try:
-        server.seed()
-        server.start()
+    with running_server(backend, tmp_path_factory.mktemp(f"fhir-{backend}")) as server:
         yield server
-    finally:
-        server.stop()
-        if schema is not None:
-            schema.drop()
 
 
 def _mrn() -> str:
