@@ -229,9 +229,11 @@ class BatchResult:
     valid: np.ndarray
 
 
-# Hips per kernel call: its ~400 in-place ufunc calls cost ~0.3 ms of overhead, and its
-# ~70 work buffers (8 B/hip each) should stay within the per-core cache.
-_KERNEL_BLOCK = 8192
+# Hips per kernel call: its ~400 in-place ufunc calls hold the GIL between them, so
+# blocks must be large enough for two threads to overlap (8192: two threads slower than
+# one; 32768: ×1.35 over one thread, quiet 2-CPU machine), and its work buffers small
+# enough for the cache (65536 was slower again).
+_KERNEL_BLOCK = 32768
 # Up to this many hips, the one-hip float path per hip (same bits) beats the kernel's
 # fixed cost.
 _SMALL = 8
@@ -318,18 +320,19 @@ def analyse_batch(
 def _kernel_batch(flat, n, dt, block, workers):
     """Range checks and the kernel over blocks of hips, in threads, in place."""
     fo, so = allocate(n, dt)
-    starts = list(range(0, n, max(1, min(block, _KERNEL_BLOCK))))
+    chunk = max(1, min(block, _KERNEL_BLOCK))
+    starts = list(range(0, n, chunk))
     if workers is None:
         workers = min(4, os.cpu_count() or 1)
     workers = max(1, min(workers, len(starts)))
     failed: list[bool] = []
 
     def run(w: int) -> None:
-        scratch = Scratch(min(n, _KERNEL_BLOCK), dt)
+        scratch = Scratch(min(n, chunk), dt)
         for s in starts[w::workers]:
             if failed:
                 return
-            sl = slice(s, min(n, s + _KERNEL_BLOCK))
+            sl = slice(s, min(n, s + chunk))
             if not all(_within(name, float(a[sl].min()), float(a[sl].max()))
                        for name, a in zip(_INPUT_NAMES, flat, strict=True)):
                 failed.append(True)
