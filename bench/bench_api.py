@@ -63,7 +63,7 @@ def _seed(url: str) -> str:
     db = Database(url)
     db.migrate()
     with db.session() as s:
-        ensure_admin(s, "bench-admin-password")
+        ensure_admin(s, "bench-kestrel-hips-77")
         key = create_api_key(s, name="bench", role="clinician").key
     db.dispose()
     return key

@@ -32,7 +32,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 HIPSTRESS = str(Path(sys.executable).with_name("hipstress"))
-PASSWORD = "bench-password-1"
+PASSWORD = "kestrel-batch-hips-58"
 
 
 def make_csv(n: int, seed: int = 1) -> bytes:

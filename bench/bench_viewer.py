@@ -146,7 +146,7 @@ def relay_latency(inputs: dict) -> None:  # type: ignore[type-arg]
     db.migrate()
     with db.session() as session:
         user, _ = create_user(session, username="bench", role="clinician",
-                              password="bench-password")
+                              password="kestrel-viewer-hips-58")
         analysis_id = create_analysis(session, HIP_A, user=user).id
         session.commit()
     db.dispose()
@@ -165,7 +165,7 @@ def relay_latency(inputs: dict) -> None:  # type: ignore[type-arg]
         with httpx.Client(base_url=f"http://127.0.0.1:{port}") as http:
             token = re.search(r'name="csrf_token" value="([^"]+)"', http.get("/login").text)
             assert token is not None
-            http.post("/login", data={"username": "bench", "password": "bench-password",
+            http.post("/login", data={"username": "bench", "password": "kestrel-viewer-hips-58",
                                       "csrf_token": token.group(1), "next": "/"})
             cookie = "; ".join(f"{c.name}={c.value}" for c in http.cookies.jar)
         ws_url = f"ws://127.0.0.1:{port}/viewer/analyses/{analysis_id}"
