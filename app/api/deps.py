@@ -9,7 +9,8 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from collections.abc import Callable
+from typing import Annotated, Any
 
 from fastapi import Depends, Request, Security
 from fastapi.requests import HTTPConnection
@@ -106,6 +107,17 @@ def _remember(conn: HTTPConnection, user: User) -> User:
     return user
 
 
+def _released(session: Session, fn: Callable[..., User | None], *args: Any) -> User | None:
+    """``fn(*args)``, then end ``session``'s read transaction: its connection
+    goes back to the pool while the request waits for a worker thread (on PostgreSQL,
+    holding it there starved the pool under 50 concurrent clients). Objects stay loaded
+    (``expire_on_commit=False``)."""
+    try:
+        return fn(*args)
+    finally:
+        session.commit()
+
+
 async def get_current_user(
     request: Request,
     session: SessionDep,
@@ -116,9 +128,9 @@ async def get_current_user(
     key = api_key or (bearer.credentials if bearer is not None else None)
     db = get_database(request)
     if key:
-        user = await db.run(user_for_api_key, session, key)
+        user = await db.run(_released, session, user_for_api_key, session, key)
     else:
-        user = await db.run(_cookie_user, request, session)
+        user = await db.run(_released, session, _cookie_user, request, session)
     if user is None:
         raise NotAuthenticated()
     return _remember(request, user)
@@ -126,7 +138,7 @@ async def get_current_user(
 
 async def get_page_user(request: Request, session: SessionDep) -> User:
     """The logged-in user of a page (raises :class:`LoginRequired`)."""
-    user = await get_database(request).run(_session_user, request, session)
+    user = await get_database(request).run(_released, session, _session_user, request, session)
     if user is None:
         target = request.url.path + (f"?{request.url.query}" if request.url.query else "")
         raise LoginRequired(target)
@@ -137,7 +149,7 @@ async def get_page_user(request: Request, session: SessionDep) -> User:
 
 async def get_optional_page_user(request: Request, session: SessionDep) -> User | None:
     """The logged-in user of a page, or ``None``."""
-    user = await get_database(request).run(_session_user, request, session)
+    user = await get_database(request).run(_released, session, _session_user, request, session)
     return _remember(request, user) if user is not None else None
 
 

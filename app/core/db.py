@@ -161,8 +161,11 @@ class Database:
             kwargs["pool_size"] = 40
             kwargs["max_overflow"] = 10
         else:
+            # More connections than worker threads (anyio's 40): a thread never waits for
+            # a connection held by a request that waits for a thread (measured: 50
+            # clients stalled one process with 10 + 20). Overflow ones close when idle.
             kwargs["pool_size"] = 10
-            kwargs["max_overflow"] = 20
+            kwargs["max_overflow"] = 35
         # Error messages (and so logs) must not carry the statement's parameters: they
         # hold names, MRNs and user names (``[parameters: ...]`` in SQLAlchemy errors).
         kwargs["hide_parameters"] = True
