@@ -55,6 +55,17 @@ def _cpu_seconds(pid: int) -> float | None:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def _wait_ready(base: str) -> None:
+    """Wait up to ~30 s for ``base/readyz`` to answer 200."""
+    for _ in range(300):
+        try:
+            if httpx.get(base + "/readyz", timeout=1).status_code == 200:
+                return
+        except httpx.HTTPError:
+            time.sleep(0.1)
+    raise SystemExit("server did not start")
+
+
 def _seed(url: str) -> str:
     sys.path.insert(0, str(ROOT))
     from app.core.db import Database
@@ -180,14 +191,7 @@ def main(argv: list[str] | None = None) -> int:
                            "pdf": {}}
     try:
         base = f"http://127.0.0.1:{port}"
-        for _ in range(300):
-            try:
-                if httpx.get(base + "/readyz", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                time.sleep(0.1)
-        else:
-            raise SystemExit("server did not start")
+        _wait_ready(base)
         h = {"X-API-Key": key}
         pid_for_cpu = server.pid if args.workers == 1 else 0
         pid = httpx.post(base + "/api/v1/patients", json={"identifier": "BENCH-1"},

@@ -32,7 +32,7 @@ from typing import Any
 import httpx
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_api import HIP_A, _Conn, _free_port, _seed  # noqa: E402
+from bench_api import HIP_A, _Conn, _free_port, _seed, _wait_ready  # noqa: E402
 
 PG_ADMIN_URL = "postgresql://postgres@127.0.0.1:5432/test"
 _MIX = (("compute", 0.40), ("store", 0.25), ("read", 0.20), ("list", 0.14), ("pdf", 0.01))
@@ -110,14 +110,7 @@ def _phase(backend: str, workers: int, clients: int, seconds: float) -> dict[str
                                   stdout=subprocess.DEVNULL, stderr=log)
         try:
             base = f"http://127.0.0.1:{port}"
-            for _ in range(300):
-                try:
-                    if httpx.get(base + "/readyz", timeout=1).status_code == 200:
-                        break
-                except httpx.HTTPError:
-                    time.sleep(0.1)
-            else:
-                raise SystemExit("server did not start")
+            _wait_ready(base)
             h = {"X-API-Key": key}
             pid = httpx.post(base + "/api/v1/patients", json={"identifier": "LOAD-1"},
                              headers=h).json()["id"]
