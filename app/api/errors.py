@@ -46,6 +46,8 @@ def responses(*codes: int) -> dict[int | str, dict[str, Any]]:
         out[422]["content"] = {"application/json": {"schema": {"anyOf": [
             {"$ref": "#/components/schemas/ValidationErrorResponse"},
             {"$ref": "#/components/schemas/ModelDomainErrorResponse"},
+            # an input no range check can express (e.g. previous_id of another patient)
+            {"$ref": "#/components/schemas/ErrorResponse"},
         ]}}}
     return out
 
