@@ -38,6 +38,9 @@ from hipmodel.validation import ModelDomainError, check_range
 __all__ = [
     "NecrosisResult",
     "cap_load",
+    "cap_peak",
+    "cap_pole",
+    "quadrature_peak",
     "necrosis_stress",
     "necrosis_stress_numerical",
     "cap_direction",
@@ -220,6 +223,137 @@ def _crosses_border(strict: bool) -> NecrosisResult:
     )
 
 
+def cap_peak(pole_a: ArrayLike, cap_centre: ArrayLike, cap_radius: float, p0: float) -> float:
+    """Peak stress with an unloaded cap inside the acetabular hemisphere (§4).
+
+    Parameters
+    ----------
+    pole_a, cap_centre : array_like, shape (3,)
+        Unit stress pole and cap centre, acetabular frame (axis = z).
+    cap_radius : float
+        Angular radius ϑ0 [rad].
+    p0 : float
+        Stress at the pole [Pa, or m⁻²].
+
+    Returns
+    -------
+    float
+        ``p0 cos(ϑ0 − ∠(P, cap))`` on the cap border when the pole lies in the cap,
+        ``p0 cos(Θ_a − π/2)`` on the rim when the pole lies beyond it, else ``p0``.
+    """
+    P = np.asarray(pole_a, dtype=float)
+    c = np.asarray(cap_centre, dtype=float)
+    ang = _angle(c, P)
+    if ang < cap_radius:
+        return float(p0 * np.cos(cap_radius - ang))
+    theta_a = float(np.arctan2(np.hypot(P[0], P[1]), P[2]))
+    if theta_a > np.pi / 2:
+        return float(p0 * np.cos(theta_a - np.pi / 2))
+    return float(p0)
+
+
+def cap_pole(
+    d: ArrayLike, cap_centre: ArrayLike, cap_radius: float, start: ArrayLike
+) -> tuple[FloatArray | None, str | None]:
+    """Stress pole with an unloaded cap, closed form, in the acetabular frame (§4).
+
+    Frame-free core of :func:`necrosis_stress`, shared by the cup with a hole
+    (:mod:`hipmodel.cup`): it solves the two direction equations
+    ``(H(P) − M P) ∥ d``, H the hemisphere load of §3.1 (:func:`~hipmodel.stress.
+    hemisphere_load`) and M the cap matrix of :func:`cap_load`.
+
+    Parameters
+    ----------
+    d : array_like, shape (3,)
+        Unit direction of the load carried by the acetabulum, acetabular frame.
+    cap_centre : array_like, shape (3,)
+        Unit centre of the cap, acetabular frame; the cap must lie on the hemisphere.
+    cap_radius : float
+        Angular radius ϑ0 [rad].
+    start : array_like, shape (3,)
+        Start of the Newton iteration (the intact pole, or a neighbour's pole).
+
+    Returns
+    -------
+    pole : ndarray, shape (3,) or None
+        Unit pole P, acetabular frame (None when not valid).
+    reason : str or None
+        ``"cap_crosses_medial_border"`` (no pole keeps the whole cap within π/2 of it,
+        so the closed form does not hold) or ``"no_solution"``; None when solved.
+    """
+    d = np.asarray(d, dtype=float)
+    c = np.asarray(cap_centre, dtype=float)
+    start = np.asarray(start, dtype=float)
+    M = cap_load(c, cap_radius)
+
+    def load(P):
+        return hemisphere_load(P) - M @ P
+
+    def crosses(P):
+        return _angle(c, P) + cap_radius > np.pi / 2 + _EPS
+
+    P_a = _solve_direction(load, d, start)
+    if P_a is None or crosses(P_a):
+        # Newton fails when no pole keeps the whole cap in the loaded area, so that the
+        # closed form does not hold (dysplastic hips with a medial cap), or from a poor
+        # start; and it may converge to a root of the closed form outside its validity
+        # (the cap across the border) although the true pole keeps the cap inside — a
+        # large cap about the acetabular axis does that. The true pole is unique (the
+        # load is the gradient of a convex energy of the head's displacement), and a root
+        # inside the validity is it. A coarse quadrature of the general integral, which
+        # needs no validity, tells the cases apart and gives the start of a second try.
+        rough = _quadrature_pole(d, c, cap_radius, start, 180, 360)[0]
+        if rough is not None:
+            if _angle(c, rough) + cap_radius > np.pi / 2 + _ROUGH_MARGIN:
+                return None, "cap_crosses_medial_border"
+            P_b = _solve_direction(load, d, rough)
+            if P_b is not None and (P_a is None or not crosses(P_b)):
+                P_a = P_b
+    if P_a is None:
+        return None, "no_solution"
+    if crosses(P_a):
+        return None, "cap_crosses_medial_border"
+    return P_a, None
+
+
+def _quadrature_pole(d, c, cap_radius, start, n_theta, n_phi, tol=1e-12):
+    """Pole of the general integral ``∫ max(0, n·P) n dΩ`` over the hemisphere less the
+    cap on a midpoint grid aligned with the axis (acetabular frame); with the grid
+    points and the load function. The pole is None when Newton finds none."""
+    pts, w = sphere_grid(n_theta, n_phi, np.pi / 2)
+    keep = pts @ c <= np.cos(cap_radius) if cap_radius > 0 else np.ones(len(w), bool)
+    pts, w = pts[keep], w[keep]
+    wn = pts * w[:, None]
+
+    def load(P):
+        return np.maximum(0.0, pts @ P) @ wn
+
+    return _solve_direction(load, d, start, tol=tol), load, pts
+
+
+def quadrature_peak(pole_a: ArrayLike, cap_centre: ArrayLike, cap_radius: float,
+                    pts: ArrayLike) -> float:
+    """Largest ``cos ν`` (ν from the pole) over the loaded surface, sampled: grid points
+    ``pts``, the pole, the rim and the cap border (20000 points each), for the oracles."""
+    P_a = np.asarray(pole_a, dtype=float)
+    c = np.asarray(cap_centre, dtype=float)
+    s = np.linspace(0, 2 * np.pi, 20000, endpoint=False)
+    rim = np.stack([np.cos(s), np.sin(s), np.zeros_like(s)], -1)
+    cands = [np.asarray(pts, dtype=float), P_a[None, :], rim]
+    if cap_radius > 0:
+        t1, t2 = _tangent_basis(c)
+        border = (
+            np.cos(cap_radius) * c[None, :]
+            + np.sin(cap_radius) * (np.cos(s)[:, None] * t1 + np.sin(s)[:, None] * t2)
+        )
+        cands.append(border)
+    allc = np.concatenate(cands)
+    allowed = (allc[:, 2] >= -1e-12) & (
+        (allc @ c <= np.cos(cap_radius) + 1e-12) if cap_radius > 0 else True
+    )
+    return float(np.max(np.where(allowed, allc @ P_a, -np.inf)))
+
+
 def necrosis_stress(
     R: ArrayLike,
     theta_ce: float,
@@ -287,50 +421,21 @@ def necrosis_stress(
         intact = contact_stress(R, theta_ce, r)
     except ModelDomainError as exc:
         return _invalid(exc.reason, str(exc), strict)
-    M = cap_load(c, cap_radius)
     R_mag = float(np.linalg.norm(R))
     d = frame @ (-R / R_mag)
+    P_a, why = cap_pole(d, c, cap_radius, frame @ intact.pole)
+    if why == "cap_crosses_medial_border":
+        return _crosses_border(strict)
+    if P_a is None:
+        return _invalid("no_solution", "no stress pole balances this load with the cap", strict)
+    in_cap = _angle(c, P_a) < cap_radius
+    M = cap_load(c, cap_radius)
 
     def load(P):
         return hemisphere_load(P) - M @ P
 
-    def crosses(P):
-        return _angle(c, P) + cap_radius > np.pi / 2 + _EPS
-
-    P_a = _solve_direction(load, d, frame @ intact.pole)
-    if P_a is None or crosses(P_a):
-        # Newton fails when no pole keeps the whole cap in the loaded area, so that the
-        # closed form does not hold (dysplastic hips with a medial cap), or from a poor
-        # start; and it may converge to a root of the closed form outside its validity
-        # (the cap across the border) although the true pole keeps the cap inside — a
-        # large cap about the acetabular axis does that. The true pole is unique (the
-        # load is the gradient of a convex energy of the head's displacement), and a root
-        # inside the validity is it. A coarse quadrature of the general integral, which
-        # needs no validity, tells the cases apart and gives the start of a second try.
-        try:
-            rough = necrosis_stress_numerical(R, theta_ce, r, theta_n, phi_n, cap_radius,
-                                              n_theta=180, n_phi=360)
-        except ModelDomainError:
-            rough = None
-        if rough is not None:
-            P_rough = frame @ rough.pole
-            if _angle(c, P_rough) + cap_radius > np.pi / 2 + _ROUGH_MARGIN:
-                return _crosses_border(strict)
-            P_b = _solve_direction(load, d, P_rough)
-            if P_b is not None and (P_a is None or not crosses(P_b)):
-                P_a = P_b
-    if P_a is None:
-        return _invalid("no_solution", "no stress pole balances this load with the cap", strict)
-    if crosses(P_a):
-        return _crosses_border(strict)
-    in_cap = _angle(c, P_a) < cap_radius
-
     def peak(p0, theta_a):
-        if in_cap:
-            return p0 * np.cos(cap_radius - _angle(c, P_a))
-        if theta_a > np.pi / 2:
-            return p0 * np.cos(theta_a - np.pi / 2)
-        return p0
+        return cap_peak(P_a, c, cap_radius, p0)
 
     s = _finish(R_mag, r, P_a, load(P_a), frame, c, cap_radius, peak)
     return NecrosisResult(s, True, pole_in_cap=in_cap)
@@ -370,35 +475,11 @@ def necrosis_stress_numerical(
     R = np.asarray(R, dtype=float)
     frame = acetabular_frame(theta_ce)
     c = cap_direction(theta_n, phi_n, theta_ce)
-    pts, w = sphere_grid(n_theta, n_phi, np.pi / 2)
-    keep = pts @ c <= np.cos(cap_radius) if cap_radius > 0 else np.ones(len(w), bool)
-    pts, w = pts[keep], w[keep]
-    wn = pts * w[:, None]
-
-    def load(P):
-        return np.maximum(0.0, pts @ P) @ wn
-
     R_mag = float(np.linalg.norm(R))
     d = frame @ (-R / R_mag)
     start = frame @ contact_stress(R, theta_ce, r).pole
-    P_a = _solve_direction(load, d, start, tol=1e-12)
+    P_a, load, pts = _quadrature_pole(d, c, cap_radius, start, n_theta, n_phi, tol=1e-12)
     if P_a is None:
         raise ModelDomainError("no_solution", "quadrature found no stress pole")
-    # Candidate points for the peak: grid, pole, rim circle and cap border.
-    s = np.linspace(0, 2 * np.pi, 20000, endpoint=False)
-    rim = np.stack([np.cos(s), np.sin(s), np.zeros_like(s)], -1)
-    cands = [pts, P_a[None, :], rim]
-    if cap_radius > 0:
-        t1, t2 = _tangent_basis(c)
-        border = (
-            np.cos(cap_radius) * c[None, :]
-            + np.sin(cap_radius) * (np.cos(s)[:, None] * t1 + np.sin(s)[:, None] * t2)
-        )
-        cands.append(border)
-    allc = np.concatenate(cands)
-    allowed = (allc[:, 2] >= -1e-12) & (
-        (allc @ c <= np.cos(cap_radius) + 1e-12) if cap_radius > 0 else True
-    )
-    cosmax = float(np.max(np.where(allowed, allc @ P_a, -np.inf)))
-
+    cosmax = quadrature_peak(P_a, c, cap_radius, pts)
     return _finish(R_mag, r, P_a, load(P_a), frame, c, cap_radius, lambda p0, _: p0 * cosmax)
