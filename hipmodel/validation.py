@@ -104,6 +104,15 @@ PARAMETERS: dict[str, Parameter] = {
         Parameter("necrosis_phi_deg", "necrosis centre azimuth", "deg", 0.0, 360.0, _DEG),
         Parameter("necrosis_size_deg", "necrosis angular radius", "deg", 1.0, 60.0, _DEG),
         Parameter("force_bw", "hip joint resultant force R/W_B", "BW", 0.1, 10.0, 1.0),
+        Parameter("hole_size_deg", "cup hole angular radius ϑ0", "deg", 1.0, 45.0, _DEG),
+        Parameter("hole_theta_deg", "cup hole centre, angle from the cup's pole", "deg",
+                  0.0, 89.0, _DEG),
+        Parameter("hole_phi_deg", "cup hole centre azimuth about the cup axis, 0 medial",
+                  "deg", 0.0, 360.0, _DEG),
+        Parameter("beta_deg", "acetabular orientation β, rotation about x", "deg",
+                  -90.0, 90.0, _DEG),
+        Parameter("gamma_deg", "acetabular orientation γ, rotation about z", "deg",
+                  -180.0, 180.0, _DEG),
         Parameter("theta_r_deg", "inclination of R from the vertical", "deg", -45.0, 45.0, _DEG),
     )
 }
