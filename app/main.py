@@ -20,7 +20,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.middleware.sessions import SessionMiddleware
 
 from app.api.errors import install_exception_handlers
-from app.api.routes import analyses, archive, compute, docs, fhir, health, patients
+from app.api.routes import analyses, archive, compute, cup, docs, fhir, health, patients
 from app.core import limits
 from app.core.config import Settings, get_settings
 from app.core.db import Database
@@ -32,6 +32,7 @@ from app.web.activity import router as activity_router
 from app.web.admin import router as admin_router
 from app.web.archive import router as archive_pages_router
 from app.web.batch import router as batch_router
+from app.web.cup import router as cup_router
 from app.web.help import router as help_router
 from app.web.nomograms import router as nomograms_router
 from app.web.pages import router as pages_router
@@ -129,6 +130,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.include_router(health.router)
     app.include_router(compute.router)
+    app.include_router(cup.router)
     app.include_router(patients.router)
     app.include_router(analyses.router)
     app.include_router(archive.router)
@@ -154,6 +156,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(batch_router)
     app.include_router(nomograms_router)
     app.include_router(activity_router)
+    app.include_router(cup_router)
     app.mount("/static", StaticFiles(directory=str(settings.static_dir)), name="static")
     return app
 

@@ -65,8 +65,9 @@ REASONS: dict[str, str] = {
         "hemisphere"),
     "hole_crosses_loaded_border": (
         "outside the cap model's validity: the hole crosses the border of the loaded area "
-        "(part of it lies more than 90° from the stress pole, where the intact cup carries "
-        "nothing anyway); the closed form of §4 needs the whole hole in the loaded area"),
+        "(part of it lies more than 90° from the stress pole, where the cup carries no "
+        "load, part less); the closed form of §4 needs the whole hole inside the loaded "
+        "area or wholly outside it"),
     "no_solution": "no stress pole balances this load with the hole",
     "medial_direction_along_axis": (
         "the pelvic medial direction lies along the cup's axis for this orientation (γ "

@@ -31,6 +31,9 @@ __all__ = [
     "ErrorResponse",
     "ModelDomainErrorResponse",
     "ValidationErrorResponse",
+    "CupStress",
+    "CupSample",
+    "CupResponse",
 ]
 
 T = TypeVar("T")
@@ -270,3 +273,59 @@ class ValidationErrorResponse(BaseModel):
     """Invalid request: each error names the field, its unit and the allowed range."""
 
     detail: list[ValidationErrorItem]
+
+
+class CupStress(_Open):
+    """Stress of one cup (intact, or with the hole) for one force."""
+
+    pmax_bw: float | None = Field(description="peak stress p_max/W_B [m⁻²]; null if not valid")
+    p0_bw: float | None = Field(description="stress at the pole p0/W_B [m⁻²]")
+    pole_theta_a_deg: float | None = Field(
+        description="stress pole from the cup's pole (axis) Θ_a [deg]")
+    pole_phi_a_deg: float | None = Field(
+        description="stress pole azimuth about the cup's pole from the medial meridian [deg]")
+    pole_in_hole: bool = Field(description="the stress pole lies in the hole")
+    hole_unloaded: bool = Field(
+        description="the whole hole lies more than 90° from the pole: no effect on the stress")
+    valid: bool
+    reason: str | None = Field(None, description="why not valid (machine-readable)")
+    message: str | None = Field(None, description="why not valid, for the clinician")
+
+
+class CupSample(_Open):
+    """Intact cup and cup with the hole for one force."""
+
+    t: float | None = Field(None, description="time [s] or % of the cycle (activity only)")
+    R_bw: float | None = Field(description="|F|/W_B [1]")
+    theta_Ra_deg: float | None = Field(description="load from the cup's pole ϑ_Ra [deg]")
+    phi_Ra_deg: float | None = Field(description="load azimuth from the medial meridian [deg]")
+    intact: CupStress
+    with_hole: CupStress
+    pmax_ratio: float | None = Field(description="p_max with the hole / intact [1]")
+    pmax_change_pct: float | None = Field(description="relative change of p_max [%]")
+    pole_shift_deg: float | None = Field(description="angle between the two poles [deg]")
+    hole_margin_deg: float | None = Field(
+        description="angular distance of the hole from the border of the loaded area [deg]")
+    valid: bool = Field(description="both cups inside the model's validity")
+
+
+class CupMaximum(BaseModel):
+    index: int
+    t: float
+    value: float
+
+
+class CupResponse(_Open):
+    """``POST /api/v1/cup``: ``result`` for one force, or ``samples`` and ``maxima`` for an
+    activity (``kind`` says which)."""
+
+    kind: str = Field(description="force or activity")
+    inputs: dict[str, Any] = Field(description="the validated inputs")
+    settings: dict[str, Any] = Field(description="hole, orientation, r, frame and units")
+    force_pbw: list[float] | None = None
+    result: CupSample | None = Field(None, description="one force")
+    samples: list[CupSample] | None = Field(None, description="activity: one per sample")
+    maxima: dict[str, CupMaximum | None] | None = Field(
+        None, description="activity: largest intact_pmax_bw, with_hole_pmax_bw, pmax_ratio")
+    invalid_samples: int | None = Field(
+        None, description="activity: samples outside either model's validity")
