@@ -48,8 +48,8 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 _EPS = 1e-9
-#: Beyond this [rad] the coarse quadrature's pole (error ~0.1°) decides that the cap crosses
-#: the border of the loaded area; closer to it the closed form is tried again.
+#: Beyond this [rad] the quadrature's pole (error < 0.01°) decides that the cap crosses
+#: the border of the loaded area; closer to it the closed form decides.
 _ROUGH_MARGIN = np.radians(1.0)
 
 
@@ -292,28 +292,51 @@ def cap_pole(
     def crosses(P):
         return _angle(c, P) + cap_radius > np.pi / 2 + _EPS
 
-    P_a = _solve_direction(load, d, start)
-    if P_a is None or crosses(P_a):
-        # Newton fails when no pole keeps the whole cap in the loaded area, so that the
-        # closed form does not hold (dysplastic hips with a medial cap), or from a poor
-        # start; and it may converge to a root of the closed form outside its validity
-        # (the cap across the border) although the true pole keeps the cap inside — a
-        # large cap about the acetabular axis does that. The true pole is unique (the
-        # load is the gradient of a convex energy of the head's displacement), and a root
-        # inside the validity is it. A coarse quadrature of the general integral, which
-        # needs no validity, tells the cases apart and gives the start of a second try.
-        rough = _quadrature_pole(d, c, cap_radius, start, 180, 360)[0]
-        if rough is not None:
-            if _angle(c, rough) + cap_radius > np.pi / 2 + _ROUGH_MARGIN:
-                return None, "cap_crosses_medial_border"
-            P_b = _solve_direction(load, d, rough)
-            if P_b is not None and (P_a is None or not crosses(P_b)):
-                P_a = P_b
-    if P_a is None:
-        return None, "no_solution"
-    if crosses(P_a):
+    # The true pole is unique (the load is the gradient of a convex energy of the head's
+    # displacement), and a root of the closed form inside its validity is it: Newton
+    # from the caller's start finds it in a few steps when there is one. But the closed
+    # form also has roots outside its validity (the cap across the border), and none at
+    # all when no pole keeps the whole cap in the loaded area (dysplastic hips with a
+    # medial cap), where Newton would wander for its whole budget — hence the short
+    # budget here. Otherwise a quadrature of the general integral, which needs no
+    # validity (the hemisphere closed form less a grid on the cap alone, about a
+    # millisecond), refuses a cap clearly across the border at once, or else gives the
+    # closed form a better start.
+    P_a = _solve_direction(load, d, start, max_iter=12)
+    if P_a is not None and not crosses(P_a):
+        return P_a, None
+    rough = _solve_direction(_cap_quadrature_load(c, cap_radius), d, start)
+    if rough is None:
+        if P_a is None:
+            return None, "no_solution"
         return None, "cap_crosses_medial_border"
+    gap = _angle(c, rough) + cap_radius - np.pi / 2  # > 0: the rough cap crosses
+    if gap > _ROUGH_MARGIN:
+        return None, "cap_crosses_medial_border"
+    P_a = _solve_direction(load, d, rough)
+    if P_a is None or crosses(P_a):  # a start that misleads Newton: the caller's
+        P_b = _solve_direction(load, d, start)
+        if P_b is not None and not crosses(P_b):
+            P_a = P_b
+    if P_a is None or crosses(P_a):
+        return None, "cap_crosses_medial_border" if gap > -_ROUGH_MARGIN else "no_solution"
     return P_a, None
+
+
+def _cap_quadrature_load(c, cap_radius, n_theta=60, n_phi=120):
+    """``P ↦ H(P) − ∫_cap max(0, n·P) n dΩ``: the general load with a cap on the
+    hemisphere, closed form for the hemisphere and a polar midpoint grid about the cap
+    centre for the cap alone (cells ϑ0/60 wide), so that it holds whatever part of the
+    cap is loaded — and costs a tenth of a grid over the whole hemisphere."""
+    t1, t2 = _tangent_basis(c)
+    loc, w = sphere_grid(n_theta, n_phi, cap_radius)
+    pts = loc @ np.stack([t1, t2, c])
+    wn = pts * w[:, None]
+
+    def load(P):
+        return hemisphere_load(P) - np.maximum(0.0, pts @ P) @ wn
+
+    return load
 
 
 def _quadrature_pole(d, c, cap_radius, start, n_theta, n_phi, tol=1e-12):
