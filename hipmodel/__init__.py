@@ -13,6 +13,7 @@ from hipmodel.analysis import (
     analyse_force,
     analyse_hip,
 )
+from hipmodel.cup import CupHole, CupResult, cup_stress, cup_stress_single
 from hipmodel.force import ForceResult, resultant_force
 from hipmodel.indices import Classification, Criterion, classify
 from hipmodel.necrosis import NecrosisResult, necrosis_stress, necrosis_stress_numerical
@@ -33,6 +34,8 @@ __all__ = [
     "BatchResult",
     "Classification",
     "Criterion",
+    "CupHole",
+    "CupResult",
     "ForceResult",
     "HipAnalysis",
     "InputRangeError",
@@ -48,6 +51,8 @@ __all__ = [
     "classify",
     "contact_stress",
     "contact_stress_frontal",
+    "cup_stress",
+    "cup_stress_single",
     "necrosis_stress",
     "necrosis_stress_numerical",
     "pelvic_to_acetabular",
