@@ -117,7 +117,8 @@ def test_api_outside_validity_is_reported_not_computed(live_server: LiveServer, 
         r = c.post("/api/v1/cup", json=body)
     assert r.status_code == 422, r.text
     d = r.json()["detail"]
-    assert d["reason"] == reason and "validity" in d["message"] or reason == "zero_force"
+    assert d["reason"] == reason
+    assert ("validity" in d["message"]) == (reason != "zero_force")  # zero: nothing to say
 
 
 def test_api_needs_a_key_and_is_documented(live_server: LiveServer) -> None:
