@@ -111,7 +111,7 @@ class CupSeries:
     theta_a : ndarray
         Polar angle of the stress pole from the cup's pole Θ_a [rad].
     phi_a : ndarray
-        Azimuth of the stress pole from the medial meridian Φ_a [rad], in (−π, π].
+        Azimuth of the stress pole from the medial meridian Φ_a [rad], in [0, 2π).
     p0 : ndarray
         Stress at the pole [m⁻² for forces per body weight].
     p_max : ndarray
@@ -176,8 +176,8 @@ class CupResult:
 
 
 def _wrap(a):
-    """Angle in (−π, π] [rad]."""
-    return np.pi - np.mod(np.pi - np.asarray(a, dtype=float), 2 * np.pi)
+    """Azimuth in [0, 2π) [rad], as the hole's φH is given."""
+    return np.mod(np.asarray(a, dtype=float), 2 * np.pi)
 
 
 def medial_azimuth(beta: float, gamma: float) -> float:

@@ -283,7 +283,8 @@ class CupStress(_Open):
     pole_theta_a_deg: float | None = Field(
         description="stress pole from the cup's pole (axis) Θ_a [deg]")
     pole_phi_a_deg: float | None = Field(
-        description="stress pole azimuth about the cup's pole from the medial meridian [deg]")
+        description="stress pole azimuth about the cup's pole from the medial meridian, "
+                    "0 to 360 [deg]")
     pole_in_hole: bool = Field(description="the stress pole lies in the hole")
     hole_unloaded: bool = Field(
         description="the whole hole lies more than 90° from the pole: no effect on the stress")
