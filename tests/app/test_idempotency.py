@@ -150,3 +150,25 @@ def test_bad_key_and_unauthenticated(live_server: LiveServer) -> None:
     r = httpx.post(live_server.url + "/api/v1/compute", json=HIP_A,
                    headers={"Idempotency-Key": _key()})
     assert r.status_code == 401
+
+
+def test_header_is_in_the_openapi_document(live_server: LiveServer) -> None:
+    import re
+
+    import httpx
+
+    doc = httpx.get(live_server.url + "/openapi.json").json()
+    posts = {p: i["post"] for p, i in doc["paths"].items()
+             if p.startswith("/api/") and "post" in i}
+    assert "/api/v1/compute" in posts and "/api/v1/fhir" in posts
+    for path, op in posts.items():
+        (param,) = [p for p in op["parameters"] if p["name"] == "Idempotency-Key"]
+        assert param["in"] == "header" and param["required"] is False, path
+        pattern = re.compile(param["schema"]["pattern"])
+        # the documented pattern accepts what the middleware accepts, and nothing more
+        assert pattern.match(_key()) and pattern.match("!" * 255)
+        assert not pattern.match("x" * 256) and not pattern.match("a b")
+        assert "Idempotency-Key" in op["responses"]["409"]["description"], path
+    assert posts["/api/v1/compute"]["responses"]["409"]["content"]["application/json"][
+        "schema"] == {"$ref": "#/components/schemas/ErrorResponse"}
+    assert "ErrorResponse" in doc["components"]["schemas"]

@@ -25,7 +25,7 @@ from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel
 
-from app.api.schemas import ModelDomainErrorResponse, ValidationErrorResponse
+from app.api.schemas import ErrorResponse, ModelDomainErrorResponse, ValidationErrorResponse
 
 __all__ = ["install", "ASSETS_DIR", "ASSETS_URL"]
 
@@ -61,7 +61,7 @@ def _with_csp(page: HTMLResponse) -> HTMLResponse:
 #: Models that responses reference by hand (``$ref`` in a ``content`` schema, e.g. the
 #: 422 "invalid input or outside the model's validity"), which FastAPI therefore does
 #: not collect into ``components``.
-_REFERENCED_MODELS: tuple[type[BaseModel], ...] = (ModelDomainErrorResponse,
+_REFERENCED_MODELS: tuple[type[BaseModel], ...] = (ErrorResponse, ModelDomainErrorResponse,
                                                    ValidationErrorResponse)
 
 
@@ -80,10 +80,50 @@ def _register_schemas(app: FastAPI) -> None:
             for name, sub in js.pop("$defs", {}).items():
                 schemas.setdefault(name, sub)
             schemas.setdefault(model.__name__, js)
+        _document_idempotency(doc)
         app.openapi_schema = doc
         return doc
 
     app.openapi = openapi  # type: ignore[method-assign]
+
+
+#: The ``Idempotency-Key`` request header that app.core.idempotency honours on every
+#: POST under ``/api/`` (a middleware, so no route declares it itself).
+_IDEMPOTENCY_PARAMETER: dict[str, Any] = {
+    "name": "Idempotency-Key",
+    "in": "header",
+    "required": False,
+    "description": (
+        "Makes a POST safe to resend: a resend with the same key and the same request "
+        "within 24 h returns the first response again (header `Idempotent-Replayed: "
+        "true`) and creates nothing; the same key with another request is refused with "
+        "422; a resend while the first is still running gets 409 with `Retry-After`. "
+        "1 to 255 visible ASCII characters, e.g. a UUID."),
+    "schema": {"type": "string", "minLength": 1, "maxLength": 255,
+               "pattern": "^[!-~]{1,255}$"},
+}
+
+
+def _document_idempotency(doc: dict[str, Any]) -> None:
+    """Declare the ``Idempotency-Key`` header and its 409 on every API POST of ``doc``."""
+    for path, item in doc.get("paths", {}).items():
+        op = item.get("post")
+        if not path.startswith("/api/") or op is None:
+            continue
+        params = op.setdefault("parameters", [])
+        if not any(p.get("name") == "Idempotency-Key" for p in params):
+            params.append(dict(_IDEMPOTENCY_PARAMETER))
+        busy = ("a request with this Idempotency-Key is still being processed (retry "
+                "after `Retry-After` seconds)")
+        conflict = op.setdefault("responses", {}).get("409")
+        if conflict is None:
+            op["responses"]["409"] = {
+                "description": busy[0].upper() + busy[1:],
+                "content": {"application/json": {
+                    "schema": {"$ref": "#/components/schemas/ErrorResponse"}}},
+            }
+        elif "Idempotency-Key" not in conflict.get("description", ""):
+            conflict["description"] = f"{conflict.get('description', '')}; or {busy}"
 
 
 def install(app: FastAPI) -> None:
