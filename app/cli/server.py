@@ -102,8 +102,12 @@ def _serve(args: argparse.Namespace) -> int:
     finally:
         db.dispose()
     print(_login_banner(args.host, args.port, pw, first_start), flush=True)
+    # The client address (per-address login limit, logs) comes from X-Forwarded-For only
+    # when the connection comes from a proxy named in HIPSTRESS_FORWARDED_ALLOW_IPS.
+    proxies = settings.forwarded_allow_ips
     uvicorn.run("app.main:app", host=args.host, port=args.port, workers=args.workers,
-                access_log=False, log_config=None, proxy_headers=False)
+                access_log=False, log_config=None, proxy_headers=proxies is not None,
+                forwarded_allow_ips=proxies)
     return 0
 
 

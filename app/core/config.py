@@ -47,6 +47,12 @@ class Settings(BaseSettings):
     login_address_max_failures: int = Field(default=20, ge=1, description="failed logins "
                                             "per client address within a minute")
     login_address_lockout_s: int = Field(default=5 * 60, ge=1)
+    forwarded_allow_ips: str | None = Field(
+        default=None, min_length=1,
+        description="addresses (comma-separated IPs or networks) of the reverse proxies "
+                    "whose X-Forwarded-For / X-Forwarded-Proto are trusted; unset: the "
+                    "headers are ignored and the connection's peer is the client (behind "
+                    "a proxy every login would then count for the proxy's address)")
     login_hash_queue_timeout_s: float = Field(default=30.0, gt=0, description="longest wait "
                                               "for a password-hashing slot [s]")
     log_level: str = "INFO"

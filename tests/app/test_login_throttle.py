@@ -145,6 +145,41 @@ def test_parallel_logins_keep_memory_bounded(server: LiveServer) -> None:
     assert grown_mib < RSS_BOUND_MIB
 
 
+def _login_from(base: str, username: str, password: str, forwarded_for: str) -> int:
+    with httpx.Client(base_url=base, timeout=60,
+                      headers={"X-Forwarded-For": forwarded_for}) as c:
+        token = csrf_from(c.get("/login").text)
+        return c.post("/login", data={"username": username, "password": password,
+                                      "csrf_token": token, "next": "/"}).status_code
+
+
+@pytest.mark.parametrize("trusted", [False, True], ids=["no-proxy", "behind-proxy"])
+def test_client_address_behind_a_reverse_proxy(tmp_path: Path, trusted: bool) -> None:
+    """With HIPSTRESS_FORWARDED_ALLOW_IPS naming the proxy, the per-address limit counts
+    each forwarded client on its own (one client's failures do not lock the others out);
+    without it X-Forwarded-For is ignored, so a client cannot escape the limit by
+    sending a different header with every attempt."""
+    url, _ = make_database_url("sqlite", tmp_path)
+    srv = LiveServer(database_url=url, data_dir=tmp_path, extra_env={
+        "HIPSTRESS_LOGIN_ADDRESS_MAX_FAILURES": "3",
+        **({"HIPSTRESS_FORWARDED_ALLOW_IPS": "127.0.0.1"} if trusted else {})})
+    srv.seed()
+    srv.start()
+    try:
+        for i in range(3):  # three accounts, each attempt claiming another client
+            assert _login_from(srv.url, f"nobody{i}", "wrong-password-x",
+                               f"203.0.113.{i + 1}") == 401
+        # the right password of a real account, from a fourth forwarded client
+        status = _login_from(srv.url, "clin", PASSWORD, "198.51.100.7")
+        assert status == (303 if trusted else 429)
+        # a client whose own failures reached the limit is locked either way
+        for _ in range(3):
+            _login_from(srv.url, "nobody9", "wrong-password-x", "203.0.113.1")
+        assert _login_from(srv.url, "clin", PASSWORD, "203.0.113.1") == 429
+    finally:
+        srv.stop()
+
+
 # --- services, in-process -------------------------------------------------------------
 
 
