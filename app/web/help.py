@@ -38,7 +38,7 @@ from hipmodel.indices import (
 from hipmodel.muscles import REFERENCE_PELVIS_M
 from hipmodel.validation import PARAMETERS
 
-__all__ = ["router", "INPUT_HELP", "DOMAIN_ERRORS", "REFERENCES", "MODELS_DOC", "schematic_for"]
+__all__ = ["router", "INPUT_HELP", "PATIENT_HELP", "DOMAIN_ERRORS", "REFERENCES", "MODELS_DOC", "schematic_for"]
 
 router = APIRouter(include_in_schema=False)
 
@@ -83,6 +83,32 @@ INPUT_HELP: dict[str, str] = {
                 "measured elsewhere, instead of the reduction model).",
     "theta_r_deg": "Inclination of that given force from the vertical, positive "
                    "laterally (API only).",
+}
+
+#: What each field of the patient record is for; constraints are read from
+#: :class:`app.services.patients.PatientData` by :func:`_patient_help`.
+PATIENT_HELP: dict[str, tuple[str, str]] = {
+    "identifier": ("Identifier (MRN)",
+                   "The hospital's medical record number. Required and unique: two "
+                   "records cannot share it, whatever the letter case (\"ab12\" and "
+                   "\"AB12\" are the same patient). In FHIR exports it is the Patient "
+                   "identifier, in the namespace the administrator configured."),
+    "name": ("Name",
+             "The patient's name as the hospital writes it. Optional. The search finds it "
+             "without accents or letter case (\"ziga\" finds \"Žiga\")."),
+    "sex": ("Sex",
+            "Administrative sex, as in the hospital record (FHIR Patient.gender). "
+            "Optional; it does not enter any computation."),
+    "birth_date": ("Birth date",
+                   "Optional; shown on the record and the report, exported as "
+                   "FHIR Patient.birthDate. It does not enter any computation."),
+    "side": ("Hip examined",
+             "The side of the analysed hip. The models are formulated for a right hip; a "
+             "left hip is analysed the same way and its figures and 3D view are drawn "
+             "mirrored, labelled L/R. Unset, pictures say \"right-hip convention (side "
+             "not recorded)\". Exported as the SNOMED CT laterality of the results."),
+    "notes": ("Notes",
+              "Free text for the clinical team (API and archive files)."),
 }
 
 _SYMBOLS = {n: (s, lab) for n, s, lab in HIP_FIELDS + OPTIONAL_FIELDS} | {
@@ -225,6 +251,31 @@ def _criteria() -> list[dict[str, Any]]:
     return out
 
 
+def _patient_help() -> list[dict[str, Any]]:
+    """One entry per field of the patient record, with the constraints the service
+    enforces (length, choices, date range) read from its model."""
+    import typing
+
+    from app.services.patients import PatientData
+
+    out = []
+    for name, info in PatientData.model_fields.items():
+        label, how = PATIENT_HELP[name]
+        rules = []
+        for meta in info.metadata:
+            if getattr(meta, "max_length", None):
+                rules.append(f"up to {meta.max_length} characters")
+        choices = [a for a in typing.get_args(info.annotation) if a is not type(None)]
+        literals = [v for a in choices for v in typing.get_args(a)] or None
+        if literals and all(isinstance(v, str) for v in literals):
+            rules.append("one of " + ", ".join(literals))
+        if name == "birth_date":
+            rules.append("1890-01-01 to today")
+        out.append({"name": name, "label": label, "how": how,
+                    "required": info.is_required(), "rules": "; ".join(rules)})
+    return out
+
+
 @lru_cache(maxsize=1)
 def _content() -> dict[str, Any]:
     inputs = []
@@ -232,7 +283,7 @@ def _content() -> dict[str, Any]:
         p = PARAMETERS[f["name"]]
         inputs.append({**f, "how": INPUT_HELP[f["name"]], "parameter": p.label,
                        "api_only": f["name"] in ("force_bw", "theta_r_deg")})
-    return {"inputs": inputs, "results": _result_help(), "criteria": _criteria(),
+    return {"inputs": inputs, "patient_fields": _patient_help(), "results": _result_help(), "criteria": _criteria(),
             "domain_errors": DOMAIN_ERRORS, "references": REFERENCES,
             "disclaimer": DISCLAIMER, "ce_dysplastic": f"{CE_DYSPLASTIC_DEG:g}",
             "ce_borderline": f"{CE_BORDERLINE_DEG:g}"}

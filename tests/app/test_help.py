@@ -109,3 +109,24 @@ def test_favicon_and_birth_date_hint(live_server: LiveServer) -> None:
         r = c.post("/patients/new", data={"identifier": mrn, "birth_date": "1958-07-21",
                                           "csrf_token": csrf_from(page)})
         assert r.status_code == 303
+
+
+def test_patient_record_fields_have_help(live_server: LiveServer) -> None:
+    from app.services.patients import PatientData
+
+    with live_server.browser_client() as c:
+        html = c.get("/help").text
+        ids = _ids(html)
+        for name, info in PatientData.model_fields.items():
+            assert f"patient-{name}" in ids, name
+            row = html[html.index(f'id="patient-{name}"'):]
+            row = row[:row.index("</tr>")]
+            for meta in info.metadata:  # the length limit the service enforces
+                if getattr(meta, "max_length", None):
+                    assert f"up to {meta.max_length} characters" in row, name
+        side = html[html.index('id="patient-side"'):]
+        assert "one of left, right" in side[:side.index("</tr>")]
+        # every field of the new-patient form links its entry
+        form = c.get("/patients/new").text
+        for name in ("identifier", "name", "sex", "birth_date", "side"):
+            assert f'href="/help#patient-{name}"' in form, name
