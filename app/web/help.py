@@ -38,7 +38,8 @@ from hipmodel.indices import (
 from hipmodel.muscles import REFERENCE_PELVIS_M
 from hipmodel.validation import PARAMETERS
 
-__all__ = ["router", "INPUT_HELP", "PATIENT_HELP", "DOMAIN_ERRORS", "REFERENCES", "MODELS_DOC", "schematic_for"]
+__all__ = ["router", "INPUT_HELP", "PATIENT_HELP", "DOMAIN_ERRORS", "REFERENCES", "MODELS_DOC",
+           "schematic_for"]
 
 router = APIRouter(include_in_schema=False)
 
@@ -283,7 +284,8 @@ def _content() -> dict[str, Any]:
         p = PARAMETERS[f["name"]]
         inputs.append({**f, "how": INPUT_HELP[f["name"]], "parameter": p.label,
                        "api_only": f["name"] in ("force_bw", "theta_r_deg")})
-    return {"inputs": inputs, "patient_fields": _patient_help(), "results": _result_help(), "criteria": _criteria(),
+    return {"inputs": inputs, "patient_fields": _patient_help(), "results": _result_help(),
+            "criteria": _criteria(),
             "domain_errors": DOMAIN_ERRORS, "references": REFERENCES,
             "disclaimer": DISCLAIMER, "ce_dysplastic": f"{CE_DYSPLASTIC_DEG:g}",
             "ce_borderline": f"{CE_BORDERLINE_DEG:g}"}
