@@ -22,10 +22,8 @@ vertices take a perceptually uniform colour map (viridis), unloaded ones (outsid
 acetabular hemisphere or the cosine lobe) a neutral grey, and the necrotic cap, when the
 "with necrosis" state is shown, a red that the colour map never produces.
 
-Muscles. :func:`build_muscle_scene` describes the second scene kind (the old OpenDX
-view): the muscles of the 9- or 27-muscle model as tubes between their attachment
-points scaled to the patient's pelvis, width ∝ PCSA, colour ∝ the force of a static
-optimisation criterion (:mod:`hipmodel.optimisation`).
+Muscles. The second scene kind (bones, muscle tubes and R of a static optimisation
+criterion) is described by :mod:`app.viewer.musculoskeletal`.
 """
 
 from __future__ import annotations
@@ -54,14 +52,10 @@ __all__ = [
     "MODEL_TO_WORLD",
     "RESOLUTIONS",
     "ZERO_COLOUR",
-    "IDLE_MUSCLE_COLOUR",
-    "MUSCLE_COLOUR_MAP",
     "AxisArrow",
-    "MuscleScene",
     "SceneOptions",
     "State",
     "StressScene",
-    "build_muscle_scene",
     "build_stress_scene",
     "colour_lut",
     "colour_values",
@@ -676,157 +670,4 @@ def build_stress_scene(
             (float(scale[0]), float(scale[1])), unit, options.state, necrosis,
             options.scale is None, side,
         ),
-    )
-
-
-# --------------------------------------------------------------------------------------
-# Muscle-model scene (the old OpenDX view): muscles as tubes between their attachment
-# points, width ∝ PCSA, colour ∝ force from the static optimisation.
-
-#: Colour map of the muscle forces (distinct from the stress map on purpose).
-MUSCLE_COLOUR_MAP = "plasma"
-#: RGB of muscles that carry no force at the optimum.
-IDLE_MUSCLE_COLOUR = (150, 150, 150)
-_GRAVITY = 9.81  # [m/s²], as the analysis service converts kg to N
-_IDLE_N = 1e-3  # a muscle below this force is drawn as idle [N]
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class MuscleScene:
-    """Muscles of one model under one optimisation criterion (world frame, units of r).
-
-    Attributes
-    ----------
-    model : str
-        Muscle model, ``"9"`` or ``"27"``.
-    criterion, criterion_label : str
-        Criterion id of :data:`hipmodel.optimisation.CRITERIA` and its formula.
-    names : tuple of str
-        Muscle names.
-    segments : ndarray (n, 2, 3) float32
-        Pelvic and femoral attachment point of every muscle.
-    widths : ndarray (n,)
-        Tube thickness ∝ PCSA [units of r].
-    forces_bw : ndarray (n,)
-        Muscle forces F_i/W_B [1].
-    colours : ndarray (n, 3) uint8
-        sRGB colour of each muscle (force scale 0 … max F_i).
-    force : ndarray (1, 2, 3) float32
-        Arrow of the hip joint resultant force R on the head (ends on the surface).
-    R_bw : float
-        |R|/W_B [1].
-    body_weight_n : float
-        W_B used [N] (the patient's, else the published scripts' 800 N).
-    camera_position, camera_look_at : ndarray (3,)
-        Frontal view from anterior.
-    legend_html : str
-        Force colour bar, width key, criterion and R.
-    """
-
-    model: str
-    criterion: str
-    criterion_label: str
-    names: tuple[str, ...]
-    segments: NDArray[np.float32]
-    widths: NDArray[np.float64]
-    forces_bw: NDArray[np.float64]
-    colours: NDArray[np.uint8]
-    force: NDArray[np.float32]
-    R_bw: float
-    body_weight_n: float
-    camera_position: NDArray[np.float64]
-    camera_look_at: NDArray[np.float64]
-    legend_html: str
-
-
-def build_muscle_scene(
-    inputs: Mapping[str, Any], *, model: str = "9", criterion: str = "F3"
-) -> MuscleScene:
-    """Solve the static optimisation for the analysed pelvis and describe its muscles.
-
-    Parameters
-    ----------
-    inputs : mapping
-        Stored inputs: ``l_mm, c_mm, h_mm, z_mm, x_mm, r_mm`` [mm], optional
-        ``weight_kg`` [kg].
-    model : {"9", "27"}
-        Muscle model of :func:`hipmodel.muscles.get_muscle_set`.
-    criterion : str
-        Criterion id of :data:`hipmodel.optimisation.CRITERIA`.
-
-    Returns
-    -------
-    MuscleScene
-
-    Raises
-    ------
-    KeyError
-        For an unknown criterion (the message lists the valid ones).
-    hipmodel.ModelDomainError
-        When the optimisation has no solution for this pelvis.
-    """
-    from hipmodel.optimisation import (
-        BODY_WEIGHT_N,
-        PatientGeometry,
-        equilibrium_problem,
-        get_criterion,
-        optimise,
-    )
-
-    crit = get_criterion(criterion)
-    mm = 1e-3
-    geometry = PatientGeometry(
-        float(inputs["l_mm"]) * mm, float(inputs["c_mm"]) * mm, float(inputs["h_mm"]) * mm,
-        float(inputs["z_mm"]) * mm, float(inputs["x_mm"]) * mm)
-    weight = inputs.get("weight_kg")
-    body_weight = float(weight) * _GRAVITY if weight else BODY_WEIGHT_N
-    problem = equilibrium_problem(model, geometry=geometry, body_weight=body_weight)
-    result = optimise(problem, criterion)
-
-    r = float(inputs["r_mm"]) * mm
-    pelvic = model_to_world(problem.pelvic) / r
-    femoral = model_to_world(problem.femoral) / r
-    segments = np.stack([pelvic, femoral], axis=1).astype(np.float32)
-    pcsa = np.asarray(problem.muscles.pcsa, dtype=float)
-    widths = 0.06 + 0.34 * pcsa / pcsa.max()
-    forces = np.asarray(result.forces, dtype=float)
-    lut = colour_lut(MUSCLE_COLOUR_MAP)
-    top = float(forces.max()) if forces.max() > 0 else 1.0
-    colours = lut[np.rint(np.clip(forces / top, 0, 1) * 255).astype(np.intp), :3].copy()
-    colours[forces < _IDLE_N] = IDLE_MUSCLE_COLOUR
-
-    R = model_to_world(result.R_bw)
-    R_bw = float(np.linalg.norm(R))
-    R_hat = R / R_bw
-    tip = -R_hat * 1.02
-    force = np.array([[tip - R_hat * 0.8 * R_bw, tip]], dtype=np.float32)
-
-    pts = segments.reshape(-1, 3).astype(float)
-    centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
-    extent = float(np.max(pts.max(axis=0) - pts.min(axis=0)))
-    camera_position = centre + np.array([0.0, 1.6 * extent + 4.0, 0.15 * extent])
-
-    stops = ", ".join(
-        f"rgb({c[0]},{c[1]},{c[2]}) {100 * i / 10:.0f}%"
-        for i, c in enumerate(lut[np.linspace(0, 255, 11).astype(int)]))
-    top_bw = top / body_weight
-    legend = (
-        '<div style="font:13px/1.35 system-ui,sans-serif">'
-        f"<div><b>Muscle force F/W<sub>B</sub></b> ({html.escape(model)} muscles, "
-        f"criterion {html.escape(crit.formula)})</div>"
-        f'<div style="height:14px;border:1px solid #666;'
-        f'background:linear-gradient(to right, {stops})"></div>'
-        f'<div style="display:flex;justify-content:space-between"><span>0</span>'
-        f"<span>{top_bw / 2:.2f}</span><span>{top_bw:.2f}</span></div>"
-        "<div>tube width ∝ physiological cross-section (PCSA); grey: no force</div>"
-        f"<div>R/W<sub>B</sub> = {R_bw:.2f}, W<sub>B</sub> = {body_weight:.0f} N"
-        f'{"" if weight else " (default of the published model)"}</div>'
-        "</div>"
-    )
-    return MuscleScene(
-        model=str(model), criterion=criterion, criterion_label=crit.formula,
-        names=tuple(problem.muscles.names), segments=segments, widths=widths,
-        forces_bw=forces / body_weight, colours=colours, force=force, R_bw=R_bw,
-        body_weight_n=body_weight, camera_position=camera_position,
-        camera_look_at=centre, legend_html=legend,
     )

@@ -31,17 +31,16 @@ from typing import Any, Generic, TypeVar
 
 import numpy as np
 
+from app.viewer.musculoskeletal import BONE_COLOUR, MuscleScene, build_muscle_scene
 from app.viewer.scene import (
     CAMERA_FOV,
     CAMERA_LOOK_AT,
     CAMERA_POSITION,
     CAMERA_UP,
     RESOLUTIONS,
-    MuscleScene,
     SceneOptions,
     State,
     StressScene,
-    build_muscle_scene,
     build_stress_scene,
     has_necrosis,
     stress_unit,
@@ -160,13 +159,14 @@ class _SceneCache(_LRU[tuple[int, str | None, SceneOptions], _Built]):
         return self.get((request.analysis_id, request.side, options), build)
 
 
-class _MuscleCache(_LRU[tuple[int, str, str], MuscleScene]):
-    """Muscle scenes (one optimisation each) by (analysis id, model, criterion)."""
+class _MuscleCache(_LRU[tuple[int, str | None, str, str], MuscleScene]):
+    """Muscle scenes (one optimisation each) by (analysis id, side, model, criterion)."""
 
     def scene(self, request: SceneRequest, model: str, criterion: str) -> MuscleScene:
         return self.get(
-            (request.analysis_id, model, criterion),
-            lambda: build_muscle_scene(request.inputs, model=model, criterion=criterion))
+            (request.analysis_id, request.side, model, criterion),
+            lambda: build_muscle_scene(request.inputs, model=model, criterion=criterion,
+                                       side=request.side))
 
 
 class ViewerService:
@@ -596,7 +596,8 @@ class _ClientView:
 
 
 class _MuscleView:
-    """Muscle-model scene of one browser connection: model and criterion controls."""
+    """Musculoskeletal scene of one browser connection: model and criterion controls,
+    per-bone visibility and opacity."""
 
     def __init__(self, service: ViewerService, client: Any, request: SceneRequest) -> None:
         self.service = service
@@ -604,10 +605,12 @@ class _MuscleView:
         self.request = request
         self._lock = threading.Lock()
         self.gui: dict[str, Any] = {}
+        self.bones: dict[str, Any] = {}  # bone id → its mesh handles (the head sphere too)
         self.placed_camera = False
         self.drawn = 0
 
     def setup(self) -> None:
+        from app.viewer.musculoskeletal import BONES
         from hipmodel.optimisation import CRITERIA, MODELS
 
         gui = self.client.gui
@@ -626,6 +629,13 @@ class _MuscleView:
             hint="optimisation criterion (hipmodel.optimisation.CRITERIA)")
         g["labels"] = gui.add_checkbox("Labels", False)
         g["force"] = gui.add_checkbox("Force arrow R", True)
+        with gui.add_folder("Bones"):
+            for name, (_file, label, opacity) in BONES.items():
+                g[f"{name}_show"] = gui.add_checkbox(label, True)
+                g[f"{name}_opacity"] = gui.add_slider(f"{label} opacity", 0.1, 1.0, 0.05,
+                                                      opacity)
+                g[f"{name}_show"].on_update(lambda _e, n=name: self._apply_bone(n))
+                g[f"{name}_opacity"].on_update(lambda _e, n=name: self._apply_bone(n))
         g["legend"] = gui.add_html("")
         g["status"] = gui.add_markdown("")
         g["model"].on_update(lambda _e: self.rebuild())
@@ -633,6 +643,14 @@ class _MuscleView:
         g["labels"].on_update(lambda _e: self.rebuild())
         g["force"].on_update(lambda _e: self.rebuild())
         self.rebuild()
+
+    def _apply_bone(self, name: str) -> None:
+        # visibility and opacity change the existing nodes (no new scene)
+        show = bool(self.gui[f"{name}_show"].value)
+        opacity = float(self.gui[f"{name}_opacity"].value)
+        for handle in self.bones.get(name, ()):
+            handle.visible = show
+            handle.opacity = opacity
 
     def rebuild(self) -> None:
         from hipmodel.validation import ModelDomainError
@@ -664,12 +682,26 @@ class _MuscleView:
                 sc.remove_by_name(f"/muscles/m{i:02d}_label")
         self.drawn = len(m.names)
         with self.client.atomic():
-            sc.add_icosphere("/muscles/head", radius=1.0, color=(225, 215, 195),
-                             subdivisions=4, cast_shadow=False, receive_shadow=False)
+            if not self.bones:  # the bones depend on the pelvis only, not on the model
+                for bone in m.bones:
+                    show = bool(self.gui[f"{bone.name}_show"].value)
+                    opacity = float(self.gui[f"{bone.name}_opacity"].value)
+                    handles = [sc.add_mesh_simple(
+                        f"/muscles/{bone.name}", bone.vertices, bone.faces, color=BONE_COLOUR,
+                        opacity=opacity, side="double", cast_shadow=False,
+                        receive_shadow=False, visible=show)]
+                    if bone.name == "femur":  # the model's head sphere goes with the femur
+                        handles.append(sc.add_icosphere(
+                            "/muscles/head", radius=1.0, color=BONE_COLOUR, subdivisions=4,
+                            opacity=opacity, cast_shadow=False, receive_shadow=False,
+                            visible=show))
+                    self.bones[bone.name] = handles
             for i, name in enumerate(m.names):
-                sc.add_line_segments(
-                    f"/muscles/m{i:02d}", m.segments[i:i + 1], tuple(int(c) for c in m.colours[i]),
-                    thickness=float(m.widths[i]))
+                vertices, faces = m.tubes[i]
+                sc.add_mesh_simple(
+                    f"/muscles/m{i:02d}", vertices, faces,
+                    color=tuple(int(c) for c in m.colours[i]), cast_shadow=False,
+                    receive_shadow=False)
                 if show_labels:
                     sc.add_label(
                         f"/muscles/m{i:02d}_label",

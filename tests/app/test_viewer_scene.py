@@ -214,52 +214,14 @@ def test_glb_round_trips_with_colours_and_a_matte_material(hip_a: Any) -> None:
     assert (colours == np.asarray(ref.visual.vertex_colors)).all()
 
 
-@pytest.mark.parametrize("model", ["9", "27"])
-def test_muscle_scene_width_follows_pcsa_and_colour_the_force(hip_a: Any, model: str) -> None:
-    from app.viewer.scene import IDLE_MUSCLE_COLOUR, MUSCLE_COLOUR_MAP, build_muscle_scene
-    from hipmodel.muscles import get_muscle_set
-    from hipmodel.optimisation import PatientGeometry, equilibrium_problem, optimise
-
-    inputs, _ = hip_a
-    m = build_muscle_scene(inputs, model=model, criterion="F3")
-    muscles = get_muscle_set(model)
-    assert m.names == tuple(muscles.names)
-    # width ∝ PCSA (affine, increasing)
-    order = np.argsort(muscles.pcsa)
-    assert (np.diff(m.widths[order]) >= 0).all()
-    assert m.widths[np.argmax(muscles.pcsa)] == pytest.approx(0.4)
-    # the same optimisation, independently
-    mm = 1e-3
-    g = PatientGeometry(*(inputs[k] * mm for k in ("l_mm", "c_mm", "h_mm", "z_mm", "x_mm")))
-    wb = inputs["weight_kg"] * 9.81
-    problem = equilibrium_problem(model, geometry=g, body_weight=wb)
-    result = optimise(problem, "F3")
-    assert_allclose(m.forces_bw, result.forces / wb, rtol=1e-9, atol=1e-12)
-    r = inputs["r_mm"] * mm
-    assert_allclose(m.segments[:, 0], model_to_world(problem.pelvic) / r, rtol=1e-6)
-    assert_allclose(m.segments[:, 1], model_to_world(problem.femoral) / r, rtol=1e-6)
-    lut = colour_lut(MUSCLE_COLOUR_MAP)
-    strongest = int(np.argmax(m.forces_bw))
-    assert tuple(m.colours[strongest]) == tuple(lut[-1, :3])
-    idle = result.forces < 1e-3
-    assert (m.colours[idle] == IDLE_MUSCLE_COLOUR).all()
-    assert m.R_bw == pytest.approx(result.R_bw_magnitude)
-
-
-def test_muscle_scene_refuses_an_unknown_criterion(hip_a: Any) -> None:
-    from app.viewer.scene import build_muscle_scene
-
-    with pytest.raises(KeyError, match="F3"):
-        build_muscle_scene(hip_a[0], criterion="no-such-criterion")
-
-
 def test_public_surface_is_explicit() -> None:
     import app.api.routes.viewer as routes
     import app.viewer as viewer
+    import app.viewer.musculoskeletal as musculoskeletal
     import app.viewer.scene as scene
     import app.viewer.service as service
 
-    for module in (viewer, scene, service, routes):
+    for module in (viewer, scene, musculoskeletal, service, routes):
         names = module.__all__
         assert len(names) == len(set(names)), module.__name__
         missing = [n for n in names if not hasattr(module, n)]
