@@ -135,23 +135,99 @@ def test_refused_connections_get_nothing(live: LiveApp, who: str, suffix: str) -
     assert info.value.response.status_code == 403
 
 
+MUSCLE_CONTROLS = {"Muscle model", "Criterion", "Labels", "Force arrow R", "Pelvis",
+                   "Pelvis opacity", "Femur", "Femur opacity"}
+
+
+def _muscle_nodes(n: int) -> set[tuple[str, str]]:
+    """Bones, muscle tubes, head sphere and R arrow of an n-muscle scene."""
+    return {("MeshMessage", f"/muscles/m{i:02d}") for i in range(n)} | {
+        ("MeshMessage", "/muscles/pelvis"), ("MeshMessage", "/muscles/femur"),
+        ("ArrowMessage", "/muscles/R"), ("IcosphereMessage", "/muscles/head")}
+
+
 def test_muscle_scene_arrives_for_the_clinician(live: LiveApp) -> None:
+    from app.viewer.musculoskeletal import BONE_COLOUR
+
     http = login(live.base_url, "clin")
     page = http.get(f"/viewer/analyses/{live.analysis_id}/muscles")
     assert page.status_code == 200
     url = f"{live.ws_url}/viewer/analyses/{live.analysis_id}/muscles"
-    expected = {("LineSegmentsMessage", f"/muscles/m{i:02d}") for i in range(9)} | {
-        ("ArrowMessage", "/muscles/R"), ("IcosphereMessage", "/muscles/head")}
+    expected = _muscle_nodes(9)
     messages = run_async(_collect(url, {"Cookie": cookie_header(http)}, until=expected,
-                                    controls={"Muscle model", "Criterion", "Labels"}))
+                                    controls=MUSCLE_CONTROLS))
     seen = {(m["type"], m.get("name")) for m in messages}
     assert expected <= seen
-    assert {"Muscle model", "Criterion"} <= _gui_labels(messages)
+    assert MUSCLE_CONTROLS <= _gui_labels(messages)
     # no stress-map nodes in this scene
     assert not any(m.get("name") == "/hip/sphere" for m in messages)
-    widths = {m["name"]: m["props"]["thickness"] for m in messages
-              if m["type"] == "LineSegmentsMessage"}
-    assert len(set(widths.values())) > 3  # width ∝ PCSA differs between muscles
+    meshes = {m["name"]: m["props"] for m in messages if m["type"] == "MeshMessage"}
+    # the bones: the shipped polygons (gait2392: 442 and 456 vertices), ivory, translucent
+    for name, n_vertices, opacity in (("pelvis", 442, 0.55), ("femur", 456, 0.85)):
+        bone = meshes[f"/muscles/{name}"]
+        assert len(bone["vertices"]["bytes"]) == n_vertices * 3 * 4  # float32 xyz
+        assert tuple(bone["color"]) == BONE_COLOUR
+        assert bone["opacity"] == pytest.approx(opacity)
+    # the tubes: closed cylinders (12 sides) whose radius differs with the PCSA
+    radii = set()
+    for i in range(9):
+        tube = meshes[f"/muscles/m{i:02d}"]
+        v = np.frombuffer(tube["vertices"]["bytes"], dtype=np.float32).reshape(-1, 3)
+        assert v.shape == (26, 3)
+        radii.add(round(float(np.linalg.norm(v[0] - v[-2])), 3))
+    assert len(radii) > 3  # width ∝ PCSA differs between muscles
+    colours = {tuple(meshes[f"/muscles/m{i:02d}"]["color"]) for i in range(9)}
+    assert len(colours) > 2 and BONE_COLOUR not in colours  # coloured by force
+    html = [m["props"].get("content", "") for m in messages if m["type"] == "GuiHtmlMessage"]
+    updates = [json.dumps(m.get("updates", {}), ensure_ascii=False) for m in messages
+               if m["type"] == "GuiUpdateMessage"]
+    assert any("CC BY 3.0" in h and "Delp" in h for h in html + updates)
+
+
+def test_bone_controls_change_visibility_and_opacity(live: LiveApp) -> None:
+    import msgpack
+
+    http = login(live.base_url, "clin")
+    assert http.get(f"/viewer/analyses/{live.analysis_id}/muscles").status_code == 200
+    url = f"{live.ws_url}/viewer/analyses/{live.analysis_id}/muscles"
+
+    async def session() -> tuple[dict[str, Any], dict[str, bool]]:
+        async with websockets.connect(
+            url, subprotocols=[websockets.Subprotocol(VISER_SUBPROTOCOL)],
+            additional_headers={"Cookie": cookie_header(http)}, max_size=64 * 1024 * 1024,
+        ) as ws:
+            await ws.send(camera_message())
+            uuids: dict[str, str] = {}
+            nodes: set[str] = set()
+            async for batch in messages_from(ws, 20.0):
+                for m in batch:
+                    props = m.get("props") if isinstance(m.get("props"), dict) else {}
+                    if m["type"].startswith("Gui") and "label" in props:
+                        uuids[props["label"]] = m["uuid"]
+                    nodes.add(str(m.get("name")))
+                if {"Pelvis opacity", "Femur"} <= set(uuids) and "/muscles/femur" in nodes:
+                    break
+            await ws.send(msgpack.packb({"type": "GuiUpdateMessage",
+                                         "uuid": uuids["Pelvis opacity"],
+                                         "updates": {"value": 0.3}}))
+            await ws.send(msgpack.packb({"type": "GuiUpdateMessage", "uuid": uuids["Femur"],
+                                         "updates": {"value": False}}))
+            changed: dict[str, Any] = {}
+            visible: dict[str, bool] = {}
+            async for batch in messages_from(ws, 10.0):
+                for m in batch:
+                    if m["type"] == "SceneNodeUpdateMessage":
+                        changed.setdefault(m["name"], {}).update(m["updates"])
+                    if m["type"] == "SetSceneNodeVisibilityMessage":
+                        visible[m["name"]] = m["visible"]
+                if "opacity" in changed.get("/muscles/pelvis", {}) and "/muscles/head" in visible:
+                    break
+            return changed, visible
+
+    changed, visible = run_async(session())
+    assert changed["/muscles/pelvis"]["opacity"] == pytest.approx(0.3)
+    # hiding the femur hides it and the model's head sphere, nothing else
+    assert visible == {"/muscles/femur": False, "/muscles/head": False}
 
 
 def test_muscle_scene_opens_on_the_criterion_of_the_muscle_page(live: LiveApp) -> None:
@@ -160,7 +236,7 @@ def test_muscle_scene_opens_on_the_criterion_of_the_muscle_page(live: LiveApp) -
                     params={"model": "27", "criterion": "F1"})
     assert page.status_code == 200
     url = f"{live.ws_url}/viewer/analyses/{live.analysis_id}/muscles"
-    expected = {("LineSegmentsMessage", f"/muscles/m{i:02d}") for i in range(27)}
+    expected = _muscle_nodes(27)
     messages = run_async(_collect(url, {"Cookie": cookie_header(http)}, until=expected,
                                     controls={"Muscle model", "Criterion"}))
     assert expected <= {(m["type"], m.get("name")) for m in messages}
