@@ -39,6 +39,7 @@ from numpy.typing import NDArray
 from app.viewer.scene import colour_lut, model_to_world
 
 __all__ = [
+    "ARROW_R_PER_BW",
     "BONE_COLOUR",
     "BONE_CREDIT",
     "BONES",
@@ -46,6 +47,7 @@ __all__ = [
     "IDLE_MUSCLE_COLOUR",
     "MESH_DIR",
     "MUSCLE_COLOUR_MAP",
+    "R_COLOUR",
     "TUBE_DIAMETER_MAX",
     "URDF_TO_MODEL",
     "Bone",
@@ -62,6 +64,10 @@ MUSCLE_COLOUR_MAP = "plasma"
 IDLE_MUSCLE_COLOUR = (150, 150, 150)
 #: RGB of the bones (ivory; neither in the force map nor the arrow's orange).
 BONE_COLOUR = (226, 216, 190)
+#: RGB of the arrow of R (green: a hue the force map plasma never takes).
+R_COLOUR = (20, 165, 70)
+#: Length of the arrow of R per body weight [units of r per W_B].
+ARROW_R_PER_BW = 1.2
 #: Folder of the shipped bone meshes (OBJ, metres) and their licence.
 MESH_DIR = Path(__file__).with_name("meshes")
 #: Bone id → (mesh file, label, default opacity).
@@ -369,14 +375,16 @@ def build_muscle_scene(
     R_bw = float(np.linalg.norm(R))
     R_hat = R / R_bw
     tip = -R_hat * 1.02
-    force = np.array([[tip - R_hat * 0.8 * R_bw, tip]], dtype=np.float32)
+    force = np.array([[tip - R_hat * ARROW_R_PER_BW * R_bw, tip]], dtype=np.float32)
 
-    # Frame the hip: the attachment points and the proximal bones (not the whole femur).
-    pts = np.concatenate([segments.reshape(-1, 3).astype(float), bones[0].vertices])
-    pts = pts[pts[:, 2] > -0.2 / r]
-    centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+    # Frame the hip: look at a point below the head centre, far enough to see the whole
+    # pelvis and the proximal femur (from anterior, slightly above).
+    pts = bones[0].vertices.astype(float)
     extent = float(np.max(pts.max(axis=0) - pts.min(axis=0)))
-    camera_position = centre + np.array([0.0, 1.5 * extent + 4.0, 0.1 * extent])
+    # between the head and the pelvic midline (world X of the other hip is −2·(−X) mean)
+    midline = 0.5 * (pts[:, 0].min() + pts[:, 0].max())
+    centre = np.array([0.4 * midline, 0.0, -0.15 * extent])
+    camera_position = centre + np.array([0.0, 2.7 * extent, 0.2 * extent])
 
     stops = ", ".join(
         f"rgb({c[0]},{c[1]},{c[2]}) {100 * i / 10:.0f}%"
@@ -397,7 +405,7 @@ def build_muscle_scene(
         f"{pcsa.max() * 1e4:.1f} cm² (at least {TUBE_DIAMETER_MIN * r / mm:.1f} mm); "
         "grey: no force</div>"
         f"<div>R/W<sub>B</sub> = {R_bw:.2f}, W<sub>B</sub> = {body_weight:.0f} N"
-        f'{"" if weight else " (default of the published model)"}; orange arrow: R on '
+        f'{"" if weight else " (default of the published model)"}; green arrow: R on '
         "the femoral head</div>"
         f"<div>{side_text}</div>"
         f'<div style="color:#555;font-size:11px">{html.escape(BONE_CREDIT)}</div>'

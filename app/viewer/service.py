@@ -31,7 +31,7 @@ from typing import Any, Generic, TypeVar
 
 import numpy as np
 
-from app.viewer.musculoskeletal import BONE_COLOUR, MuscleScene, build_muscle_scene
+from app.viewer.musculoskeletal import BONE_COLOUR, R_COLOUR, MuscleScene, build_muscle_scene
 from app.viewer.scene import (
     CAMERA_FOV,
     CAMERA_LOOK_AT,
@@ -707,11 +707,12 @@ class _MuscleView:
                         f"/muscles/m{i:02d}_label",
                         f"{name}: {m.forces_bw[i]:.2f} W_B",
                         position=m.segments[i].mean(axis=0), anchor="center-left")
-            sc.add_arrows("/muscles/R", m.force, (240, 120, 20), shaft_radius=0.08,
-                          head_radius=0.22, head_length=0.5,
+            sc.add_arrows("/muscles/R", m.force, R_COLOUR, shaft_radius=0.14,
+                          head_radius=0.36, head_length=0.8,
                           visible=bool(self.gui["force"].value))
             sc.add_label("/muscles/R_label", f"R/W_B = {m.R_bw:.2f}",
-                         position=m.force[0, 0], anchor="bottom-center")
+                         position=m.force[0, 0], anchor="bottom-center",
+                         visible=bool(self.gui["force"].value))
         if not self.placed_camera:
             # position first: setting it shifts look_at along (viser's CameraHandle)
             self.client.camera.position = m.camera_position

@@ -182,3 +182,76 @@ def test_viewer_page_without_login_shows_no_scene(live: LiveApp, browser: Any) -
         assert page.locator("canvas").count() == 0
     finally:
         context.close()
+
+
+def muscle_view_colours(png: bytes) -> dict[str, float]:
+    """Fractions of the screenshot in the colours of the musculoskeletal scene: the ivory
+    bones, the force-coloured tubes (plasma: violet–magenta, orange–yellow) and the
+    green R arrow (a hue plasma never takes). Lit surfaces vary in brightness, so hues
+    and saturation are used."""
+    from PIL import Image
+
+    rgb = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=float) / 255.0
+    mx, mn = rgb.max(-1), rgb.min(-1)
+    sat = np.where(mx > 0, (mx - mn) / np.maximum(mx, 1e-9), 0.0)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    d = np.maximum(mx - mn, 1e-9)
+    hue = np.where(mx == r, ((g - b) / d) % 6, np.where(mx == g, (b - r) / d + 2,
+                                                         (r - g) / d + 4)) * 60.0
+    n = rgb.shape[0] * rgb.shape[1]
+    # ivory: a warm, weakly saturated light colour (the page is neutral white/grey)
+    bone = (hue >= 25) & (hue <= 60) & (sat > 0.06) & (sat < 0.35) & (mx > 0.3)
+    violet = (hue >= 250) & (hue <= 330) & (sat > 0.35) & (mx > 0.15)
+    orange = (hue >= 10) & (hue < 70) & (sat > 0.6) & (mx > 0.4)
+    green = (hue >= 100) & (hue <= 160) & (sat > 0.5) & (mx > 0.2)
+    return {"bone": bone.sum() / n, "violet": violet.sum() / n, "orange": orange.sum() / n,
+            "green": green.sum() / n}
+
+
+def test_muscle_view_shows_bones_tubes_and_the_force_arrow(live: LiveApp,
+                                                           browser: Any) -> None:
+    from playwright.sync_api import expect
+
+    with _logged_in_page(browser, live, viewport={"width": 1100, "height": 800}) as page:
+        errors: list[str] = []
+        page.on("pageerror", lambda exc: errors.append(str(exc)))
+        page.goto(f"{live.base_url}/viewer/analyses/{live.analysis_id}/muscles"
+                  "?model=27&criterion=F3")
+        page.wait_for_selector("canvas", timeout=60_000)
+        page.get_by_text("Pelvis opacity").first.wait_for(timeout=60_000)
+        page.get_by_text("CC BY 3.0").first.wait_for(timeout=60_000)
+        seen = _wait_for_colours(page, lambda c: min(c.values()) > 0.0003,
+                                 "viewer-muscles.png")
+        assert seen["bone"] > 0.03, f"no bones on screen: {seen}"
+        assert seen["violet"] > 0.002, f"no force-coloured muscle tubes: {seen}"
+        assert seen["orange"] > 0.002, f"no strongly loaded (orange–yellow) tubes: {seen}"
+        assert seen["green"] > 0.0003, f"no force arrow R: {seen}"
+        # The green is the arrow and the ivory the bones: hiding them takes them away.
+        page.get_by_role("checkbox", name="Force arrow R").click()
+        no_arrow = _wait_for_colours(page, lambda c: c["green"] < 0.2 * seen["green"],
+                                     "viewer-muscles-no-arrow.png")
+        assert no_arrow["green"] < 0.2 * seen["green"], (seen, no_arrow)
+        for bone in ("Pelvis", "Femur"):
+            box = page.get_by_role("checkbox", name=bone, exact=True)
+            box.click()
+            expect(box).not_to_be_checked()
+        no_bones = _wait_for_colours(page, lambda c: c["bone"] < 0.2 * seen["bone"],
+                                     "viewer-muscles-no-bones.png")
+        assert no_bones["bone"] < 0.2 * seen["bone"], (seen, no_bones)
+        assert no_bones["violet"] > 0.002  # the tubes stay
+        assert not errors, errors
+
+
+def _wait_for_colours(page: Any, done: Any, name: str) -> dict[str, float]:
+    """Screenshots until ``done(colours)`` (or a minute has passed); the last is kept."""
+    shot, seen = b"", {}
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        shot = page.screenshot()
+        seen = muscle_view_colours(shot)
+        if done(seen):
+            break
+        page.wait_for_timeout(500)
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    (ARTIFACTS / name).write_bytes(shot)
+    return seen
