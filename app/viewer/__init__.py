@@ -2,6 +2,9 @@
 
 - :mod:`app.viewer.scene` builds a :class:`~app.viewer.scene.StressScene` from the
   stored inputs and results (mesh, per-vertex colours, rim, force, pole, axes, legend).
+- :mod:`app.viewer.musculoskeletal` builds the muscle-model scene
+  (:class:`~app.viewer.musculoskeletal.MuscleScene`: the Delp 1990 pelvis and femur
+  registered and scaled to the patient, muscle tubes, R of an optimisation criterion).
 - :mod:`app.viewer.service` runs the private viser server and gives each authorised
   browser connection its own scene; :mod:`app.api.routes.viewer` relays the websocket.
 
