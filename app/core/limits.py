@@ -3,7 +3,8 @@ the keep-alive connection usable after an unexpected error.
 
 Limits: 1 MiB for every route, except the documented uploads, which get their own limit
 plus a little room so that the route itself answers with its specific message: the
-archive imports (2 MiB file, JSON/CSV or a form) and the batch upload (20 MB CSV/XLSX).
+archive imports (2 MiB file, JSON/CSV or a form), the activity and cup pages' CSV
+(2 MiB) and the batch upload (20 MB CSV/XLSX).
 An announced ``Content-Length`` above the limit is answered 413 at once, without reading
 a byte; a chunked body is counted as it arrives and refused as soon as it passes the
 limit, so a 50 MB body is never read in full.
@@ -35,6 +36,7 @@ _ROOM = 256 * 1024
 
 def _rules() -> list[tuple[re.Pattern[str], int]]:
     # Imported lazily: the services import the models, which this module must not need.
+    from app.services.activity import MAX_UPLOAD_BYTES
     from app.services.archive import MAX_FILE_BYTES
     from app.services.batch import MAX_BYTES
 
@@ -42,6 +44,7 @@ def _rules() -> list[tuple[re.Pattern[str], int]]:
         (re.compile(r"^/api/v1/(analyses|patients)/import/?$"), MAX_FILE_BYTES + _ROOM),
         (re.compile(r"^/patients/[^/]+/import/?$"), MAX_FILE_BYTES + _ROOM),
         (re.compile(r"^/batch/?$"), MAX_BYTES + _ROOM),
+        (re.compile(r"^/research/(activity|cup)/?$"), MAX_UPLOAD_BYTES + _ROOM),
     ]
 
 

@@ -23,11 +23,14 @@ import numpy as np
 
 from hipmodel.activity import ActivityResult, OrientationSeries, synthetic_walking
 
-__all__ = ["ActivityFormatError", "MAX_SAMPLES", "parse_csv", "result_json",
+__all__ = ["ActivityFormatError", "MAX_SAMPLES", "MAX_UPLOAD_BYTES", "parse_csv", "result_json",
            "synthetic_csv", "EXAMPLE_PATH"]
 
 #: Largest number of samples accepted (an OrthoLoad trial at 100 Hz is a few thousand).
 MAX_SAMPLES = 20000
+#: Largest activity CSV a page accepts (the activity and cup pages; app.core.limits
+#: lets their request bodies through up to this plus the form envelope).
+MAX_UPLOAD_BYTES = 2 * 1024 * 1024
 #: The shipped synthetic example (made by :func:`synthetic_csv`).
 EXAMPLE_PATH = Path(__file__).resolve().parents[2] / "docs" / "data" / "synthetic_walking.csv"
 _TIME = re.compile(r"^(t|time|cycle|percent|%|gait|sample)", re.I)

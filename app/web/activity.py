@@ -20,7 +20,6 @@ from app.web.render import attachment, check_csrf, render
 __all__ = ["router"]
 
 router = APIRouter(include_in_schema=False)
-_MAX_BYTES = 2 * 1024 * 1024
 _DEFAULTS = {"beta_normal": 49.4, "beta_dysplastic": 10.0, "gamma": 70.3, "r_mm": 27.0}
 _LIMITS = {"beta_normal": (-90.0, 90.0), "beta_dysplastic": (-90.0, 90.0),
            "gamma": (-180.0, 180.0), "r_mm": (15.0, 40.0)}
@@ -79,7 +78,7 @@ def _compute(text: str, s: dict[str, float], at: int | None) -> dict[str, Any]:
 @router.post("/research/activity")
 async def activity_run(request: Request, user: PageUser) -> Response:
     """Compute the uploaded series (or the example); 422 with the form when unreadable."""
-    from app.services.activity import ActivityFormatError, synthetic_csv
+    from app.services.activity import MAX_UPLOAD_BYTES, ActivityFormatError, synthetic_csv
 
     form = await request.form(max_files=1, max_fields=12)
     fields = {k: v for k, v in form.items() if isinstance(v, str)}
@@ -90,10 +89,10 @@ async def activity_run(request: Request, user: PageUser) -> Response:
     if fields.get("example") or fields.get("text"):
         text, name = fields.get("text") or synthetic_csv(), "synthetic example"
     elif isinstance(upload, UploadFile) and upload.filename:
-        data = await upload.read(_MAX_BYTES + 1)
+        data = await upload.read(MAX_UPLOAD_BYTES + 1)
         name = upload.filename
-        if len(data) > _MAX_BYTES:
-            errors.append("the file is larger than 2 MB")
+        if len(data) > MAX_UPLOAD_BYTES:
+            errors.append("the file is larger than 2 MiB")
         else:
             try:
                 text = data.decode("utf-8-sig")

@@ -23,7 +23,6 @@ from app.web.render import check_csrf, render
 __all__ = ["router"]
 
 router = APIRouter(include_in_schema=False)
-_MAX_BYTES = 2 * 1024 * 1024
 #: Form field → default (the cup's defaults, docs/cup.md).
 _FIELDS = {"hole_size": DEFAULTS.hole_size_deg, "hole_theta": DEFAULTS.hole_theta_deg,
            "hole_phi": DEFAULTS.hole_phi_deg, "beta": DEFAULTS.beta_deg,
@@ -128,7 +127,7 @@ def _compute_activity(text: str, settings: Any, at: int | None) -> dict[str, Any
 async def cup_run(request: Request, user: PageUser) -> Response:
     """Compute one force or the uploaded series (or the example); 422 with the form and
     the reason when an input is out of range or the case outside the model's validity."""
-    from app.services.activity import ActivityFormatError, synthetic_csv
+    from app.services.activity import MAX_UPLOAD_BYTES, ActivityFormatError, synthetic_csv
     from hipmodel.validation import InputRangeError, ModelDomainError
 
     form = await request.form(max_files=1, max_fields=16)
@@ -152,10 +151,10 @@ async def cup_run(request: Request, user: PageUser) -> Response:
     elif mode == "example":
         text, name = synthetic_csv(), "synthetic example"
     elif has_file and isinstance(upload, UploadFile):
-        data = await upload.read(_MAX_BYTES + 1)
+        data = await upload.read(MAX_UPLOAD_BYTES + 1)
         name = upload.filename or ""
-        if len(data) > _MAX_BYTES:
-            errors.append("the file is larger than 2 MB")
+        if len(data) > MAX_UPLOAD_BYTES:
+            errors.append("the file is larger than 2 MiB")
         else:
             try:
                 text = data.decode("utf-8-sig")

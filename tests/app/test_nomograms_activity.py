@@ -8,13 +8,14 @@ import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import httpx
 import numpy as np
 import pytest
 
 from app.figures.nomograms import chart_svg
 from app.services.nomograms import reading_from_values, reading_json
 from hipmodel.nomograms import J1_Z, J2_H, J2_Z, J7_R_BW
-from tests.conftest import HIP_A, LiveServer
+from tests.conftest import HIP_A, LiveServer, csrf_from
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "docs" / "data" / "synthetic_walking.csv"
@@ -137,3 +138,28 @@ def test_pages_over_a_live_server(live_server: LiveServer) -> None:
         bad = c.post("/research/activity", data={"csrf_token": token},
                      files={"file": ("x.csv", b"a,b\n1,2\n", "text/csv")})
         assert bad.status_code == 422 and "Fx, Fy and Fz" in bad.text
+
+
+@pytest.mark.parametrize("page", ["/research/activity", "/research/cup"])
+def test_upload_limit_is_the_one_the_page_states(live_server: LiveServer, page: str) -> None:
+    """The pages accept CSV files up to 2 MiB (the body limit lets them through), answer
+    a larger one with their own message, and only a far larger body gets the 413."""
+    from app.services.activity import MAX_UPLOAD_BYTES
+
+    rows = EXAMPLE.read_text().splitlines()
+    body = "\n".join(rows[:1] + rows[1:] * 5)  # ~500 valid samples
+    with live_server.browser_client("clin") as c:
+        token = csrf_from(c.get(page).text)
+
+        def post(data: bytes) -> httpx.Response:
+            return c.post(page, data={"csrf_token": token, "r_mm": "27"},
+                          files={"file": ("walk.csv", data, "text/csv")})
+
+        # 1.5 MiB: padded with blank lines, which the parser skips
+        ok = body.encode() + b"\n" * (3 * MAX_UPLOAD_BYTES // 4 - len(body))
+        assert 1024 * 1024 < len(ok) <= MAX_UPLOAD_BYTES
+        r = post(ok)
+        assert r.status_code == 200, r.text[:400]
+        big = post(b"t,Fx,Fy,Fz\n" + b"0,1,2,3\n" * (MAX_UPLOAD_BYTES // 8 + 1))
+        assert big.status_code == 422 and "larger than 2 MiB" in big.text
+        assert post(b"0" * (4 * MAX_UPLOAD_BYTES)).status_code == 413
