@@ -24,6 +24,7 @@ from app.api.deps import PageUser
 from app.services.errors import NotFound
 from app.web.pages import HIP_FIELDS, OPTIONAL_FIELDS, form_fields
 from app.web.render import render
+from hipmodel.cup import REASONS as CUP_REASONS
 from hipmodel.force import resultant_force
 from hipmodel.indices import (
     CARTILAGE_DAMAGE_THRESHOLD_PA,
@@ -36,6 +37,7 @@ from hipmodel.indices import (
     classify,
 )
 from hipmodel.muscles import REFERENCE_PELVIS_M
+from hipmodel.stress import MIN_FUNCTIONAL_ANGLE_DEG
 from hipmodel.validation import PARAMETERS
 
 __all__ = ["router", "INPUT_HELP", "PATIENT_HELP", "DOMAIN_ERRORS", "REFERENCES", "MODELS_DOC",
@@ -209,6 +211,10 @@ DOMAIN_ERRORS = [
     ("force_outside_acetabulum", "The resultant force points out of the acetabular "
      "hemisphere (ϑ_CE + ϑ_R ≤ 0): the cosine model cannot carry it.",
      "3. Contact stress: the cosine model"),
+    ("weight_bearing_area_too_small", "The weight-bearing area is a band narrower than "
+     f"a functional angle ϑ_F of {MIN_FUNCTIONAL_ANGLE_DEG:g}° (in the frontal plane: "
+     "ϑ_CE + ϑ_R below about 3.3°): the thin-layer cosine model does not describe so "
+     "narrow a contact, so no stress is given.", "3. Contact stress: the cosine model"),
     ("cap_beyond_lateral_rim", "The necrotic cap leaves the acetabular hemisphere (for a "
      "lateral cap ϑ_N + ϑ_0 > ϑ_CE): the necrotic head is not evaluated.",
      "4. Necrosis of the femoral head"),
@@ -217,6 +223,10 @@ DOMAIN_ERRORS = [
     ("no_solution", "No stress pole balances the force with this cap, even after the "
      "numerical check: the necrotic head is not evaluated.",
      "4. Necrosis of the femoral head"),
+    # the physiognomic cup (research page; docs/cup.md), its texts from the model itself
+    *((code, CUP_REASONS[code][0].upper() + CUP_REASONS[code][1:] + ".", None)
+      for code in ("hole_beyond_rim", "hole_crosses_loaded_border",
+                   "medial_direction_along_axis")),
 ]
 
 #: Literature the models and the reading rest on (docs/models.md, References).

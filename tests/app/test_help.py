@@ -52,6 +52,9 @@ def test_help_has_an_entry_for_every_input_and_result(live_server: LiveServer) -
         assert f"{PEAK_STRESS_THRESHOLD_BW:g} m⁻²" in text
         assert f"{POPULATION_MEANS['normal']['pmax_bw']:g} m⁻²" in text
         assert "cap_beyond_lateral_rim" in text and "negative_group_tension" in text
+        for code in ("weight_bearing_area_too_small", "hole_beyond_rim",
+                     "hole_crosses_loaded_border"):  # the core's and the cup's refusals
+            assert f'id="domain-{code}"' in html, code
         assert "Wiberg G (1939)" in text
         # ids stay unique although the schematic is drawn many times
         all_ids = re.findall(r'\bid="([^"]+)"', html)
