@@ -6,7 +6,9 @@ See ``docs/models.md`` for the equations and their validity, and
 """
 
 from hipmodel.analysis import (
+    REASONS,
     BatchResult,
+    BatchStress,
     HipAnalysis,
     NecroticCap,
     analyse_batch,
@@ -30,7 +32,9 @@ MODEL_VERSION = "hipstress-models 1.1.0"
 
 __all__ = [
     "MODEL_VERSION",
+    "REASONS",
     "BatchResult",
+    "BatchStress",
     "Classification",
     "Criterion",
     "ForceResult",

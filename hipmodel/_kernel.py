@@ -30,7 +30,7 @@ from hipmodel import stress as _st
 from hipmodel.force import _GROUP_INDEX, _GROUP_OF, _NINE, _TROCHANTERIC, LEG_WEIGHT_FRACTION
 from hipmodel.muscles import FEMUR_LENGTH_M, REFERENCE_PELVIS_M
 
-__all__ = ["FORCE_FIELDS", "STRESS_FIELDS", "allocate", "solve_block", "FLOAT32_RTOL",
+__all__ = ["FORCE_FIELDS", "STRESS_FIELDS", "REASONS", "allocate", "solve_block", "FLOAT32_RTOL",
            "FLOAT32_ATOL_ANGLE",
            "TOL_FLOAT32"]
 
@@ -53,7 +53,10 @@ FORCE_FIELDS = {"R": 3, "magnitude": 0, "theta_R": 0, "tensions": 3, "muscle_for
                 "valid": 0}
 STRESS_FIELDS = {"pole": 3, "pole_theta": 0, "pole_phi": 0, "theta_a": 0, "p0": 0,
                  "p_max": 0, "gradient_index": 0, "functional_angle": 0,
-                 "pole_in_weight_bearing_area": 0, "valid": 0, "reason": 0}
+                 "pole_in_weight_bearing_area": 0, "valid": 0, "reason_code": 0}
+#: Texts of the uint8 ``reason_code`` of a batch (its index): 0 valid, 1 the force
+#: points at or beyond the rim, 2 the weight-bearing area is too small.
+REASONS = ("", _st.OUTSIDE, _st.TOO_SMALL)
 
 _REF = REFERENCE_PELVIS_M
 _X0 = float(FEMUR_LENGTH_M)
@@ -77,11 +80,11 @@ _INV_TH = float(1.0 / _st._TABLE_H)
 
 
 def allocate(n: int, dtype: np.dtype) -> tuple[dict, dict]:
-    """Uninitialised outputs of ``n`` hips: the fields of ForceResult and StressResult
-    (``reason`` zero-filled, i.e. ``""``)."""
+    """Uninitialised outputs of ``n`` hips: the fields of ForceResult and BatchStress
+    (``reason_code`` zero-filled, i.e. valid)."""
     def one(name, width):
-        if name == "reason":
-            return np.zeros(n, dtype=f"<U{max(len(_st.OUTSIDE), len(_st.TOO_SMALL))}")
+        if name == "reason_code":
+            return np.zeros(n, dtype=np.uint8)
         kind = bool if name in ("valid", "pole_in_weight_bearing_area") else dtype
         return np.empty((n, width) if width else n, dtype=kind)
     return ({k: one(k, w) for k, w in FORCE_FIELDS.items()},
@@ -410,9 +413,9 @@ def _stress(Rm, trr, ce, r, S, n, so, sl, dtype, tol):
     valid &= into
     if not valid.all():
         bad = ~valid
-        reason = so["reason"][sl]
-        reason[bad & into] = _st.TOO_SMALL
-        reason[~into] = _st.OUTSIDE
+        code = so["reason_code"][sl]
+        code[bad & into] = 2  # REASONS[2], TOO_SMALL
+        code[~into] = 1  # REASONS[1], OUTSIDE
         for a in (ta, p0, pmax, gp, tf):
             np.copyto(a, np.nan, where=bad)
     so["theta_a"][sl] = ta

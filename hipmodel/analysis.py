@@ -11,7 +11,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, DTypeLike
 
-from hipmodel._kernel import Scratch, allocate, solve_block
+from hipmodel import _jit
+from hipmodel._jit import INPUT_NAMES
+from hipmodel._kernel import REASONS, Scratch, allocate, solve_block
 from hipmodel._scalar import contact_stress_frontal_scalar, resultant_force_scalar
 from hipmodel.force import ForceResult, resultant_force
 from hipmodel.indices import GRAVITY, Classification, read_hip
@@ -19,8 +21,8 @@ from hipmodel.necrosis import NecrosisResult, necrosis_stress
 from hipmodel.stress import StressResult, contact_stress, contact_stress_frontal, frontal_force
 from hipmodel.validation import PARAMETERS, check_range
 
-__all__ = ["NecroticCap", "HipAnalysis", "BatchResult", "analyse_hip", "analyse_force",
-           "analyse_batch"]
+__all__ = ["NecroticCap", "HipAnalysis", "BatchResult", "BatchStress", "REASONS",
+           "analyse_hip", "analyse_force", "analyse_batch"]
 
 
 @dataclass(frozen=True)
@@ -213,31 +215,75 @@ def analyse_force(
 
 
 @dataclass(frozen=True)
+class BatchStress:
+    """Intact contact stress of many hips (:class:`~hipmodel.stress.StressResult`'s
+    fields, with the reason of an invalid hip as a one-byte code).
+
+    Attributes
+    ----------
+    pole, pole_theta, pole_phi, theta_a, p0, p_max, gradient_index, functional_angle,
+    pole_in_weight_bearing_area, valid
+        As in :class:`~hipmodel.stress.StressResult` (normalised: p/W_B [m⁻²],
+        G_p/W_B [m⁻³]; angles [rad]).
+    reason_code : ndarray of uint8
+        Why a hip is not valid, as an index into :data:`REASONS`: 0 valid, 1
+        ``"force_outside_acetabulum"``, 2 ``"weight_bearing_area_too_small"``.
+    """
+
+    pole: np.ndarray
+    pole_theta: np.ndarray
+    pole_phi: np.ndarray
+    theta_a: np.ndarray
+    p0: np.ndarray
+    p_max: np.ndarray
+    gradient_index: np.ndarray
+    functional_angle: np.ndarray
+    pole_in_weight_bearing_area: np.ndarray
+    valid: np.ndarray
+    reason_code: np.ndarray
+
+    @property
+    def reason(self) -> np.ndarray:
+        """The reasons as text, as :class:`~hipmodel.stress.StressResult` has them
+        (``""`` where valid); built on each access (29 characters, 116 B per hip)."""
+        return _REASON_TEXT[self.reason_code]
+
+
+_REASON_TEXT = np.array(REASONS)
+
+
+@dataclass(frozen=True)
 class BatchResult:
     """Force and intact stress of many hips at once (NaN where not valid).
 
     Attributes
     ----------
     force : ForceResult
-    stress : StressResult
+    stress : BatchStress
     valid : ndarray of bool
         Both models valid for the hip.
     """
 
     force: ForceResult
-    stress: StressResult
+    stress: BatchStress
     valid: np.ndarray
 
 
-# Hips per kernel call: its ~400 in-place ufunc calls hold the GIL between them, so
-# blocks must be large enough for two threads to overlap (8192: two threads slower than
-# one; 32768: ×1.35 over one thread, quiet 2-CPU machine), and its work buffers small
-# enough for the cache (65536 was slower again).
+# Hips per numpy-kernel call: its ~400 in-place ufunc calls hold the GIL between them,
+# so blocks must be large enough for two threads to overlap (8192: two threads slower
+# than one; 32768: ×1.35 over one thread, quiet 2-CPU machine), and its work buffers
+# small enough for the cache (65536 was slower again).
 _KERNEL_BLOCK = 32768
-# Up to this many hips, the one-hip float path per hip (same bits) beats the kernel's
-# fixed cost.
+# Up to this many hips, the one-hip float path per hip (same bits) beats the numpy
+# kernel's fixed cost.
 _SMALL = 8
-_INPUT_NAMES = ("l_mm", "c_mm", "h_mm", "z_mm", "x_mm", "r_mm", "ce_deg")
+# Below this many hips the compiled kernel runs in the calling thread (a thread pool
+# costs ~100 µs; the kernel does ~5 hips per µs).
+_JIT_THREADED = 50_000
+_INPUT_NAMES = INPUT_NAMES
+_ENGINES = ("auto", "numba", "numpy")
+# Default threads: one per core, at most 4 (os.cpu_count costs ~30 µs a call here).
+_WORKERS = min(4, os.cpu_count() or 1)
 
 
 def _within(name: str, lo: float, hi: float) -> bool:
@@ -264,40 +310,110 @@ def _small_batch(flat):
         for k in fo:
             fo[k][i] = getattr(force, k)
         for k in so:
-            so[k][i] = getattr(stress, k)
+            if k != "reason_code":  # zero-filled: valid
+                so[k][i] = getattr(stress, k)
     return fo, so
+
+
+def _flat(values):
+    """The seven inputs as flat contiguous float64 arrays of one length, and the shape."""
+    arrays = [np.asarray(v, dtype=np.float64) for v in values]
+    shape = arrays[0].shape
+    if len(shape) == 1 and all(a.shape == shape and a.flags.c_contiguous for a in arrays):
+        return arrays, shape  # the common case, without copies or new views
+    arrays = np.broadcast_arrays(*arrays)
+    shape = arrays[0].shape
+    return [np.ascontiguousarray(a).reshape(-1) for a in arrays], shape
 
 
 def analyse_batch(
     l: ArrayLike, C: ArrayLike, H: ArrayLike, z: ArrayLike, x: ArrayLike, r: ArrayLike,
     theta_ce: ArrayLike, *, block: int = 16384, workers: int | None = None,
-    dtype: DTypeLike = np.float64,
+    dtype: DTypeLike = np.float64, engine: str = "auto",
 ) -> BatchResult:
     """Vectorised force and stress for arrays of hips (population studies).
 
     Parameters are as for :func:`analyse_hip`, as broadcastable arrays. Hips outside
-    a model's validity are NaN and ``valid`` is False for them; inputs outside their
-    physiological range raise, as everywhere. The work is done in blocks of ``block``
-    hips spread over ``workers`` threads (numpy releases the GIL inside its loops); by
-    default one thread per core, at most 4. Each block goes through the single-pass
-    kernel of :mod:`hipmodel._kernel`, which writes into the preallocated outputs.
+    a model's validity are NaN and ``valid`` is False for them (``stress.reason_code``
+    says why); inputs outside their physiological range raise, as everywhere. The work
+    is spread over ``workers`` threads, by default one per core, at most 4.
 
-    ``dtype`` is ``float64`` (default: the results are identical to those of
-    :func:`analyse_hip` hip by hip) or ``float32`` (faster, half the memory of the
-    numbers; |R|, p0, p_max, ϑ_F within 1e-5 relative of float64, angles within
-    1e-6 rad, see :mod:`hipmodel._kernel`; a hip within float32 round-off of a
-    validity limit may be classified differently).
+    ``engine`` chooses the kernel: ``"numba"`` the compiled one of
+    :mod:`hipmodel._jit` (hip by hip, without the GIL), ``"numpy"`` the single-pass
+    numpy kernel of :mod:`hipmodel._kernel` (in blocks of ``block`` hips), ``"auto"``
+    (default) numba when it is installed and works, else numpy. Both write into the
+    preallocated outputs.
+
+    ``dtype`` is ``float64`` (default) or ``float32`` (half the memory of the numbers).
+    In float64 the numpy engine gives results identical to those of
+    :func:`analyse_hip` hip by hip, and the numba engine equals them within 1e-12
+    (sin, cos, atan2 of the C library). In float32 the numba engine rounds its float64
+    results (≤ 6e-8 relative, the same validity); the numpy engine computes in float32:
+    |R|, p0, p_max, ϑ_F within 1e-5 relative of float64, angles within 1e-6 rad, see
+    :mod:`hipmodel._kernel` (a hip within float32 round-off of a validity limit may be
+    classified differently).
     """
     dt = np.dtype(dtype)
-    if dt not in (np.dtype(np.float64), np.dtype(np.float32)):
+    if dt != np.float64 and dt != np.float32:
         raise ValueError(f"dtype must be float64 or float32, not {dt}")
-    arrays = np.broadcast_arrays(
-        *(np.asarray(v, dtype=float) for v in (l, C, H, z, x, r, theta_ce))
-    )
-    shape = arrays[0].shape
-    flat = [np.ascontiguousarray(a).ravel() for a in arrays]
+    if engine not in _ENGINES:
+        raise ValueError(f"engine must be one of {', '.join(_ENGINES)}, not {engine!r}")
+    flat, shape = _flat((l, C, H, z, x, r, theta_ce))
     n = flat[0].size
-    out = None
+    hips = _jit.kernel() if engine != "numpy" else None
+    if engine == "numba" and hips is None:
+        raise RuntimeError("engine='numba' needs numba installed and working")
+    if hips is not None:
+        fo, so, valid = _jit_batch(hips, flat, n, dt, workers)
+    else:
+        fo, so = _numpy_batch(flat, n, dt, block, workers)
+        valid = fo["valid"] & so["valid"]
+    if len(shape) != 1:
+        fo = {k: v.reshape(shape + v.shape[1:]) for k, v in fo.items()}
+        so = {k: v.reshape(shape + v.shape[1:]) for k, v in so.items()}
+        valid = valid.reshape(shape)
+    return BatchResult(ForceResult(**fo), BatchStress(**so), valid)
+
+
+def _raise_range(flat) -> None:
+    """Raise the InputRangeError of the first input (in parameter order) out of range."""
+    for name, v in zip(_INPUT_NAMES, flat, strict=True):
+        check_range(name, v)
+    raise AssertionError("an input failed the kernel's range check only")  # pragma: no cover
+
+
+def _jit_batch(hips, flat, n, dt, workers):
+    """The compiled kernel over the hips, in one or ``workers`` threads."""
+    e = np.empty
+    fo = {"R": e((n, 3), dt), "magnitude": e(n, dt), "theta_R": e(n, dt),
+          "tensions": e((n, 3), dt), "muscle_forces": e((n, 9), dt),
+          "valid": e(n, np.bool_)}
+    so = {"pole": e((n, 3), dt), "pole_theta": e(n, dt), "pole_phi": e(n, dt),
+          "theta_a": e(n, dt), "p0": e(n, dt), "p_max": e(n, dt),
+          "gradient_index": e(n, dt), "functional_angle": e(n, dt),
+          "pole_in_weight_bearing_area": e(n, np.bool_), "valid": e(n, np.bool_),
+          "reason_code": e(n, np.uint8)}
+    valid = e(n, np.bool_)
+    args = (*flat, _jit.BOUNDS)
+    outs = (*fo.values(), *so.values(), valid)
+    parts = max(1, min(workers or _WORKERS, n // (_JIT_THREADED // 2)))
+    if parts == 1:
+        bad = hips(*args, 0, n, _TOL, *outs)
+    else:
+        cuts = [n * k // parts for k in range(parts + 1)]
+        with ThreadPoolExecutor(parts) as pool:
+            bad = max(pool.map(lambda k: hips(*args, cuts[k], cuts[k + 1], _TOL, *outs),
+                               range(parts)))
+    if bad >= 0:
+        _raise_range(flat)
+    return fo, so, valid
+
+
+_TOL = 1e-10  # Newton tolerance of the pole equation [rad], as stress.pole_angle
+
+
+def _numpy_batch(flat, n, dt, block, workers):
+    """The numpy kernel: one-hip float path for a few hips, else blocks in threads."""
     if n <= _SMALL:
         for name, v in zip(_INPUT_NAMES, flat, strict=True):
             vals = v.tolist()
@@ -305,26 +421,17 @@ def analyse_batch(
                 check_range(name, v)  # raises with the explanation
         if dt == np.float64 and n:
             out = _small_batch(flat)
-    if out is None:
-        out = _kernel_batch(flat, n, dt, block, workers)
-    fo, so = out
-
-    def shaped(d):
-        return {k: v.reshape(shape + v.shape[1:]) for k, v in d.items()}
-
-    force = ForceResult(**shaped(fo))
-    stress = StressResult(**shaped(so))
-    return BatchResult(force, stress, force.valid & stress.valid)
+            if out is not None:
+                return out
+    return _kernel_batch(flat, n, dt, block, workers)
 
 
 def _kernel_batch(flat, n, dt, block, workers):
-    """Range checks and the kernel over blocks of hips, in threads, in place."""
+    """Range checks and the numpy kernel over blocks of hips, in threads, in place."""
     fo, so = allocate(n, dt)
     chunk = max(1, min(block, _KERNEL_BLOCK))
     starts = list(range(0, n, chunk))
-    if workers is None:
-        workers = min(4, os.cpu_count() or 1)
-    workers = max(1, min(workers, len(starts)))
+    workers = max(1, min(workers or _WORKERS, len(starts)))
     failed: list[bool] = []
 
     def run(w: int) -> None:
@@ -345,6 +452,5 @@ def _kernel_batch(flat, n, dt, block, workers):
     else:
         run(0)
     if failed:  # the first out-of-range input, explained as check_range does
-        for name, v in zip(_INPUT_NAMES, flat, strict=True):
-            check_range(name, v)
+        _raise_range(flat)
     return fo, so

@@ -422,8 +422,11 @@ def _vectorised(rows: list[BatchRow], cols: dict[str, np.ndarray],
     if not rows:
         return []
     theta_ce = np.radians(cols["ce_deg"])  # == math.radians of compute(), bit for bit
+    # The numpy engine: the bits of analyse_hip (the compiled one differs in the last
+    # bit of sin/cos), so that a row equals `hipstress analyse --json` exactly.
     b = analyse_batch(cols["l_mm"] * _MM, cols["c_mm"] * _MM, cols["h_mm"] * _MM,
-                      cols["z_mm"] * _MM, cols["x_mm"] * _MM, cols["r_mm"] * _MM, theta_ce)
+                      cols["z_mm"] * _MM, cols["x_mm"] * _MM, cols["r_mm"] * _MM, theta_ce,
+                      engine="numpy")
     weight_n = weight * GRAVITY  # NaN without a body mass
     R = b.force.magnitude.tolist()
     th = np.degrees(b.force.theta_R).tolist()

@@ -1,7 +1,8 @@
-"""The single-pass kernel of analyse_batch (hipmodel._kernel) against today's vectorised
-path (the public resultant_force and contact_stress_frontal, block by block): the same
-bits in float64, valid masks and refusal reasons identical; float32 within its stated
-error."""
+"""The single-pass numpy kernel of analyse_batch (hipmodel._kernel, ``engine="numpy"``)
+against the vectorised path before it (the public resultant_force and
+contact_stress_frontal, block by block): the same bits in float64, valid masks and
+refusal reasons identical; float32 within its stated error. The compiled engine is
+checked against this one in test_jit.py."""
 
 import json
 from pathlib import Path
@@ -57,7 +58,7 @@ def _assert_same(new, force, stress, exact=True):
 @pytest.mark.parametrize("workers", [1, 2])
 def test_kernel_equals_vectorised_on_1e5_hips_over_the_input_ranges(workers):
     pop = _population(100_000, 14)
-    new = analyse_batch(*pop, workers=workers)
+    new = analyse_batch(*pop, workers=workers, engine="numpy")
     force, stress = _vectorised(pop)
     _assert_same(new, force, stress)
     np.testing.assert_array_equal(new.valid, force.valid & stress.valid)
@@ -80,36 +81,36 @@ def test_kernel_equals_vectorised_on_published_cases_and_shapes():
     pop = cols + [np.full(n, 0.0225), np.full(n, np.radians(32.0))]
     for k in range(1, 3):  # one hip per call (float path), and all at once
         sub = [c[:k] for c in pop]
-        new = analyse_batch(*sub)
+        new = analyse_batch(*sub, engine="numpy")
         _assert_same(new, *_vectorised(sub))
     # Shapes broadcast as before.
     grid = [p[:, None] if i < 5 else np.array([[0.0225, 0.025]]) for i, p in enumerate(pop)]
-    new = analyse_batch(*grid)
+    new = analyse_batch(*grid, engine="numpy")
     assert new.force.R.shape == (n, 2, 3) and new.stress.reason.shape == (n, 2)
 
 
 def test_small_calls_with_invalid_hips_and_range_errors():
     pop = _population(6, 3)
     pop[6][:] = np.radians([-30, -5, 0.5, 2.0, 30, 70])  # refused and valid hips
-    new = analyse_batch(*pop)
+    new = analyse_batch(*pop, engine="numpy")
     _assert_same(new, *_vectorised(pop))
     bad = [p.copy() for p in _population(50_000, 4)]
     bad[5][40_000] = 0.2  # r = 200 mm in the last block
     with pytest.raises(InputRangeError) as exc:
-        analyse_batch(*bad)
+        analyse_batch(*bad, engine="numpy")
     with pytest.raises(InputRangeError) as ref:
         contact_stress_frontal(np.ones(50_000), 0.1, bad[6], bad[5])
     assert exc.value.field == "r_mm" and str(exc.value) == str(ref.value)
     bad[0][3] = np.nan
     with pytest.raises(InputRangeError) as exc:
-        analyse_batch(*bad)
+        analyse_batch(*bad, engine="numpy")
     assert exc.value.field == "l_mm"
 
 
 def test_float32_within_its_stated_error():
     pop = _population(100_000, 15)
-    ref = analyse_batch(*pop)
-    f32 = analyse_batch(*pop, dtype=np.float32)
+    ref = analyse_batch(*pop, engine="numpy")
+    f32 = analyse_batch(*pop, dtype=np.float32, engine="numpy")
     assert f32.stress.p_max.dtype == np.float32 and f32.force.R.dtype == np.float32
     same = f32.valid == ref.valid
     # Only hips within float32 round-off of a validity limit may be read differently.

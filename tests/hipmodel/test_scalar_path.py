@@ -28,7 +28,7 @@ def _population(n, seed):
 
 def test_float_path_equals_batch_bit_for_bit():
     pop = _population(3000, 7)
-    batch = analyse_batch(*pop)
+    batch = analyse_batch(*pop, engine="numpy")  # the bit-identical engine
     n_valid = 0
     for i in range(pop[0].size):
         hip = [float(v[i]) for v in pop]
