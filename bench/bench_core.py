@@ -1,25 +1,34 @@
 """Benchmark of the scientific core (issues 2 and 14).
 
-Prints, side by side in one run and as ratios against today's code path
-(bench/_reference_core.py, analyse_batch before the single-pass kernel):
-(a) force + intact-stress throughput of analyse_batch for N hips, float64 and float32,
-1 and 2 threads; (b) the time of small calls (1, 10, 100 hips); (c) the peak memory per
-hip (tracemalloc); (d) a straightforward per-hip loop that solves the pole equation
-with scipy.optimize.fsolve, checked like the vectorised code against a converged
-reference (scipy.optimize.brentq on the bracket of §3.1: fsolve misconverges on about
-1 hip in 10⁴); (e) one ``analyse_hip`` call, with and without necrosis. The load
-average is printed with the figures: the machine is shared.
+Prints, in one run, every figure of issue 14 for the implementations side by side, as
+ratios against today's (``--old``, by default commit b8c441f: main before the compiled
+kernel, whose analyse_batch is the single-pass numpy kernel with ``<U29`` reasons; it
+is checked out into a temporary directory with ``git archive``) and against the path
+before issue 14 (bench/_reference_core.py):
+(a) force + intact-stress throughput of analyse_batch at N = 1e6 and 1e7 hips, float64
+and float32, 1 and 2 threads; (b) the time of small calls (1, 10, 100 hips); (c) the
+peak memory per hip (tracemalloc, and the growth of the RSS peak as a cross-check) and
+the outputs it is made of; (d) numba: import, compilation on the first call and the
+first call from the on-disk cache; (e) a straightforward per-hip loop that solves the
+pole equation with scipy.optimize.fsolve, checked like the kernel against a converged
+reference (scipy.optimize.brentq on the bracket of §3.1); (f) one ``analyse_hip``
+call, with and without necrosis. Each figure is measured in a fresh process
+(bench/_core_worker.py), old and new one after the other; the load average is printed
+with the figures: the machine is shared.
 
-Run: ``.venv/bin/python bench/bench_core.py [--n 1000000] [--loop 2000]``
+Run: ``.venv/bin/python bench/bench_core.py [--n 1000000] [--n-large 10000000]
+[--loop 10000] [--old b8c441f]``
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
 import sys
+import tempfile
 import time
-import tracemalloc
 import warnings
 
 import numpy as np
@@ -28,24 +37,13 @@ from scipy.optimize import brentq, fsolve
 from hipmodel import NecroticCap, analyse_batch, analyse_hip
 from hipmodel.force import resultant_force
 
-sys.path.insert(0, os.path.dirname(__file__))
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+sys.path.insert(0, HERE)
+from _core_worker import population  # noqa: E402
 from _reference_core import analyse_batch_reference  # noqa: E402
 
 DEG = np.pi / 180
-
-
-def population(n: int, seed: int = 0) -> list[np.ndarray]:
-    """Random but physiological radiograph parameters [m, rad]."""
-    rng = np.random.default_rng(seed)
-    return [
-        rng.uniform(0.16, 0.22, n),  # l
-        rng.uniform(0.045, 0.075, n),  # C
-        rng.uniform(0.12, 0.16, n),  # H
-        rng.uniform(0.05, 0.08, n),  # z
-        rng.uniform(0.01, 0.03, n),  # x
-        rng.uniform(0.02, 0.03, n),  # r
-        rng.uniform(5, 45, n) * DEG,  # ϑCE
-    ]
 
 
 def _eq(th, t):  # type: ignore[no-untyped-def]
@@ -86,73 +84,146 @@ def load() -> str:
     return "load " + " ".join(open("/proc/loadavg").read().split()[:3])
 
 
-def peak_bytes(fn):  # type: ignore[no-untyped-def]
-    tracemalloc.start()
-    out = fn()
-    peak = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
-    del out
-    return peak
+def worker(tree: str, impl: str, what: str, **kw) -> dict:  # type: ignore[no-untyped-def]
+    """One figure from bench/_core_worker.py with ``tree`` on PYTHONPATH."""
+    cmd = [sys.executable, os.path.join(HERE, "_core_worker.py"), impl, what]
+    for k, v in kw.items():
+        cmd += [f"--{k}", str(v)]
+    env = {**os.environ, "PYTHONPATH": tree}
+    res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+    if res.returncode:
+        raise SystemExit(f"{' '.join(cmd)} failed:\n{res.stderr}")
+    return json.loads(res.stdout)
+
+
+def old_tree(rev: str, into: str) -> str:
+    """hipmodel of commit ``rev`` in the directory ``into``."""
+    arc = subprocess.run(["git", "-C", ROOT, "archive", rev, "hipmodel"], check=True,
+                         capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", into], input=arc, check=True)
+    return into
+
+
+def first_call(tree: str) -> tuple[float, float, float]:
+    """Seconds to the end of the first numba call: with an empty cache (compilation),
+    from the cache it wrote, and the numpy engine (for the import time without numba)."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = {"NUMBA_CACHE_DIR": cache}
+        cold = _first(tree, env)
+        warm = _first(tree, env)
+    return cold, warm, _first(tree, {"HIPSTRESS_NUMBA": "0"})
+
+
+def _first(tree: str, env: dict) -> float:
+    cmd = [sys.executable, os.path.join(HERE, "_core_worker.py"), "old", "first"]
+    res = subprocess.run(cmd, env={**os.environ, "PYTHONPATH": tree, **env},
+                         capture_output=True, text=True, check=True)
+    return float(json.loads(res.stdout)["first_s"])
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=1_000_000)
-    ap.add_argument("--loop", type=int, default=2000)
+    ap.add_argument("--n-large", type=int, default=10_000_000)
+    ap.add_argument("--loop", type=int, default=10_000)
+    ap.add_argument("--old", default="b8c441f",
+                    help="commit of today's implementation (default: main before numba)")
     args = ap.parse_args()
+    tmp = tempfile.TemporaryDirectory()
+    old = old_tree(args.old, tmp.name)
+    new = ROOT
+    print(f"old = analyse_batch of {args.old} (numpy kernel); new = this tree, engines "
+          f"numpy (fallback) and numba (default); ref = bench/_reference_core.py; "
+          f"{load()}; {os.cpu_count()} CPUs")
 
     pop = population(args.n)
     ref = analyse_batch_reference(*pop)
-    new = analyse_batch(*pop)
-    same = all(np.array_equal(getattr(getattr(new, p), f), getattr(getattr(ref, p), f),
+    nb = analyse_batch(*pop, engine="numba")
+    npk = analyse_batch(*pop, engine="numpy")
+    same = all(np.array_equal(getattr(getattr(npk, p), f), getattr(getattr(ref, p), f),
                               equal_nan=getattr(getattr(ref, p), f).dtype.kind == "f")
                for p in ("force", "stress") for f in getattr(ref, p).__dataclass_fields__)
-    print(f"N = {args.n:,} hips ({ref.valid.mean():.1%} valid); kernel float64 equals "
-          f"today's path bit for bit: {same}")
-    for w in (1, 2):
-        t_ref, _ = best_of(lambda w=w: analyse_batch_reference(*pop, workers=w), 3)
-        t_new, _ = best_of(lambda w=w: analyse_batch(*pop, workers=w), 3)
-        t_32, _ = best_of(lambda w=w: analyse_batch(*pop, workers=w, dtype=np.float32), 3)
-        print(f"  {w} thread(s): today {args.n / t_ref:,.0f} hips/s, kernel float64 "
-              f"{args.n / t_new:,.0f} (x{t_ref / t_new:.2f}), float32 {args.n / t_32:,.0f}"
-              f" (x{t_ref / t_32:.2f})  [{load()}]")
+    rel = max(float(np.nanmax(np.abs(getattr(getattr(nb, p), f) - getattr(getattr(npk, p), f))
+                              / np.maximum(np.abs(getattr(getattr(npk, p), f)), 1.0)))
+              for p in ("force", "stress") for f in getattr(npk, p).__dataclass_fields__
+              if getattr(getattr(npk, p), f).dtype.kind == "f")
+    print(f"N = {args.n:,} hips ({ref.valid.mean():.1%} valid): numpy engine equals the "
+          f"reference bit for bit: {same}; numba engine max difference {rel:.1e} "
+          f"(relative, or absolute below 1); validity identical: "
+          f"{bool(np.array_equal(nb.valid, npk.valid))}")
+    del ref, nb, npk
+
+    print("\n(a) throughput [M hips/s] (best of 3; 2 at the large N)")
+    print(f"  {'N':>11} {'dtype':>7} {'thr':>3} {'ref':>6} {'old':>6} {'numpy':>6} "
+          f"{'numba':>6}  numba/old numba/ref  load")
+    for n in (args.n, args.n_large):
+        rep = 3 if n == args.n else 2
+        for dt in ("float64", "float32"):
+            for w in (1, 2):
+                kw = {"n": n, "workers": w, "dtype": dt, "repeat": rep}
+                r_ref = (worker(new, "reference", "rate", **kw)["hips_per_s"]
+                         if dt == "float64" and n == args.n else float("nan"))
+                r_old = worker(old, "old", "rate", **kw)["hips_per_s"]
+                r_np = worker(new, "numpy", "rate", **kw)["hips_per_s"]
+                r_nb = worker(new, "numba", "rate", **kw)["hips_per_s"]
+                print(f"  {n:>11,} {dt:>7} {w:>3} {r_ref / 1e6:>6.2f} {r_old / 1e6:>6.2f} "
+                      f"{r_np / 1e6:>6.2f} {r_nb / 1e6:>6.2f}  x{r_nb / r_old:>7.2f} "
+                      f"x{r_nb / r_ref:>7.2f}  {load()}")
+
+    print("\n(b) one call of k hips [µs] (best of 7 runs of ~50 ms, at most 2000 calls)")
+    c = {impl: worker(tree, impl, "calls") for tree, impl in
+         ((new, "reference"), (old, "old"), (new, "numpy"), (new, "numba"))}
     for k in (1, 10, 100):
-        sub = [p[:k] for p in pop]
-        reps = 200
-        t_ref, _ = best_of(lambda sub=sub, reps=reps: [analyse_batch_reference(*sub)
-                                                          for _ in range(reps)], 3)
-        t_new, _ = best_of(lambda sub=sub, reps=reps: [analyse_batch(*sub) for _ in range(reps)], 3)
-        print(f"  call of {k} hip(s): today {t_ref / reps * 1e6:,.0f} µs, kernel "
-              f"{t_new / reps * 1e6:,.0f} µs (x{t_ref / t_new:.1f})  [{load()}]")
-    b_ref = peak_bytes(lambda: analyse_batch_reference(*pop)) / args.n
-    b_new = peak_bytes(lambda: analyse_batch(*pop)) / args.n
-    b_32 = peak_bytes(lambda: analyse_batch(*pop, dtype=np.float32)) / args.n
-    b_out = sum(getattr(getattr(new, p), f).nbytes for p in ("force", "stress")
-                for f in getattr(new, p).__dataclass_fields__) / args.n
-    print(f"  peak memory: today {b_ref:.0f} B/hip, kernel {b_new:.0f} (x{b_ref / b_new:.2f}),"
-          f" float32 {b_32:.0f}; the float64 outputs are {b_out:.0f} B/hip, of which "
-          f"{new.stress.reason.itemsize} B the {new.stress.reason.dtype} reason")
-    rel32 = np.nanmax(np.abs(analyse_batch(*pop, dtype=np.float32).stress.p_max
-                             / new.stress.p_max - 1))
-    print(f"  float32 max rel. difference of p_max: {rel32:.1e}")
+        v = {impl: c[impl][f"us_{k}"] for impl in c}
+        print(f"  {k:>3} hip(s): ref {v['reference']:>7,.1f}  old {v['old']:>7,.1f}  "
+              f"numpy {v['numpy']:>7,.1f}  numba {v['numba']:>6,.1f}  "
+              f"numba/old x{v['old'] / v['numba']:.1f}  [{load()}]")
+
+    print(f"\n(c) peak memory of one call [B/hip] at N = {args.n:,}, 2 threads "
+          "(tracemalloc; RSS peak growth in brackets)")
+    peaks = {}
+    for label, tree, impl, dt in (("ref", new, "reference", "float64"),
+                                  ("old", old, "old", "float64"),
+                                  ("old float32", old, "old", "float32"),
+                                  ("numpy", new, "numpy", "float64"),
+                                  ("numpy float32", new, "numpy", "float32"),
+                                  ("numba", new, "numba", "float64"),
+                                  ("numba float32", new, "numba", "float32")):
+        p = peaks[label] = worker(tree, impl, "peak", n=args.n, dtype=dt)
+        print(f"  {label:>14}: {p['peak_B']:6.0f} ({p['rss_B']:4.0f}), of which outputs "
+              f"{p['outputs_B']:5.1f}")
+    print(f"  numba/old x{peaks['old']['peak_B'] / peaks['numba']['peak_B']:.2f} "
+          f"(float32 x{peaks['old float32']['peak_B'] / peaks['numba float32']['peak_B']:.2f})"
+          f"; the float64 outputs: " + ", ".join(
+              f"{k} {v:.0f}" for k, v in peaks["numba"]["fields"].items()))
+
+    cold, warm, no_numba = first_call(new)
+    print(f"\n(d) first call in a new process (import included): numba with an empty "
+          f"cache {cold:.2f} s (compilation), from its cache {warm:.2f} s; numpy engine "
+          f"{no_numba:.2f} s  [{load()}]")
 
     sub = [p[: args.loop] for p in pop]
+    kern = analyse_batch(*sub)
     t0 = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         pairs = np.array([naive_one(*(p[i] for p in sub)) for i in range(args.loop)])
     t_loop = time.perf_counter() - t0
     n_warn = sum("not making good progress" in str(w.message) for w in caught)
-    ok = new.valid[: args.loop]
+    ok = kern.valid
     conv = pairs[ok, 1]
-    e_vec = np.max(np.abs(new.stress.p_max[: args.loop][ok] / conv - 1))
+    e_vec = np.max(np.abs(kern.stress.p_max[ok] / conv - 1))
     e_fs = np.abs(pairs[ok, 0] / conv - 1)
-    rate = args.n / best_of(lambda: analyse_batch(*pop), 1)[0]
-    print(f"per-hip loop with fsolve: {args.loop:,} hips {t_loop:.3f} s, "
-          f"{args.loop / t_loop:,.0f} hips/s; kernel x{rate / (args.loop / t_loop):,.0f}")
-    print(f"  against the converged brentq reference: kernel max rel. error {e_vec:.1e}; "
-          f"fsolve max {e_fs.max():.1e}, {int((e_fs > 1e-6).sum())} misconverged hip(s) "
-          f"(> 1e-6), {n_warn} 'not making good progress' warning(s)")
+    n_bad = int((e_fs > 1e-6).sum())
+    rate = args.n / best_of(lambda: analyse_batch(*pop), 3)[0]
+    print(f"\n(e) per-hip loop with fsolve: {args.loop:,} hips {t_loop:.3f} s, "
+          f"{args.loop / t_loop:,.0f} hips/s; numba kernel (2 threads, N = {args.n:,}) "
+          f"x{rate / (args.loop / t_loop):,.0f}")
+    print(f"  against the converged brentq reference ({int(ok.sum()):,} valid hips): "
+          f"kernel max rel. error of p_max {e_vec:.1e}; fsolve max {e_fs.max():.1e}, "
+          f"misconverged (> 1e-6) on {n_bad} hip(s)"
+          + (f" (1 in {ok.sum() / n_bad:,.0f})" if n_bad else "")
+          + f", {n_warn} 'not making good progress' warning(s)")
 
     hip = (0.1991, 0.0609, 0.1431, 0.0606, 0.0174, 0.0225, 32 * DEG)
     cap = NecroticCap(4 * DEG, np.pi, 28 * DEG)
@@ -164,7 +235,7 @@ def main() -> None:
         for _ in range(reps):
             analyse_hip(*hip, **kw)
         dt = (time.perf_counter() - t0) / reps
-        print(f"single-hip analyse_hip{label}: {dt * 1e6:,.1f} µs")
+        print(f"(f) single-hip analyse_hip{label}: {dt * 1e6:,.1f} µs")
 
 
 if __name__ == "__main__":

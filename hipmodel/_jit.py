@@ -38,13 +38,18 @@ INPUT_NAMES = ("l_mm", "c_mm", "h_mm", "z_mm", "x_mm", "r_mm", "ce_deg")
 
 
 def _bounds() -> np.ndarray:
-    """(7, 3): SI factor, lower and upper bound in the parameter's unit, with the
-    tolerance of :func:`hipmodel.validation.check_range` (as analysis._within)."""
+    """(7, 5): SI factor f, lower and upper bound in the parameter's unit with the
+    tolerance of :func:`hipmodel.validation.check_range` (as analysis._within), and the
+    same two bounds in SI shrunk by 1e-12 relative: a value strictly between those is
+    within range without the division v/f (the exact test decides the others)."""
     rows = []
     for name in INPUT_NAMES:
         p = PARAMETERS[name]
         tol = 1e-9 * max(abs(p.minimum), abs(p.maximum), 1.0)
-        rows.append((p.si_factor, p.minimum - tol, p.maximum + tol))
+        lo, hi = p.minimum - tol, p.maximum + tol
+        f = p.si_factor
+        inner = (lo * f + 1e-12 * abs(lo * f), hi * f - 1e-12 * abs(hi * f))
+        rows.append((f, lo, hi, *inner))
     return np.array(rows, dtype=np.float64)
 
 

@@ -151,6 +151,8 @@ def hips(l, C, H, z, x, r, ce, bounds, i0, i1, tol,
     for i in range(i0, i1):
         li, Ci, Hi, zi, xi, ri, cei = l[i], C[i], H[i], z[i], x[i], r[i], ce[i]
         for j, v in enumerate((li, Ci, Hi, zi, xi, ri, cei)):
+            if bounds[j, 3] < v and v < bounds[j, 4]:
+                continue  # well inside: no division
             w = v / bounds[j, 0]
             if not (bounds[j, 1] <= w and w <= bounds[j, 2]):
                 return i
