@@ -74,12 +74,16 @@ def main() -> None:
     elif args.what == "rate":
         pop = population(args.n)
         fn(*[p[:1000] for p in pop], dtype=dt, workers=args.workers)  # warm
-        best = np.inf
+        best = cpu = np.inf
         for _ in range(args.repeat):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             fn(*pop, dtype=dt, workers=args.workers)
             best = min(best, time.perf_counter() - t)
+            cpu = min(cpu, time.process_time() - c)
+        # Hips per second of wall time, and per CPU second of all the process's threads
+        # (what a loaded machine takes from the first but not from the second).
         out["hips_per_s"] = args.n / best
+        out["hips_per_cpu_s"] = args.n / cpu
     elif args.what == "calls":
         pop = population(100)
         for k in (1, 10, 100):

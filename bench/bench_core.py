@@ -143,32 +143,51 @@ def main() -> None:
     same = all(np.array_equal(getattr(getattr(npk, p), f), getattr(getattr(ref, p), f),
                               equal_nan=getattr(getattr(ref, p), f).dtype.kind == "f")
                for p in ("force", "stress") for f in getattr(ref, p).__dataclass_fields__)
-    rel = max(float(np.nanmax(np.abs(getattr(getattr(nb, p), f) - getattr(getattr(npk, p), f))
-                              / np.maximum(np.abs(getattr(getattr(npk, p), f)), 1.0)))
-              for p in ("force", "stress") for f in getattr(npk, p).__dataclass_fields__
-              if getattr(getattr(npk, p), f).dtype.kind == "f")
+    rel = {}
+    for p in ("force", "stress"):
+        for f in getattr(npk, p).__dataclass_fields__:
+            a, b = getattr(getattr(nb, p), f), getattr(getattr(npk, p), f)
+            if b.dtype.kind != "f":
+                continue
+            scale = np.abs(b)  # as tests/hipmodel/test_jit.py: angles 1 rad, G_p p0/r
+            if f in ("theta_R", "pole", "pole_theta", "pole_phi", "theta_a",
+                     "functional_angle"):
+                scale = np.maximum(scale, 1.0)
+            elif f == "gradient_index":
+                scale = np.maximum(scale, np.abs(npk.stress.p0) / pop[5])
+            rel[f"{p}.{f}"] = float(np.nanmax(np.abs(a - b) / scale))
+    worst = max(rel, key=rel.get)  # type: ignore[arg-type]
     print(f"N = {args.n:,} hips ({ref.valid.mean():.1%} valid): numpy engine equals the "
-          f"reference bit for bit: {same}; numba engine max difference {rel:.1e} "
-          f"(relative, or absolute below 1); validity identical: "
+          f"reference bit for bit: {same}; numba engine max scaled difference "
+          f"{rel[worst]:.1e} ({worst}; bound 1e-12); validity identical: "
           f"{bool(np.array_equal(nb.valid, npk.valid))}")
     del ref, nb, npk
 
-    print("\n(a) throughput [M hips/s] (best of 3; 2 at the large N)")
-    print(f"  {'N':>11} {'dtype':>7} {'thr':>3} {'ref':>6} {'old':>6} {'numpy':>6} "
-          f"{'numba':>6}  numba/old numba/ref  load")
+    print("\n(a) throughput [M hips/s of wall time] (best of 3; 2 at the large N); in "
+          "brackets M hips per CPU second of the process (all threads): on a loaded "
+          "machine the wall figure of 2 threads is not that of 2 free cores")
+    print(f"  {'N':>11} {'dtype':>7} {'thr':>3} {'ref':>12} {'old':>12} {'numpy':>12} "
+          f"{'numba':>12}  numba/old numba/ref  load")
+
+    def cell(r: dict | None) -> str:
+        if r is None:
+            return f"{'-':>12}"
+        return f"{r['hips_per_s'] / 1e6:5.2f} ({r['hips_per_cpu_s'] / 1e6:4.2f})"
+
     for n in (args.n, args.n_large):
         rep = 3 if n == args.n else 2
         for dt in ("float64", "float32"):
             for w in (1, 2):
                 kw = {"n": n, "workers": w, "dtype": dt, "repeat": rep}
-                r_ref = (worker(new, "reference", "rate", **kw)["hips_per_s"]
-                         if dt == "float64" and n == args.n else float("nan"))
-                r_old = worker(old, "old", "rate", **kw)["hips_per_s"]
-                r_np = worker(new, "numpy", "rate", **kw)["hips_per_s"]
-                r_nb = worker(new, "numba", "rate", **kw)["hips_per_s"]
-                print(f"  {n:>11,} {dt:>7} {w:>3} {r_ref / 1e6:>6.2f} {r_old / 1e6:>6.2f} "
-                      f"{r_np / 1e6:>6.2f} {r_nb / 1e6:>6.2f}  x{r_nb / r_old:>7.2f} "
-                      f"x{r_nb / r_ref:>7.2f}  {load()}")
+                r_ref = (worker(new, "reference", "rate", **kw)
+                         if dt == "float64" and n == args.n else None)
+                r_old = worker(old, "old", "rate", **kw)
+                r_np = worker(new, "numpy", "rate", **kw)
+                r_nb = worker(new, "numba", "rate", **kw)
+                v_ref = r_ref["hips_per_s"] if r_ref else float("nan")
+                print(f"  {n:>11,} {dt:>7} {w:>3} {cell(r_ref)} {cell(r_old)} {cell(r_np)} "
+                      f"{cell(r_nb)}  x{r_nb['hips_per_s'] / r_old['hips_per_s']:>7.2f} "
+                      f"x{r_nb['hips_per_s'] / v_ref:>7.2f}  {load()}", flush=True)
 
     print("\n(b) one call of k hips [µs] (best of 7 runs of ~50 ms, at most 2000 calls)")
     c = {impl: worker(tree, impl, "calls") for tree, impl in
