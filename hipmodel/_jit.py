@@ -2,8 +2,10 @@
 model (hip-models.md §2) and the frontal-plane contact stress (§3.1-3.2) hip by hip,
 written straight into preallocated outputs, without the GIL.
 
-It repeats, on one hip at a time, the floating-point operations of
-:mod:`hipmodel._scalar` (which are those of the vectorised code, in the same order);
+It repeats the floating-point operations of :mod:`hipmodel._scalar` (which are those
+of the vectorised code, in the same order): the muscle sums of the force over blocks
+of 256 hips in straight loops (SIMD; sqrt and division are exact IEEE operations, so
+the bits do not change), the rest hip by hip;
 only sin, cos and atan2 come from the C library instead of numpy's loops, which may
 differ in the last bit, so float64 results equal those of the numpy kernel
 (:mod:`hipmodel._kernel`, kept as the fallback and the reference of the tests) within
