@@ -54,6 +54,31 @@ def batch_fn(impl: str):  # type: ignore[no-untyped-def]
     return lambda *a, **kw: analyse_batch(*a, engine=impl, **kw)
 
 
+def _status(key: str) -> int:
+    for line in open("/proc/self/status"):
+        if line.startswith(key + ":"):
+            return int(line.split()[1]) * 1024
+    raise KeyError(key)
+
+
+def _reset_rss_peak() -> int:
+    """Reset the RSS high-water mark to the current RSS (Linux: clear_refs 5) and return
+    it [B]; where that is not possible, the peak so far (ru_maxrss)."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return _status("VmRSS")
+    except OSError:
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
+def _rss_peak() -> int:
+    try:
+        return _status("VmHWM")
+    except (OSError, KeyError):
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("impl", choices=("old", "reference", "numpy", "numba"))
@@ -70,6 +95,7 @@ def main() -> None:
     if args.what == "first":  # import and first call (compilation, or the cache)
         fn(*population(1), dtype=dt)
         out["first_s"] = time.perf_counter() - t0
+        out["first_cpu_s"] = time.process_time()  # since the process started
         out["numba_loaded"] = "numba" in sys.modules
     elif args.what == "rate":
         pop = population(args.n)
@@ -91,22 +117,24 @@ def main() -> None:
             t = time.perf_counter()
             fn(*sub, dtype=dt)
             reps = max(20, min(2000, int(0.05 / (time.perf_counter() - t))))  # ~50 ms
-            best = np.inf
+            best = cpu = np.inf
             for _ in range(7):
-                t = time.perf_counter()
+                t, c = time.perf_counter(), time.thread_time()
                 for _ in range(reps):
                     fn(*sub, dtype=dt)
                 best = min(best, (time.perf_counter() - t) / reps)
+                cpu = min(cpu, (time.thread_time() - c) / reps)
             out[f"us_{k}"] = best * 1e6
+            out[f"cpu_us_{k}"] = cpu * 1e6
     else:  # peak memory per hip: tracemalloc (numpy reports to it) and the RSS peak
         pop = population(args.n)
         fn(*[p[:1000] for p in pop], dtype=dt, workers=args.workers)  # warm
-        rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+        rss0 = _reset_rss_peak()
         tracemalloc.start()
         res = fn(*pop, dtype=dt, workers=args.workers)
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
-        rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+        rss1 = _rss_peak()
         fields = {}
         for part in ("force", "stress"):
             obj = getattr(res, part)

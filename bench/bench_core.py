@@ -104,9 +104,10 @@ def old_tree(rev: str, into: str) -> str:
     return into
 
 
-def first_call(tree: str) -> tuple[float, float, float]:
-    """Seconds to the end of the first numba call: with an empty cache (compilation),
-    from the cache it wrote, and the numpy engine (for the import time without numba)."""
+def first_call(tree: str) -> tuple[tuple[float, float], ...]:
+    """Seconds (wall, CPU) to the end of the first numba call: with an empty cache
+    (compilation), from the cache it wrote, and the numpy engine (the import time
+    without numba)."""
     with tempfile.TemporaryDirectory() as cache:
         env = {"NUMBA_CACHE_DIR": cache}
         cold = _first(tree, env)
@@ -114,11 +115,12 @@ def first_call(tree: str) -> tuple[float, float, float]:
     return cold, warm, _first(tree, {"HIPSTRESS_NUMBA": "0"})
 
 
-def _first(tree: str, env: dict) -> float:
+def _first(tree: str, env: dict) -> tuple[float, float]:
     cmd = [sys.executable, os.path.join(HERE, "_core_worker.py"), "old", "first"]
     res = subprocess.run(cmd, env={**os.environ, "PYTHONPATH": tree, **env},
                          capture_output=True, text=True, check=True)
-    return float(json.loads(res.stdout)["first_s"])
+    out = json.loads(res.stdout)
+    return float(out["first_s"]), float(out["first_cpu_s"])
 
 
 def main() -> None:
@@ -189,14 +191,18 @@ def main() -> None:
                       f"{cell(r_nb)}  x{r_nb['hips_per_s'] / r_old['hips_per_s']:>7.2f} "
                       f"x{r_nb['hips_per_s'] / v_ref:>7.2f}  {load()}", flush=True)
 
-    print("\n(b) one call of k hips [µs] (best of 7 runs of ~50 ms, at most 2000 calls)")
+    print("\n(b) one call of k hips [µs of wall time (of CPU time)] (best of 7 runs of "
+          "~50 ms, at most 2000 calls)")
     c = {impl: worker(tree, impl, "calls") for tree, impl in
          ((new, "reference"), (old, "old"), (new, "numpy"), (new, "numba"))}
     for k in (1, 10, 100):
         v = {impl: c[impl][f"us_{k}"] for impl in c}
-        print(f"  {k:>3} hip(s): ref {v['reference']:>7,.1f}  old {v['old']:>7,.1f}  "
-              f"numpy {v['numpy']:>7,.1f}  numba {v['numba']:>6,.1f}  "
-              f"numba/old x{v['old'] / v['numba']:.1f}  [{load()}]")
+        u = {impl: c[impl][f"cpu_us_{k}"] for impl in c}
+        print(f"  {k:>3} hip(s): " + "  ".join(
+            f"{lab} {v[impl]:,.1f} ({u[impl]:,.1f})" for lab, impl in
+            (("ref", "reference"), ("old", "old"), ("numpy", "numpy"), ("numba", "numba")))
+            + f"  numba/old x{v['old'] / v['numba']:.1f} (x{u['old'] / u['numba']:.1f})"
+            f"  [{load()}]")
 
     print(f"\n(c) peak memory of one call [B/hip] at N = {args.n:,}, 2 threads "
           "(tracemalloc; RSS peak growth in brackets)")
@@ -217,9 +223,10 @@ def main() -> None:
               f"{k} {v:.0f}" for k, v in peaks["numba"]["fields"].items()))
 
     cold, warm, no_numba = first_call(new)
-    print(f"\n(d) first call in a new process (import included): numba with an empty "
-          f"cache {cold:.2f} s (compilation), from its cache {warm:.2f} s; numpy engine "
-          f"{no_numba:.2f} s  [{load()}]")
+    print(f"\n(d) first call in a new process, import included [s of wall time (of CPU "
+          f"time)]: numba with an empty cache {cold[0]:.2f} ({cold[1]:.2f}) (compilation), "
+          f"from its cache {warm[0]:.2f} ({warm[1]:.2f}); numpy engine {no_numba[0]:.2f} "
+          f"({no_numba[1]:.2f})  [{load()}]")
 
     sub = [p[: args.loop] for p in pop]
     kern = analyse_batch(*sub)

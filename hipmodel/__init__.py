@@ -6,7 +6,7 @@ See ``docs/models.md`` for the equations and their validity, and
 """
 
 from hipmodel.analysis import (
-    REASONS,
+    BATCH_REASONS,
     BatchResult,
     BatchStress,
     HipAnalysis,
@@ -32,7 +32,7 @@ MODEL_VERSION = "hipstress-models 1.1.0"
 
 __all__ = [
     "MODEL_VERSION",
-    "REASONS",
+    "BATCH_REASONS",
     "BatchResult",
     "BatchStress",
     "Classification",

@@ -30,9 +30,8 @@ from hipmodel import stress as _st
 from hipmodel.force import _GROUP_INDEX, _GROUP_OF, _NINE, _TROCHANTERIC, LEG_WEIGHT_FRACTION
 from hipmodel.muscles import FEMUR_LENGTH_M, REFERENCE_PELVIS_M
 
-__all__ = ["FORCE_FIELDS", "STRESS_FIELDS", "REASONS", "allocate", "solve_block", "FLOAT32_RTOL",
-           "FLOAT32_ATOL_ANGLE",
-           "TOL_FLOAT32"]
+__all__ = ["FORCE_FIELDS", "STRESS_FIELDS", "BATCH_REASONS", "allocate", "solve_block",
+           "FLOAT32_RTOL", "FLOAT32_ATOL_ANGLE", "TOL_FLOAT32"]
 
 #: Newton step below which the float32 pole iteration stops [rad] (~40 ulp at π/2;
 #: the float64 tolerance of 1e-10 rad is below float32 resolution).
@@ -56,7 +55,7 @@ STRESS_FIELDS = {"pole": 3, "pole_theta": 0, "pole_phi": 0, "theta_a": 0, "p0": 
                  "pole_in_weight_bearing_area": 0, "valid": 0, "reason_code": 0}
 #: Texts of the uint8 ``reason_code`` of a batch (its index): 0 valid, 1 the force
 #: points at or beyond the rim, 2 the weight-bearing area is too small.
-REASONS = ("", _st.OUTSIDE, _st.TOO_SMALL)
+BATCH_REASONS = ("", _st.OUTSIDE, _st.TOO_SMALL)
 
 _REF = REFERENCE_PELVIS_M
 _X0 = float(FEMUR_LENGTH_M)
@@ -414,8 +413,8 @@ def _stress(Rm, trr, ce, r, S, n, so, sl, dtype, tol):
     if not valid.all():
         bad = ~valid
         code = so["reason_code"][sl]
-        code[bad & into] = 2  # REASONS[2], TOO_SMALL
-        code[~into] = 1  # REASONS[1], OUTSIDE
+        code[bad & into] = 2  # BATCH_REASONS[2], TOO_SMALL
+        code[~into] = 1  # BATCH_REASONS[1], OUTSIDE
         for a in (ta, p0, pmax, gp, tf):
             np.copyto(a, np.nan, where=bad)
     so["theta_a"][sl] = ta

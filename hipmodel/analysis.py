@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike, DTypeLike
 
 from hipmodel import _jit
 from hipmodel._jit import INPUT_NAMES
-from hipmodel._kernel import REASONS, Scratch, allocate, solve_block
+from hipmodel._kernel import BATCH_REASONS, Scratch, allocate, solve_block
 from hipmodel._scalar import contact_stress_frontal_scalar, resultant_force_scalar
 from hipmodel.force import ForceResult, resultant_force
 from hipmodel.indices import GRAVITY, Classification, read_hip
@@ -21,7 +21,7 @@ from hipmodel.necrosis import NecrosisResult, necrosis_stress
 from hipmodel.stress import StressResult, contact_stress, contact_stress_frontal, frontal_force
 from hipmodel.validation import PARAMETERS, check_range
 
-__all__ = ["NecroticCap", "HipAnalysis", "BatchResult", "BatchStress", "REASONS",
+__all__ = ["NecroticCap", "HipAnalysis", "BatchResult", "BatchStress", "BATCH_REASONS",
            "analyse_hip", "analyse_force", "analyse_batch"]
 
 
@@ -226,7 +226,7 @@ class BatchStress:
         As in :class:`~hipmodel.stress.StressResult` (normalised: p/W_B [m⁻²],
         G_p/W_B [m⁻³]; angles [rad]).
     reason_code : ndarray of uint8
-        Why a hip is not valid, as an index into :data:`REASONS`: 0 valid, 1
+        Why a hip is not valid, as an index into :data:`BATCH_REASONS`: 0 valid, 1
         ``"force_outside_acetabulum"``, 2 ``"weight_bearing_area_too_small"``.
     """
 
@@ -249,7 +249,7 @@ class BatchStress:
         return _REASON_TEXT[self.reason_code]
 
 
-_REASON_TEXT = np.array(REASONS)
+_REASON_TEXT = np.array(BATCH_REASONS)
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hipmodel import REASONS, analyse_batch
+from hipmodel import BATCH_REASONS, analyse_batch
 from hipmodel._jit import kernel
 from hipmodel.force import resultant_force
 from hipmodel.stress import contact_stress_frontal
@@ -99,14 +99,14 @@ def test_reason_codes_give_the_texts_of_the_vectorised_code():
     stress = contact_stress_frontal(np.where(force.valid, force.magnitude, 1.0),
                                     np.where(force.valid, force.theta_R, 0.1), ce, r,
                                     strict=False)
-    assert REASONS == ("", "force_outside_acetabulum", "weight_bearing_area_too_small")
+    assert BATCH_REASONS == ("", "force_outside_acetabulum", "weight_bearing_area_too_small")
     for engine in ("numba", "numpy"):
         b = analyse_batch(*pop, engine=engine)
         assert b.stress.reason_code.dtype == np.uint8
         reason = b.stress.reason
         assert reason.dtype == stress.reason.dtype  # <U29, as before
         np.testing.assert_array_equal(reason, stress.reason)
-        assert set(np.unique(reason)) == set(REASONS)
+        assert set(np.unique(reason)) == set(BATCH_REASONS)
 
 
 def test_numba_float32_is_the_float64_result_rounded_once():
