@@ -40,17 +40,15 @@ INV_H, INV_UH = float(_CONST[6]), float(_CONST[8])
 TN, UN = int(_CONST[7]), int(_CONST[9])
 EPS_SWITCH, MIN_FA, U_SERIES, PI_LO = (float(v) for v in _CONST[10:14])
 
-# fastmath off: no reassociation or contraction, the operations as written.
-_OPTS = {"nogil": True, "fastmath": False, "error_model": "numpy", "cache": True}
-
-
 def jit(f: Any) -> Any:
-    """njit with the options above; compiled in memory (at every start) when there is
-    no writable place for the cache."""
+    """numba.njit without the GIL, fastmath off (no reassociation or contraction: the
+    operations as written), division by zero as IEEE (error_model="numpy"), cached on
+    disk; compiled in memory (at every start) when there is no writable place for the
+    cache."""
     try:
-        return nb.njit(**_OPTS)(f)
+        return nb.njit(f, nogil=True, fastmath=False, error_model="numpy", cache=True)
     except RuntimeError:
-        return nb.njit(**{**_OPTS, "cache": False})(f)
+        return nb.njit(f, nogil=True, fastmath=False, error_model="numpy", cache=False)
 
 
 @jit
