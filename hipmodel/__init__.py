@@ -6,7 +6,9 @@ See ``docs/models.md`` for the equations and their validity, and
 """
 
 from hipmodel.analysis import (
+    BATCH_REASONS,
     BatchResult,
+    BatchStress,
     HipAnalysis,
     NecroticCap,
     analyse_batch,
@@ -31,7 +33,9 @@ MODEL_VERSION = "hipstress-models 1.1.0"
 
 __all__ = [
     "MODEL_VERSION",
+    "BATCH_REASONS",
     "BatchResult",
+    "BatchStress",
     "Classification",
     "Criterion",
     "CupHole",
