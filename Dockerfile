@@ -12,10 +12,7 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PIP_NO_CACHE_DIR=1 \
     HIPSTRESS_ENVIRONMENT=production \
     HIPSTRESS_DATA_DIR=/srv/hipstress/var \
-    HIPSTRESS_DATABASE_URL=sqlite:////srv/hipstress/var/hipstress.db \
-    NUMBA_CACHE_DIR=/srv/hipstress/var/numba-cache
-# (The installed code is read-only for the service user: numba caches the compiled batch
-# kernel in the data volume instead, or would compile it anew at every start.)
+    HIPSTRESS_DATABASE_URL=sqlite:////srv/hipstress/var/hipstress.db
 
 WORKDIR /srv/hipstress
 # Dependencies first (cached layer), then the code. templates/ and static/ are found next
