@@ -141,7 +141,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if exc.name != "app.api.routes.viewer":
             raise
     else:
+        from app.api.routes.viewer_activity import router as viewer_activity_router
+
         app.include_router(viewer_router)
+        app.include_router(viewer_activity_router)
     # ----------------------------------------------------------------------------------
     app.include_router(admin_router)
     app.include_router(pages_router)

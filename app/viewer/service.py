@@ -82,8 +82,10 @@ class SceneRequest:
         The stored inputs and results of that analysis.
     title : str
         Heading of the control panel (no patient data).
-    kind : {"stress", "muscles"}
-        The stress map of the articular sphere, or the muscle-model scene.
+    kind : {"stress", "muscles", "activity"}
+        The stress map of the articular sphere, the muscle-model scene, or the animated
+        activity (:mod:`app.viewer.activity`; then ``activity`` is the kept activity and
+        ``analysis_id`` is 0).
     side : {"left", "right"} or None
         The patient's hip: a left hip's stress scene is mirrored (part of the cache key).
     caption : tuple of str
@@ -93,6 +95,8 @@ class SceneRequest:
     model, criterion : str
         The muscle model and criterion the muscle scene opens on (chosen on the muscle
         page).
+    activity : KeptActivity or None
+        The activity of an "activity" scene (:mod:`app.services.activity_store`).
     """
 
     analysis_id: int
@@ -104,6 +108,7 @@ class SceneRequest:
     caption: tuple[str, ...] = ()
     model: str = "9"
     criterion: str = "F3"
+    activity: Any = None
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -193,7 +198,7 @@ class ViewerService:
         self._server: Any = None
         self._tickets: dict[str, tuple[float, SceneRequest]] = {}
         self._lock = threading.Lock()
-        self._views: dict[int, _ClientView | _MuscleView] = {}
+        self._views: dict[int, Any] = {}  # client id → its view
         self._export_server: Any = None
         self._export_lock = threading.Lock()
         self._exports: _LRU[tuple[int, str | None, SceneOptions], bytes] = _LRU(16)
@@ -227,7 +232,12 @@ class ViewerService:
         with self._lock:
             server, self._server = self._server, None
             self._tickets.clear()
+            views = list(self._views.values())
             self._views.clear()
+        for view in views:
+            close = getattr(view, "close", None)
+            if close is not None:
+                close()
         with self._export_lock:
             export, self._export_server = self._export_server, None
             self._exports.clear()
@@ -328,8 +338,12 @@ class ViewerService:
         if request is None:
             client.gui.add_markdown("No scene: open the viewer from an analysis page.")
             return
-        view: _ClientView | _MuscleView
-        if request.kind == "muscles":
+        view: Any
+        if request.kind == "activity":
+            from app.viewer.activity import ActivityView
+
+            view = ActivityView(self, client, request)
+        elif request.kind == "muscles":
             view = _MuscleView(self, client, request)
         else:
             view = _ClientView(self, client, request)
@@ -339,7 +353,10 @@ class ViewerService:
 
     def _on_disconnect(self, client: Any) -> None:
         with self._lock:
-            self._views.pop(client.client_id, None)
+            view = self._views.pop(client.client_id, None)
+        close = getattr(view, "close", None)
+        if close is not None:
+            close()  # e.g. the activity's play thread
 
     def active_views(self) -> int:
         """Number of connected browsers with a scene."""

@@ -1,11 +1,17 @@
 """The activity page (hip-models.md §8): upload a measured hip force series (CSV, docs/
 activity.md) or use the shipped synthetic example; results per sample for a normal and a
 dysplastic orientation side by side, maxima, the chart over the cycle and the stress map
-at a chosen sample. ``/research/activity/example.csv`` is the synthetic example."""
+at a chosen sample, and the 3D animation (``/viewer/activities/{token}``: the computed
+series is kept for its author, app.services.activity_store).
+``/research/activity/example.csv`` is the synthetic example."""
 
 from __future__ import annotations
 
+import functools
+import logging
 import math
+from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from fastapi import APIRouter, Request
@@ -20,6 +26,7 @@ from app.web.render import attachment, check_csrf, render
 __all__ = ["router"]
 
 router = APIRouter(include_in_schema=False)
+log = logging.getLogger(__name__)
 _MAX_BYTES = 2 * 1024 * 1024
 _DEFAULTS = {"beta_normal": 49.4, "beta_dysplastic": 10.0, "gamma": 70.3, "r_mm": 27.0}
 _LIMITS = {"beta_normal": (-90.0, 90.0), "beta_dysplastic": (-90.0, 90.0),
@@ -56,7 +63,8 @@ def _settings(fields: dict[str, str]) -> tuple[dict[str, float], list[str]]:
     return out, errors
 
 
-def _compute(text: str, s: dict[str, float], at: int | None) -> dict[str, Any]:
+def _compute(text: str, s: dict[str, float], at: int | None,
+             keep: Callable[..., str] | None = None) -> dict[str, Any]:
     from app.figures.activity import cycle_svg, map_svg
     from app.services.activity import parse_csv, result_json
     from hipmodel.activity import activity_stress
@@ -73,6 +81,17 @@ def _compute(text: str, s: dict[str, float], at: int | None) -> dict[str, Any]:
     out["chart"] = Markup(cycle_svg(res, tcol))
     out["map"] = Markup(map_svg(res, i))
     out["map_index"] = i
+    out["animation"] = None
+    if keep is not None:
+        # Kept for the 3D animation (app.services.activity_store): the samples as read
+        # and the settings; the viewer recomputes the same numbers from them.
+        try:
+            out["animation"] = keep(
+                t=t, F_pbw=F, time_column=tcol, beta_normal_deg=s["beta_normal"],
+                beta_dysplastic_deg=s["beta_dysplastic"], gamma_deg=s["gamma"],
+                r_mm=s["r_mm"])
+        except OSError:
+            log.exception("activity not kept for the 3D viewer")
     return out
 
 
@@ -80,6 +99,7 @@ def _compute(text: str, s: dict[str, float], at: int | None) -> dict[str, Any]:
 async def activity_run(request: Request, user: PageUser) -> Response:
     """Compute the uploaded series (or the example); 422 with the form when unreadable."""
     from app.services.activity import ActivityFormatError, synthetic_csv
+    from app.services.activity_store import keep_activity
 
     form = await request.form(max_files=1, max_fields=12)
     fields = {k: v for k, v in form.items() if isinstance(v, str)}
@@ -108,7 +128,9 @@ async def activity_run(request: Request, user: PageUser) -> Response:
                            "text": text if text and len(text) < 200_000 else None}
     if text is not None and not errors:
         try:
-            ctx["out"] = await run_in_threadpool(_compute, text, settings, at)
+            keep = functools.partial(keep_activity, Path(request.app.state.settings.data_dir),
+                                     user_id=user.id, name=name)
+            ctx["out"] = await run_in_threadpool(_compute, text, settings, at, keep)
         except ActivityFormatError as exc:
             errors.append(f"{name}: {exc}")
     return render(request, "activity.html", ctx, 422 if errors else 200)

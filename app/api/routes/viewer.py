@@ -20,6 +20,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+from collections.abc import Callable
 from functools import lru_cache
 from pathlib import Path
 from typing import Annotated, Any
@@ -256,13 +257,25 @@ async def viewer_muscles_socket(websocket: WebSocket, analysis_id: ViewerId) -> 
     await _relay(websocket, analysis_id, "muscles")
 
 
-async def _relay(websocket: WebSocket, analysis_id: int, kind: str) -> None:
-    """Authorise, then forward frames both ways to the private viser server."""
+async def _relay(websocket: WebSocket, analysis_id: int, kind: str,
+                 authorise: Callable[[WebSocket], SceneRequest | None] | None = None) -> None:
+    """Authorise, then forward frames both ways to the private viser server.
+
+    ``authorise`` (run in the thread pool, at the handshake and every
+    :data:`_RECHECK_S`) gives the scene of the connection or None; by default the
+    analysis ``analysis_id`` for scene ``kind``. The activity relay passes its own.
+    """
+
+    def check(conn: WebSocket) -> SceneRequest | None:
+        if authorise is not None:
+            return authorise(conn)
+        return _authorise(conn, analysis_id, kind)
+
     offered: list[str] = list(websocket.scope.get("subprotocols") or [])
     if not _same_origin(websocket):
         await websocket.close(code=_POLICY)
         return
-    request = await run_in_threadpool(_authorise, websocket, analysis_id, kind)
+    request = await run_in_threadpool(check, websocket)
     if request is None:
         await websocket.close(code=_POLICY)
         return
@@ -325,7 +338,7 @@ async def _relay(websocket: WebSocket, analysis_id: int, kind: str) -> None:
         # the access right now and then (deactivated account, deleted patient, role).
         while True:
             await asyncio.sleep(_RECHECK_S)
-            if await run_in_threadpool(_authorise, websocket, analysis_id, kind) is None:
+            if await run_in_threadpool(check, websocket) is None:
                 return
 
     tasks = [asyncio.create_task(downstream()), asyncio.create_task(upstream_pump()),
