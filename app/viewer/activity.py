@@ -61,6 +61,15 @@ CYCLE_FRAMES = 80
 ORIENTATIONS = ("normal", "dysplastic")
 #: World frame of the viewer from the pelvic frame (x medial → −X lateral).
 _PELVIC_TO_WORLD = np.array([-1.0, 1.0, 1.0])
+#: Initial view: from superior, posterior and medial, where both orientations' loaded
+#: hemispheres face (the acetabular axes are about (−0.34, −0.61, 0.71) normal and
+#: (−0.34, −0.93, 0.16) dysplastic in the world frame), high enough to see R.
+CAMERA_POSITION = 6.0 * np.array([-0.3, -0.75, 0.6]) / np.linalg.norm([-0.3, -0.75, 0.6])
+CAMERA_LOOK_AT = np.array([0.0, 0.0, 0.2])
+#: Axes drawn from the head centre: world direction, label (the pelvic axis), colour.
+AXES = (("lateral", "lateral (−x)", (1.0, 0.0, 0.0), (200, 40, 40)),
+        ("anterior", "anterior (y)", (0.0, 1.0, 0.0), (30, 150, 60)),
+        ("superior", "superior (z)", (0.0, 0.0, 1.0), (40, 80, 210)))
 R_COLOUR = (240, 120, 20)
 BLANK_COLOUR = (110, 110, 110)
 _REASONS = {
@@ -345,7 +354,19 @@ class ActivityView:
         g["scale"].on_update(lambda _e: self.draw(new_scale=True))
         g["sample"].on_update(lambda _e: self.draw())
         g["play"].on_click(lambda _e: self.toggle_play())
+        for name, label, d, colour in AXES:
+            end = 1.7 * np.array(d)
+            self.client.scene.add_arrows(f"/activity/axes/{name}",
+                                         np.array([[np.zeros(3), end]], dtype=np.float32),
+                                         colour, shaft_radius=0.012, head_radius=0.04,
+                                         head_length=0.1)
+            self.client.scene.add_label(f"/activity/axes/{name}_label", label, position=end,
+                                        anchor="center-left")
         self.draw(new_scale=True)
+        # position first: setting it shifts look_at along (viser's CameraHandle)
+        self.client.camera.position = CAMERA_POSITION
+        self.client.camera.look_at = CAMERA_LOOK_AT
+        self.client.camera.up_direction = (0.0, 0.0, 1.0)
 
     def orientation(self) -> str:
         value = str(self.gui["orientation"].value)
