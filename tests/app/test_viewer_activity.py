@@ -209,6 +209,11 @@ def test_another_user_gets_404_and_no_scene(live_server: Any) -> None:
     other = login(live_server.url, "res")
     assert other.get(f"/viewer/activities/{token}").status_code == 404
     assert other.get(f"/viewer/activities/{'A' * 32}").status_code == 404  # unknown
+    # malformed tokens are refused before any file is looked up, never a 500
+    for bad in ("..%2F..%2Fsecret_key", "A" * 31, "A" * 33, "%00" * 11, "A" * 5000,
+                f"{token[:-1]}%2Fx"):
+        r = other.get(f"/viewer/activities/{bad}")
+        assert 400 <= r.status_code < 500, (bad, r.status_code)
     anon = httpx.get(f"{live_server.url}/viewer/activities/{token}", follow_redirects=False)
     assert anon.status_code in (302, 303) and "/login" in anon.headers["location"]
     url = live_server.url.replace("http://", "ws://") + f"/viewer/activities/{token}"
