@@ -107,8 +107,13 @@ async def activity_run(request: Request, user: PageUser) -> Response:
     settings, errors = _settings(fields)
     upload = form.get("file")
     text, name = None, ""
-    if fields.get("example") or fields.get("text"):
-        text, name = fields.get("text") or synthetic_csv(), "synthetic example"
+    # The example button, else a newly chosen file, else the series of the previous
+    # submission (hidden "text": recomputed with other angles or at another sample).
+    has_file = isinstance(upload, UploadFile) and bool(upload.filename)
+    if fields.get("example"):
+        text, name = synthetic_csv(), "synthetic example"
+    elif fields.get("text") and not has_file:
+        text, name = fields["text"], (fields.get("source") or "previous series")[:200]
     elif isinstance(upload, UploadFile) and upload.filename:
         data = await upload.read(_MAX_BYTES + 1)
         name = upload.filename

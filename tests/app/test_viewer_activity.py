@@ -310,3 +310,28 @@ def test_play_steps_through_the_cycle_and_stops_with_the_client(tmp_path: Path) 
         assert not view.playing and service.active_views() == 0
     finally:
         service.stop()
+
+
+def test_activity_page_recomputes_the_right_series(live_server: Any) -> None:
+    """A new file wins over the previous series (hidden field), which keeps its name;
+    the example button gives the example. Each computation gets its own animation."""
+    http = login(live_server.url, "clin")
+    csrf = csrf_from(http.get("/research/activity").text)
+    first = http.post("/research/activity", data={"csrf_token": csrf},
+                      files={"file": ("walk.csv", CSV.encode(), "text/csv")})
+    assert first.status_code == 200 and first.text.count("<tr data-index=") == 8
+    assert "walk.csv: 8 samples" in first.text
+    again = http.post("/research/activity", data={"csrf_token": csrf, "text": CSV,
+                                                  "source": "walk.csv", "at": "2"})
+    assert "walk.csv: 8 samples" in again.text
+    two = "t,Fx,Fy,Fz\n0,-20,5,-100\n1,-30,5,-200\n"
+    new = http.post("/research/activity", data={"csrf_token": csrf, "text": CSV,
+                                                "source": "walk.csv"},
+                    files={"file": ("two.csv", two.encode(), "text/csv")})
+    assert "two.csv: 2 samples" in new.text and new.text.count("<tr data-index=") == 2
+    example = http.post("/research/activity", data={"csrf_token": csrf, "text": CSV,
+                                                    "example": "1"})
+    assert "synthetic example: 101 samples" in example.text
+    tokens = {re.search(r"/viewer/activities/([A-Za-z0-9_-]{32})", r.text).group(1)  # type: ignore[union-attr]
+              for r in (first, again, new, example)}
+    assert len(tokens) == 4
