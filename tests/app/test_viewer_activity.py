@@ -335,3 +335,43 @@ def test_activity_page_recomputes_the_right_series(live_server: Any) -> None:
     tokens = {re.search(r"/viewer/activities/([A-Za-z0-9_-]{32})", r.text).group(1)  # type: ignore[union-attr]
               for r in (first, again, new, example)}
     assert len(tokens) == 4
+
+
+@pytest.mark.parametrize("orientation", ["normal", "dysplastic"])
+def test_frames_carry_the_series_numbers(orientation: str) -> None:
+    """Per sample, the sphere's largest stress is the series' p_max/W_B (so the pole is
+    where the model puts it), triangles face outwards, the scale is the cycle's."""
+    from app.services.activity import parse_csv, synthetic_csv
+    from app.viewer.activity import ActivitySeries
+    from app.viewer.scene import colour_lut
+    from hipmodel.activity import activity_stress
+    from hipmodel.stress import stress_field
+
+    t, F, tcol = parse_csv(synthetic_csv())
+    res = activity_stress(t, F)
+    series = ActivitySeries(res, F, {"normal": 49.4, "dysplastic": 10.0}, 70.3, tcol)
+    s = series.series(orientation)
+    sphere = series.sphere(orientation)
+    v = sphere.vertices.astype(float)
+    tri = v[sphere.faces]
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = np.linalg.norm(normals, axis=1)
+    real = area > 1e-9  # the grid's pole triangles are degenerate (zero area)
+    assert real.mean() > 0.9
+    assert (np.einsum("ij,ij->i", normals[real], tri.mean(axis=1)[real]) > 0).all()  # outward
+    top = float(np.nanmax(s.p_max))
+    assert series.scale(orientation) == pytest.approx(top)
+    peak = int(np.nanargmax(s.p_max))
+    for k in [*range(0, series.n, 7), peak]:
+        f = series.frame(orientation, k)
+        assert f.valid and f.pole is not None
+        # the stress the colours were made of, recomputed at the world vertices
+        world_axis = sphere.axis * np.array([-1.0, 1.0, 1.0])
+        p = stress_field(v, f.pole, float(s.p0[k]), world_axis)
+        assert p.max() == pytest.approx(float(s.p_max[k]), rel=2e-3)
+        # the cycle's peak sample reaches the top colour, samples well below it do not
+        yellow = bool((f.colours == colour_lut()[-1]).all(axis=1).any())
+        if k == peak:
+            assert yellow
+        elif float(s.p_max[k]) < 0.99 * top:
+            assert not yellow
