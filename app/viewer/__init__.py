@@ -5,6 +5,8 @@
 - :mod:`app.viewer.musculoskeletal` builds the muscle-model scene
   (:class:`~app.viewer.musculoskeletal.MuscleScene`: the Delp 1990 pelvis and femur
   registered and scaled to the patient, muscle tubes, R of an optimisation criterion).
+- :mod:`app.viewer.activity` animates a measured force series (R and the stress map per
+  sample, normal or dysplastic orientation, Play/Pause) kept by the activity page.
 - :mod:`app.viewer.service` runs the private viser server and gives each authorised
   browser connection its own scene; :mod:`app.api.routes.viewer` relays the websocket.
 
