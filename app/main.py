@@ -27,7 +27,7 @@ from app.core.db import Database
 from app.core.headers import SecurityHeadersMiddleware
 from app.core.idempotency import IdempotencyMiddleware
 from app.core.logging import RequestLogMiddleware
-from app.services import reports
+from app.services import figure_cache, reports
 from app.web.activity import router as activity_router
 from app.web.admin import router as admin_router
 from app.web.archive import router as archive_pages_router
@@ -75,6 +75,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         await run_in_threadpool(db.migrate)
+        # pictures of stored analyses, drawn once and kept across restarts
+        figure_cache.configure(settings.data_dir)
         threading.Thread(target=reports.warm_up, args=(settings.static_dir.parent,),
                          name="report-warm-up", daemon=True).start()
         _log.info("started", extra={"database": db.engine.dialect.name})

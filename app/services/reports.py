@@ -24,6 +24,7 @@ from sqlalchemy.orm import Session, object_session
 from app.core.csvsafe import csv_cell
 from app.core.formatting import fmt_quantity
 from app.models import Analysis, Patient, User
+from app.services import figure_cache
 from app.services.readings import current_results, summary
 
 __all__ = [
@@ -170,9 +171,10 @@ def _figures_module() -> Any:
     return figures
 
 
-def _figure_key(a: Analysis, pngs: bool, side: str | None) -> tuple[Any, ...]:
-    # The pictures follow from the inputs, the model version and the hip's side alone.
-    return (json.dumps(a.inputs, sort_keys=True), a.model_version, pngs, side)
+def _figure_key(a: Analysis, pngs: bool, side: str | None) -> str:
+    # The pictures follow from the inputs and results, the model version, the drawing
+    # code and the hip's side alone (app.services.figure_cache).
+    return figure_cache.figure_key(a.id, a.inputs, a.results, a.model_version, side, pngs)
 
 
 def side_of(session: Session | None, a: Analysis) -> str | None:
@@ -184,21 +186,60 @@ def side_of(session: Session | None, a: Analysis) -> str | None:
     return side if side in ("left", "right") else None
 
 
+# Keys being drawn now: a second request for them waits for the first drawing instead of
+# drawing again (a prefetch and the report it prepares for often meet here).
+_drawing: dict[str, threading.Event] = {}
+_drawing_lock = threading.Lock()
+
+
 def figures_for(a: Analysis, *, pngs: bool = False, side: str | None = None) -> dict[str, Any]:
     """Frontal-plane drawings (inline SVG; intact and, with necrosis, necrotic) and, with
     ``pngs``, the top and frontal stress maps as SVG ``data:`` URIs (``map_top``,
     ``map_frontal``: vector graphics with real text, so the PDF keeps it). ``side`` is the
     patient's hip: a left hip is drawn mirrored, None in the right-hip convention with a
-    note. Missing pieces are ``None`` (the page says so) rather than an error."""
+    note. Missing pieces are ``None`` (the page says so) rather than an error.
+
+    Drawn once per analysis and side: kept in memory and, when the app configured one,
+    in the disk cache of :mod:`app.services.figure_cache` (which survives restarts)."""
     key = _figure_key(a, pngs, side)
-    cached = _figure_cache.get(key)
-    if cached is not None:
-        return dict(cached)
+    while True:
+        cached = _figure_cache.get(key)
+        if cached is not None:
+            return dict(cached)
+        disk = figure_cache.active()
+        stored = disk.get(key) if disk is not None else None
+        if stored is not None:
+            _figure_cache.put(key, stored)
+            return dict(stored)
+        with _drawing_lock:
+            busy = _drawing.get(key)
+            if busy is None:
+                done = _drawing[key] = threading.Event()
+        if busy is None:
+            break
+        busy.wait(60)  # then look again (a failed drawing leaves nothing: draw here)
+        if not busy.is_set():
+            return _draw(a, pngs, side)[0]
+    try:
+        out, complete = _draw(a, pngs, side)
+        if complete:
+            _figure_cache.put(key, dict(out))
+            if disk is not None:
+                disk.put(key, out)
+        return out
+    finally:
+        with _drawing_lock:
+            _drawing.pop(key, None)
+        done.set()
+
+
+def _draw(a: Analysis, pngs: bool, side: str | None) -> tuple[dict[str, Any], bool]:
+    """The pictures, and whether all of them could be drawn (only then are they kept)."""
     out: dict[str, Any] = {"svg": None, "svg_necrosis": None, "map_top": None,
                            "map_frontal": None}
     figs = _figures_module()
     if figs is None:
-        return out
+        return out, False
     nec = a.results.get("necrosis_stress") or {}
     with_nec = bool(nec.get("valid"))
     try:
@@ -214,8 +255,8 @@ def figures_for(a: Analysis, *, pngs: bool = False, side: str | None = None) -> 
                 out[f"map_{view}"] = figs.svg_data_uri(svg)
     except Exception:  # a broken figure must not hide the numbers
         _log.exception("figure rendering failed", extra={"analysis_id": a.id})
-    _figure_cache.put(key, dict(out))
-    return out
+        return out, False
+    return out, True
 
 
 _prefetcher = ThreadPoolExecutor(max_workers=1, thread_name_prefix="figure-prefetch")
@@ -354,25 +395,74 @@ def report_pdf(env: Environment, session: Session, a: Analysis, user: User, *,
     return bytes(pdf)
 
 
+# WeasyPrint's font configuration (fontconfig and Pango state) and the parsed report
+# stylesheet, made once per worker thread instead of once per PDF: Pango font maps are
+# not to be shared between threads, and the stylesheet never changes while we run.
+_pdf_state = threading.local()
+
+
+def _pdf_resources(base_dir: Path) -> tuple[Any, Any, Any]:
+    """``(url_fetcher, stylesheet, font_config)`` of this thread for ``base_dir``."""
+    from weasyprint import CSS
+    from weasyprint.text.fonts import FontConfiguration
+
+    css_path = base_dir / "static" / "css" / "report.css"
+    stamp = (str(base_dir), css_path.stat().st_mtime_ns)
+    cached = getattr(_pdf_state, "resources", None)
+    if cached is None or cached[0] != stamp:
+        fetcher = restricted_url_fetcher(base_dir / "static")
+        fonts = FontConfiguration()
+        css = CSS(filename=str(css_path), url_fetcher=fetcher, font_config=fonts)
+        cached = _pdf_state.resources = (stamp, (fetcher, css, fonts))
+    return cached[1]
+
+
 def html_to_pdf(html: str, *, base_dir: Path) -> bytes:
     """``html`` (a report) as PDF with the report stylesheet, fetching nothing but the
-    files of ``base_dir/static`` and ``data:`` URIs (:func:`restricted_url_fetcher`)."""
-    from weasyprint import CSS, HTML
+    files of ``base_dir/static`` and ``data:`` URIs (:func:`restricted_url_fetcher`).
 
-    fetcher = restricted_url_fetcher(base_dir / "static")
-    css = CSS(filename=str(base_dir / "static" / "css" / "report.css"), url_fetcher=fetcher)
+    One WeasyPrint pass: the document is parsed, laid out once (two pages, no
+    repagination: the page counters sit in margin boxes, laid out after pagination)
+    and written."""
+    from weasyprint import HTML
+
+    fetcher, css, fonts = _pdf_resources(base_dir)
     pdf = HTML(string=html, base_url=str(base_dir), url_fetcher=fetcher).write_pdf(
-        stylesheets=[css])
+        stylesheets=[css], font_config=fonts)
     assert pdf is not None
     return bytes(pdf)
 
 
+_WARM_UP_HIP: dict[str, Any] = {"l_mm": 199.1, "c_mm": 60.9, "h_mm": 143.1, "z_mm": 60.6, "x_mm": 17.4,
+                "r_mm": 22.5, "ce_deg": 32.0, "weight_kg": 70.0,
+                "necrosis": {"theta_deg": 4.0, "phi_deg": 180.0, "size_deg": 28.0}}
+
+
 def warm_up(base_dir: Path) -> None:
-    """Load WeasyPrint, its fonts and the plotting module once, so that the first report
-    a clinician asks for is not the slow one (run in a background thread at start-up)."""
+    """Load WeasyPrint, its fonts and the plotting code once, so that the first report
+    a clinician asks for is not the slow one (run in a background thread at start-up).
+
+    Draws the pictures of a published hip (not an analysis: nothing is cached) and
+    writes them into a PDF with the report stylesheet, which loads every font, the
+    SVG and table code of WeasyPrint and matplotlib's fonts and mathtext."""
     try:
-        html_to_pdf("<p>HIPSTRESS <b>warm-up</b> 3582 m⁻²</p>", base_dir=base_dir)
-        _figures_module()
+        figs = _figures_module()
+        parts = ["<p>HIPSTRESS <b>warm-up</b> 3582 m⁻²</p>"]
+        if figs is not None:
+            from app.schemas.inputs import HipInputs
+            from app.services.compute import compute
+
+            inputs = HipInputs(**_WARM_UP_HIP)
+            results = compute(inputs)
+            values = inputs.model_dump(mode="json")
+            svg = figs.frontal_section_svg(values, results, with_necrosis=True)
+            uri = figs.svg_data_uri(figs.stress_map_svg(values, results, view="top",
+                                                        with_necrosis=True))
+            parts.append('<table class="results"><tr><th>R</th><td class="num">2.77</td>'
+                         f'</tr></table><section class="pictures"><div class="figures">'
+                         f'<figure>{svg}</figure></div><div class="maps"><figure>'
+                         f'<img src="{uri}"></figure></div></section>')
+        html_to_pdf("".join(parts), base_dir=base_dir)
     except Exception:  # only an optimisation; the real request will report errors
         _log.warning("report warm-up failed", exc_info=True)
 
