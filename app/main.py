@@ -78,6 +78,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # pictures of stored analyses, drawn once and kept across restarts
         figure_cache.configure(settings.data_dir)
         threading.Thread(target=reports.warm_up, args=(settings.static_dir.parent,),
+                         kwargs={"env": app.state.templates.env},
                          name="report-warm-up", daemon=True).start()
         _log.info("started", extra={"database": db.engine.dialect.name})
         hooks = _viewer_hooks(app)

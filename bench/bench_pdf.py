@@ -1,13 +1,14 @@
 """PDF report benchmark: the first report of a stored analysis in a fresh process, and
 the reports after it, with today's implementation and the previous one side by side.
 
-The previous implementation is ``app/services/reports.py`` and ``static/css/report.css``
-as of ``--ref`` (default ``b8c441f``, before issue 14 part 3), read with ``git show`` into
-a temporary directory and imported under another name; the rest of the app (models,
-templates, figures) is today's and shared by both. Every sample is a fresh Python process
-(``--child``) on one SQLite database of stored analyses with necrosis (the two-page
-report with four pictures); old and new processes alternate, ``--repeat`` times each, and
-the median of every figure is printed with the ratio old/new.
+The previous implementation is ``app/services/reports.py``, ``static/css/report.css`` and
+the drawing code ``app/figures/`` as of ``--ref`` (default ``b8c441f``, before issue 14
+part 3), read with ``git show`` into a temporary directory and imported under other
+names; the rest of the app (models, templates) is today's and shared by both. Every
+sample is a fresh Python process (``--child``) on one SQLite database of stored analyses
+with necrosis (the two-page report with four pictures); old and new processes alternate,
+``--repeat`` times each, and the median of every figure is printed with the ratio
+old/new.
 
 Per report: pictures (``report_context``, which draws or loads them), HTML templating,
 WeasyPrint's parse, style+layout (``render``) and paint+write (``write_pdf``), the total
@@ -29,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import inspect
 import json
 import os
 import shutil
@@ -59,6 +61,16 @@ def _make_reference(ref: str, into: Path) -> Path:
                               check=True, capture_output=True, text=True).stdout
 
     (into / "reports_ref.py").write_text(show("app/services/reports.py"))
+    # the pictures as that revision drew them, as a package of their own
+    names = subprocess.run(["git", "-C", str(ROOT), "ls-tree", "--name-only", ref,
+                            "app/figures/"], check=True, capture_output=True,
+                           text=True).stdout.split()
+    package = into / "bench_figures_ref"
+    package.mkdir()
+    for name in names:
+        if name.endswith(".py"):
+            (package / Path(name).name).write_text(
+                show(name).replace("app.figures", "bench_figures_ref"))
     base = into / "base"
     (base / "static" / "css").mkdir(parents=True)
     (base / "static" / "css" / "report.css").write_text(show("static/css/report.css"))
@@ -113,6 +125,9 @@ def _child(args: argparse.Namespace) -> None:
         reports: Any = importlib.util.module_from_spec(spec)
         sys.modules["bench_reports_ref"] = reports  # dataclasses look their module up
         spec.loader.exec_module(reports)
+        sys.path.insert(0, str(Path(args.module).parent))
+        figures_ref = importlib.import_module("bench_figures_ref")
+        reports._figures_module = lambda: figures_ref
         base_dir = Path(args.base)
     else:
         from app.services import figure_cache
@@ -153,7 +168,10 @@ def _child(args: argparse.Namespace) -> None:
     weasyprint.layout.page.remake_page = counting
 
     t = time.perf_counter()
-    reports.warm_up(base_dir)
+    if "env" in inspect.signature(reports.warm_up).parameters:
+        reports.warm_up(base_dir, env=env)  # as the lifespan calls it
+    else:  # the old warm-up takes no templates
+        reports.warm_up(base_dir)
     warm_s = time.perf_counter() - t
 
     db = Database(f"sqlite:///{setup['db']}")

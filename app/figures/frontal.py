@@ -140,6 +140,25 @@ class _Frame:
         xy = self.at(t, rad)
         return "M " + " L ".join(f"{a:.2f} {b:.2f}" for a, b in xy)
 
+    def band(self, r_in: float, r_out: float, a0: float, a1: float) -> str:
+        """SVG path of the ring between radii ``r_in`` < ``r_out`` from frontal angle
+        ``a0`` to ``a1`` [rad] (|a1 − a0| ≤ π), drawn with exact circular arcs: four
+        path commands instead of a polygon of some 1,400 points, which the PDF renderer
+        reads one coordinate at a time."""
+        mid = 0.5 * (a0 + a1)  # two arcs of less than 180° each: no ambiguous half circle
+        # screen y points down: α decreasing runs clockwise on a right hip (sweep flag 1)
+        cw = 1 if (self.s > 0) == (a1 < a0) else 0
+
+        def p(a: float, r: float) -> str:
+            x, y = self.at(a, r)
+            return f"{x:.2f} {y:.2f}"
+
+        def arc(r: float, sweep: int, a: float) -> str:
+            return f"A {r:.2f} {r:.2f} 0 0 {sweep} {p(a, r)}"
+
+        return (f"M {p(a0, r_out)} {arc(r_out, cw, mid)} {arc(r_out, cw, a1)} "
+                f"L {p(a1, r_in)} {arc(r_in, 1 - cw, mid)} {arc(r_in, 1 - cw, a0)} Z")
+
     def lateral_anchor(self, lateral: bool = True) -> str:
         """Text anchor of a label placed beside a point on its lateral (or medial) side."""
         left = (self.s > 0) == lateral
@@ -273,9 +292,8 @@ def frontal_section_svg(
     # femoral head and acetabular shell
     svg.el("circle", cx=cx, cy=cy, r=Rp, fill="#f4efe6", stroke="#555", stroke_width=0.8,
            class_="articular-circle")
-    shell = np.concatenate([fr.at(alpha, shell_out), fr.at(alpha[::-1], shell_in)])
-    svg.el("polygon", points=_pts(shell), fill="#9fb4c7", stroke="#41586e", stroke_width=0.6,
-           class_="acetabulum")
+    svg.el("path", d=fr.band(shell_in, shell_out, case.ce, case.ce - math.pi),
+           fill="#9fb4c7", stroke="#41586e", stroke_width=0.6, class_="acetabulum")
 
     # necrotic cap: its section (thick arc on the surface) and its projection (hatched)
     if case.cap_centre is not None:

@@ -433,19 +433,26 @@ def html_to_pdf(html: str, *, base_dir: Path) -> bytes:
     return bytes(pdf)
 
 
-_WARM_UP_HIP: dict[str, Any] = {"l_mm": 199.1, "c_mm": 60.9, "h_mm": 143.1, "z_mm": 60.6, "x_mm": 17.4,
-                "r_mm": 22.5, "ce_deg": 32.0, "weight_kg": 70.0,
-                "necrosis": {"theta_deg": 4.0, "phi_deg": 180.0, "size_deg": 28.0}}
+#: Hip A of the spec (§9) with a necrosis: the warm-up draws all four pictures.
+_WARM_UP_HIP: dict[str, Any] = {
+    "l_mm": 199.1, "c_mm": 60.9, "h_mm": 143.1, "z_mm": 60.6, "x_mm": 17.4, "r_mm": 22.5,
+    "ce_deg": 32.0, "weight_kg": 70.0,
+    "necrosis": {"theta_deg": 4.0, "phi_deg": 180.0, "size_deg": 28.0},
+}
 
 
-def warm_up(base_dir: Path) -> None:
+def warm_up(base_dir: Path, env: Environment | None = None) -> None:
     """Load WeasyPrint, its fonts and the plotting code once, so that the first report
     a clinician asks for is not the slow one (run in a background thread at start-up).
 
-    Draws the pictures of a published hip (not an analysis: nothing is cached) and
-    writes them into a PDF with the report stylesheet, which loads every font, the
-    SVG and table code of WeasyPrint and matplotlib's fonts and mathtext."""
+    Compiles the report templates of ``env``, draws the pictures of a published hip
+    (not an analysis: nothing is cached) and writes them into a PDF with the report
+    stylesheet, which loads every font, the SVG and table code of WeasyPrint and
+    matplotlib's fonts and mathtext."""
     try:
+        if env is not None:
+            for name in ("report.html", "_results.html"):
+                env.get_template(name)  # compiled once, kept by Jinja
         figs = _figures_module()
         parts = ["<p>HIPSTRESS <b>warm-up</b> 3582 m⁻²</p>"]
         if figs is not None:
