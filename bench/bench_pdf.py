@@ -38,6 +38,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -167,11 +168,13 @@ def _child(args: argparse.Namespace) -> None:
 
     weasyprint.layout.page.remake_page = counting
 
+    # in a thread of its own, as the lifespan starts it; the reports below run in this
+    # (another) thread, as a request does in a worker thread
+    kwargs = {"env": env} if "env" in inspect.signature(reports.warm_up).parameters else {}
     t = time.perf_counter()
-    if "env" in inspect.signature(reports.warm_up).parameters:
-        reports.warm_up(base_dir, env=env)  # as the lifespan calls it
-    else:  # the old warm-up takes no templates
-        reports.warm_up(base_dir)
+    warm = threading.Thread(target=reports.warm_up, args=(base_dir,), kwargs=kwargs)
+    warm.start()
+    warm.join()
     warm_s = time.perf_counter() - t
 
     db = Database(f"sqlite:///{setup['db']}")

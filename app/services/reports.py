@@ -1,8 +1,12 @@
 """Presentation of a stored analysis: result rows, figures, printable report, PDF and the
 JSON/CSV files that other programs read.
 
-Everything here is derived from the stored record; figures and PDFs are cached per
-analysis id, which is safe because analyses never change.
+Everything here is derived from the stored record. The pictures depend only on what an
+analysis can never change (inputs, results, model version) and the hip's side, and are
+drawn once (memory, and the disk cache of :mod:`app.services.figure_cache` that survives
+restarts). A PDF is cached in memory under a key read fresh from the database on every
+request — the analysis that supersedes it, the patient record's version — so a
+correction shows on the old report at once, in every process.
 """
 
 from __future__ import annotations

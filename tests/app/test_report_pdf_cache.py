@@ -22,7 +22,7 @@ from app.models import Analysis, User
 from app.schemas.inputs import HipInputs
 from app.services import analyses, figure_cache, patients, reports, users
 from app.web.render import make_templates
-from tests.conftest import HIP_A, HIP_A_NECROSIS, ROOT
+from tests.conftest import HIP_A, HIP_A_NECROSIS, ROOT, LiveServer
 
 pytest.importorskip("weasyprint")
 
@@ -211,3 +211,26 @@ def test_damaged_entry_is_drawn_again_and_the_cache_is_bounded(db: Database,
         small.evict()
     left = {p.name for p in disk.glob("*.json")}
     assert len(left) <= 3 and "5-k.json" in left and "0-k.json" not in left
+
+
+def test_server_keeps_the_pictures_in_its_data_dir(live_server: LiveServer) -> None:
+    # over real HTTP: the app configures the disk cache at start-up
+    with live_server.api() as c:
+        pid = c.post("/api/v1/patients", json={"identifier": f"CACHE-HTTP-{id(c)}"}).json()
+        r = c.post(f"/api/v1/patients/{pid['id']}/analyses", json=HIP_A_NECROSIS)
+        assert r.status_code == 201, r.text
+        aid = r.json()["id"]
+        assert not list((live_server.data_dir / "figures").glob(f"{aid}-*.json"))
+        first = c.get(f"/api/v1/analyses/{aid}/report.pdf")
+        assert first.status_code == 200
+        (entry,) = (live_server.data_dir / "figures").glob(f"{aid}-*.json")
+        assert set(json.loads(entry.read_bytes())) == {"svg", "svg_necrosis", "map_top",
+                                                       "map_frontal"}
+        fix = c.post(f"/api/v1/patients/{pid['id']}/analyses",
+                     json={**HIP_A_NECROSIS, "ce_deg": 30.0, "previous_id": aid})
+        assert fix.status_code == 201, fix.text
+        again = c.get(f"/api/v1/analyses/{aid}/report.pdf")
+    assert "SUPERSEDED" not in " ".join(_pages(first.content))
+    pages = _pages(again.content)
+    assert len(pages) == 2
+    assert all(f"SUPERSEDED by analysis #{fix.json()['id']}" in p for p in pages)
