@@ -301,8 +301,6 @@ def report_context(session: Session, a: Analysis, user: User, *,
     the correction links — ``superseded`` (the analysis that corrects this one) and
     ``corrects`` (the one this corrects, with the inputs that changed)."""
     patient = session.get(Patient, a.patient_id) if a.patient_id is not None else None
-    results = current_results(a.inputs, a.results)
-    nec = results.get("necrosis_stress")
     superseded = corrects = None
     if a.superseded_by is not None:
         nxt = session.get(Analysis, a.superseded_by)
@@ -313,9 +311,20 @@ def report_context(session: Session, a: Analysis, user: User, *,
         corrects = {"id": a.previous_id,
                     "created_at": prev.created_at if prev is not None else None,
                     "changes": input_changes(prev.inputs, a.inputs) if prev else []}
+    return _context(a, patient=patient if user.may_see_patients else None,
+                    superseded=superseded, corrects=corrects,
+                    figures=figures_for(a, pngs=pngs, side=side_of(session, a)),
+                    author=a.author.username if a.author else "")
+
+
+def _context(a: Analysis, *, patient: Patient | None, superseded: dict[str, Any] | None,
+             corrects: dict[str, Any] | None, figures: dict[str, Any],
+             author: str) -> dict[str, Any]:
+    results = current_results(a.inputs, a.results)
+    nec = results.get("necrosis_stress")
     return {
         "analysis": a,
-        "patient": patient if user.may_see_patients else None,
+        "patient": patient,
         "inputs": input_rows(a.inputs),
         "rows": result_rows(results),
         "rows_necrosis": (result_rows(results, "necrosis_stress")
@@ -326,8 +335,8 @@ def report_context(session: Session, a: Analysis, user: User, *,
         "summary": summary(results),
         "superseded": superseded,
         "corrects": corrects,
-        "figures": figures_for(a, pngs=pngs, side=side_of(session, a)),
-        "author": a.author.username if a.author else "",
+        "figures": figures,
+        "author": author,
     }
 
 
@@ -399,25 +408,28 @@ def report_pdf(env: Environment, session: Session, a: Analysis, user: User, *,
     return bytes(pdf)
 
 
-# WeasyPrint's font configuration (fontconfig and Pango state) and the parsed report
-# stylesheet, made once per worker thread instead of once per PDF: Pango font maps are
-# not to be shared between threads, and the stylesheet never changes while we run.
-_pdf_state = threading.local()
+# WeasyPrint's font configuration (fontconfig and Pango state, with the fonts it has
+# loaded) and the parsed report stylesheet, made once per process instead of once per PDF,
+# so that the warm-up's fonts serve the first report. Pango's font map is not to be used
+# by two threads at once: PDFs are written one at a time (under the GIL they were mostly
+# one at a time already).
+_pdf_lock = threading.Lock()
+_pdf_resources_cache: dict[str, Any] = {}
 
 
 def _pdf_resources(base_dir: Path) -> tuple[Any, Any, Any]:
-    """``(url_fetcher, stylesheet, font_config)`` of this thread for ``base_dir``."""
+    """``(url_fetcher, stylesheet, font_config)`` for ``base_dir`` (hold ``_pdf_lock``)."""
     from weasyprint import CSS
     from weasyprint.text.fonts import FontConfiguration
 
     css_path = base_dir / "static" / "css" / "report.css"
     stamp = (str(base_dir), css_path.stat().st_mtime_ns)
-    cached = getattr(_pdf_state, "resources", None)
+    cached = _pdf_resources_cache.get("current")
     if cached is None or cached[0] != stamp:
         fetcher = restricted_url_fetcher(base_dir / "static")
         fonts = FontConfiguration()
         css = CSS(filename=str(css_path), url_fetcher=fetcher, font_config=fonts)
-        cached = _pdf_state.resources = (stamp, (fetcher, css, fonts))
+        cached = _pdf_resources_cache["current"] = (stamp, (fetcher, css, fonts))
     return cached[1]
 
 
@@ -430,9 +442,10 @@ def html_to_pdf(html: str, *, base_dir: Path) -> bytes:
     and written."""
     from weasyprint import HTML
 
-    fetcher, css, fonts = _pdf_resources(base_dir)
-    pdf = HTML(string=html, base_url=str(base_dir), url_fetcher=fetcher).write_pdf(
-        stylesheets=[css], font_config=fonts)
+    with _pdf_lock:
+        fetcher, css, fonts = _pdf_resources(base_dir)
+        pdf = HTML(string=html, base_url=str(base_dir), url_fetcher=fetcher).write_pdf(
+            stylesheets=[css], font_config=fonts)
     assert pdf is not None
     return bytes(pdf)
 
@@ -449,31 +462,31 @@ def warm_up(base_dir: Path, env: Environment | None = None) -> None:
     """Load WeasyPrint, its fonts and the plotting code once, so that the first report
     a clinician asks for is not the slow one (run in a background thread at start-up).
 
-    Compiles the report templates of ``env``, draws the pictures of a published hip
-    (not an analysis: nothing is cached) and writes them into a PDF with the report
-    stylesheet, which loads every font, the SVG and table code of WeasyPrint and
-    matplotlib's fonts and mathtext."""
+    With ``env``, prints the whole report of a published hip (not a stored analysis: its
+    pictures are drawn here and kept nowhere), superseded and with a patient, so that
+    every template, font, the SVG, table and page-margin code of WeasyPrint and
+    matplotlib's fonts and mathtext are loaded; else a line of text."""
     try:
-        if env is not None:
-            for name in ("report.html", "_results.html"):
-                env.get_template(name)  # compiled once, kept by Jinja
         figs = _figures_module()
-        parts = ["<p>HIPSTRESS <b>warm-up</b> 3582 m⁻²</p>"]
-        if figs is not None:
-            from app.schemas.inputs import HipInputs
-            from app.services.compute import compute
+        if env is None or figs is None:
+            html_to_pdf("<p>HIPSTRESS <b>warm-up</b> 3582 m⁻²</p>", base_dir=base_dir)
+            return
+        from datetime import UTC, datetime
 
-            inputs = HipInputs(**_WARM_UP_HIP)
-            results = compute(inputs)
-            values = inputs.model_dump(mode="json")
-            svg = figs.frontal_section_svg(values, results, with_necrosis=True)
-            uri = figs.svg_data_uri(figs.stress_map_svg(values, results, view="top",
-                                                        with_necrosis=True))
-            parts.append('<table class="results"><tr><th>R</th><td class="num">2.77</td>'
-                         f'</tr></table><section class="pictures"><div class="figures">'
-                         f'<figure>{svg}</figure></div><div class="maps"><figure>'
-                         f'<img src="{uri}"></figure></div></section>')
-        html_to_pdf("".join(parts), base_dir=base_dir)
+        from app.schemas.inputs import HipInputs
+        from app.services.compute import compute
+
+        inputs = HipInputs(**_WARM_UP_HIP)
+        results = compute(inputs)
+        now = datetime.now(UTC)
+        a = Analysis(id=0, kind="hip", inputs=inputs.model_dump(mode="json"),
+                     results=results, model_version=str(results["model_version"]),
+                     created_at=now)
+        patient = Patient(identifier="WARM-UP", name="Warm Up", side="right")
+        figures, _ = _draw(a, True, "right")
+        context = _context(a, patient=patient, superseded={"id": 1, "created_at": now},
+                           corrects=None, figures=figures, author="warm-up")
+        html_to_pdf(report_html(env, context, for_pdf=True), base_dir=base_dir)
     except Exception:  # only an optimisation; the real request will report errors
         _log.warning("report warm-up failed", exc_info=True)
 
