@@ -234,3 +234,14 @@ def test_server_keeps_the_pictures_in_its_data_dir(live_server: LiveServer) -> N
     pages = _pages(again.content)
     assert len(pages) == 2
     assert all(f"SUPERSEDED by analysis #{fix.json()['id']}" in p for p in pages)
+
+
+def test_warm_up_prints_a_whole_report_and_keeps_no_picture(
+        disk: Path, caplog: pytest.LogCaptureFixture) -> None:
+    with caplog.at_level(logging.INFO):
+        reports.warm_up(ROOT, env=_env())
+    assert not [r for r in caplog.records if r.name == "hipstress.reports"]  # no failure
+    made = [r.getMessage() for r in caplog.records if r.name == "weasyprint.progress"
+            and r.getMessage().startswith("Step 5 - Creating layout - Page")]
+    assert len(made) == 2  # the two pages of a report, not a line of text
+    assert not list(disk.glob("*.json")) and not reports._figure_cache.data
