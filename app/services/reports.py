@@ -12,6 +12,7 @@ correction shows on the old report at once, in every process.
 from __future__ import annotations
 
 import csv
+import gc
 import io
 import json
 import logging
@@ -489,6 +490,12 @@ def warm_up(base_dir: Path, env: Environment | None = None) -> None:
         html_to_pdf(report_html(env, context, for_pdf=True), base_dir=base_dir)
     except Exception:  # only an optimisation; the real request will report errors
         _log.warning("report warm-up failed", exc_info=True)
+        return
+    # Everything loaded so far (modules, fonts, templates) lives as long as the process:
+    # out of the collector's sight, a full collection no longer walks it — one fell into
+    # every second or third report, ~0.1 s each (bench/bench_pdf.py).
+    gc.collect()
+    gc.freeze()
 
 
 def export_json(public: dict[str, Any]) -> str:
