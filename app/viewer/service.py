@@ -52,7 +52,10 @@ __all__ = [
     "SceneRequest",
     "Visibility",
     "ViewerService",
+    "draw_sphere",
     "draw_stress_scene",
+    "initial_options",
+    "provisional_camera_message",
     "service_for",
     "viewer_service",
 ]
@@ -94,6 +97,12 @@ class SceneRequest:
     model, criterion : str
         The muscle model and criterion the muscle scene opens on (chosen on the muscle
         page).
+    early : bool
+        The relay connected on the browser's behalf before its viewer was ready (it sent
+        a provisional camera message, which is what makes viser report the client):
+        the stress sphere is sent alone at once, and the controls and the other nodes
+        follow the browser's own first camera message (its canvas is up by then), so
+        the first frame the browser draws has a single mesh to prepare.
     """
 
     analysis_id: int
@@ -105,6 +114,7 @@ class SceneRequest:
     caption: tuple[str, ...] = ()
     model: str = "9"
     criterion: str = "F3"
+    early: bool = False
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -197,6 +207,7 @@ class ViewerService:
         self._export_server: Any = None
         self._export_lock = threading.Lock()
         self._exports: _LRU[tuple[int, str | None, SceneOptions], bytes] = _LRU(16)
+        self._previews: _LRU[tuple[int, str | None, SceneOptions], bytes] = _LRU(cache_size)
 
     # -- life cycle -------------------------------------------------------------------
     @property
@@ -277,6 +288,18 @@ class ViewerService:
             data: bytes = server.get_scene_serializer().serialize()
             server.scene.reset()
             return data
+
+    # -- static picture -----------------------------------------------------------------
+    def preview(self, request: SceneRequest) -> bytes:
+        """PNG of the sphere the live viewer opens on, from its initial camera
+        (:mod:`app.viewer.preview`): the result page shows it until the 3D view is
+        drawn. Building it also puts the scene in the cache the websocket then uses."""
+        from app.viewer.preview import preview_png
+
+        options = initial_options(request)
+        return self._previews.get(
+            (request.analysis_id, request.side, options),
+            lambda: preview_png(self.cache.scene(request, options).scene))
 
     # -- tickets ----------------------------------------------------------------------
     def issue_ticket(self, request: SceneRequest) -> str:
@@ -361,6 +384,10 @@ def _new_private_server(host: str) -> Any:
     # The share button would open a public tunnel to this private server; hide it and
     # make the request a no-op (the relay also drops the message).
     server.gui.configure_theme(show_share_button=False, show_logo=False)
+    # No environment map in the state every client replays on connect either: the
+    # client would start loading and prefiltering the default one before its own
+    # scene turns it off.
+    server.scene.configure_environment_map(hdri=None)
     server.request_share_url = _no_share  # type: ignore[method-assign]
     # Every scene is normalised (head radius 1, centre at the origin), so one initial
     # view from above serves all; "reset view" returns to it.
@@ -410,15 +437,17 @@ class Visibility:
         }
 
 
-def draw_stress_scene(sc: Any, s: StressScene, glb: bytes, vis: Visibility) -> None:
+def draw_stress_scene(sc: Any, s: StressScene, glb: bytes, vis: Visibility, *,
+                      sphere: bool = True) -> None:
     """Add (or replace) the nodes of a stress scene in a viser ``SceneApi``.
 
     Used for a live client's ``client.scene`` and for the private export server's
     ``server.scene`` alike, so the ``.viser`` file shows what the live viewer shows.
+    ``sphere=False`` leaves the sphere node as it is (already sent with these bytes).
     """
     shown = vis.by_node()
-    # The coloured sphere: the glTF that add_mesh_trimesh would send, cached.
-    sc.add_glb("/hip/sphere", glb_data=glb, cast_shadow=False, receive_shadow=False)
+    if sphere:
+        draw_sphere(sc, glb)
     sc.add_line_segments("/hip/rim", s.rim, (25, 25, 25), thickness=0.018)
     if s.cap_outline is not None:
         sc.add_line_segments("/hip/cap_outline", s.cap_outline, (150, 20, 20),
@@ -452,6 +481,47 @@ def draw_stress_scene(sc: Any, s: StressScene, glb: bytes, vis: Visibility) -> N
                  visible=shown["/axes/acetabular_axis_label"])
 
 
+def initial_options(request: SceneRequest) -> SceneOptions:
+    """What the stress viewer opens on: the necrotic head (the patient's state) when
+    the analysis has a valid necrosis result, else the intact head."""
+    return SceneOptions(state="necrosis" if has_necrosis(request.inputs, request.results)
+                        else "intact")
+
+
+def draw_sphere(sc: Any, glb: bytes) -> None:
+    """The coloured sphere node ``/hip/sphere`` (the scene's glTF, cached with it)."""
+    sc.add_glb("/hip/sphere", glb_data=glb, cast_shadow=False, receive_shadow=False)
+
+
+#: Image size [px] of the relay's provisional camera message: no browser canvas has it.
+_PROVISIONAL_SIZE = (1, 1)
+
+
+def provisional_camera_message() -> bytes:
+    """The camera message the relay sends for a browser whose viewer is still loading.
+
+    viser builds a client's scene only after the client's first camera message; the
+    browser sends it once its bundle has run and its canvas exists. Sending the initial
+    view (:data:`~app.viewer.scene.CAMERA_POSITION` …) at once lets the scene be built
+    and sent meanwhile; the browser's own messages then replace it. Its image size
+    (:data:`_PROVISIONAL_SIZE`) tells :class:`_ClientView` it is not the browser's.
+    """
+    import msgspec
+
+    return msgspec.msgpack.encode({
+        "type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0],
+        "position": [float(v) for v in CAMERA_POSITION], "fov": float(CAMERA_FOV),
+        "near": 0.01, "far": 1000.0, "image_height": _PROVISIONAL_SIZE[1],
+        "image_width": _PROVISIONAL_SIZE[0],
+        "look_at": [float(v) for v in CAMERA_LOOK_AT],
+        "up_direction": [float(v) for v in CAMERA_UP]})
+
+
+#: How long an early connection waits for the browser's first camera message before
+#: it sends the controls and the rest of the scene anyway [s].
+_EARLY_WAIT_S = 20.0
+
+
 class _ClientView:
     """Scene nodes and controls of one browser connection."""
 
@@ -465,19 +535,48 @@ class _ClientView:
         if self.necrosis:
             peaks.append(float(request.results["necrosis_stress"]["pmax_bw"]) * factor)
         self.fixed_default = _nice_ceiling(max(peaks))
-        self.options = SceneOptions()
+        self.options = initial_options(request)
         self._lock = threading.Lock()
         self.gui: dict[str, Any] = {}
+        self._sent_glb: bytes | None = None  # the sphere bytes the client has
+        self._controls_pending = False
 
     # GUI ---------------------------------------------------------------------------
     def setup(self) -> None:
+        self.client.scene.configure_environment_map(hdri=None)
+        self.client.scene.add_light_ambient("/light/ambient", intensity=AMBIENT_INTENSITY)
+        if not self.request.early:
+            self._setup_controls()
+            return
+        # The sphere first and alone; the rest once the browser's canvas is up.
+        with contextlib.suppress(ValueError):  # the controls report it
+            glb = self.service.cache.scene(self.request, self.options).glb
+            with self.client.atomic():
+                draw_sphere(self.client.scene, glb)
+            self._sent_glb = glb
+        self._controls_pending = True
+        self.client.camera.on_update(self._on_camera)
+        timer = threading.Timer(_EARLY_WAIT_S, self._finish_setup)
+        timer.daemon = True
+        timer.start()
+
+    def _on_camera(self, camera: Any) -> None:
+        if (camera.image_width, camera.image_height) != _PROVISIONAL_SIZE:
+            self._finish_setup()  # the browser's own camera: its canvas is up
+
+    def _finish_setup(self) -> None:
+        with self._lock:
+            if not self._controls_pending:
+                return
+            self._controls_pending = False
+        self._setup_controls()
+
+    def _setup_controls(self) -> None:
         gui = self.client.gui
         gui.configure_theme(
             show_share_button=False, show_logo=False, control_width="medium",
             brand_color=(33, 102, 172),
         )
-        self.client.scene.configure_environment_map(hdri=None)
-        self.client.scene.add_light_ambient("/light/ambient", intensity=AMBIENT_INTENSITY)
         title = self.request.title or f"Analysis {self.request.analysis_id}"
         gui.add_markdown(f"**{title}** — contact stress on the articular sphere")
         g = self.gui
@@ -557,7 +656,9 @@ class _ClientView:
 
     def _draw(self, s: StressScene, glb: bytes) -> None:
         with self.client.atomic():
-            draw_stress_scene(self.client.scene, s, glb, self._visibility())
+            draw_stress_scene(self.client.scene, s, glb, self._visibility(),
+                              sphere=glb is not self._sent_glb)
+        self._sent_glb = glb
         self.scene = s
 
     def _apply_visibility(self) -> None:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import logging
 from functools import lru_cache
 from pathlib import Path
@@ -41,7 +42,12 @@ from app.services import audit
 from app.services.analyses import get_analysis_for_user
 from app.services.errors import NotFound
 from app.services.reports import side_of
-from app.viewer.service import SUBPROTOCOL, SceneRequest, service_for
+from app.viewer.service import (
+    SUBPROTOCOL,
+    SceneRequest,
+    provisional_camera_message,
+    service_for,
+)
 
 __all__ = ["router", "client_html"]
 
@@ -63,11 +69,16 @@ _RECHECK_S = 30.0  # interval of the access re-check of an open viewer connectio
 
 @lru_cache(maxsize=1)
 def client_html() -> bytes:
-    """viser's bundled single-file client (``viser/client/build/index.html``), titled."""
+    """viser's bundled single-file client (``viser/client/build/index.html``), titled,
+    with ``static/js/viewer-ready.js`` loaded first."""
     import viser
 
     page = (Path(viser.__file__).parent / "client" / "build" / "index.html").read_bytes()
-    return page.replace(b"<title>Viser</title>", b"<title>HIPSTRESS 3D viewer</title>", 1)
+    page = page.replace(b"<title>Viser</title>", b"<title>HIPSTRESS 3D viewer</title>", 1)
+    # Before viser's code: tells the result page when the sphere is drawn (it shows a
+    # static map until then); it does nothing outside a frame.
+    return page.replace(b"<head>", b'<head>\n<script src="/static/js/viewer-ready.js" defer>'
+                        b"</script>", 1)
 
 
 @lru_cache(maxsize=1)
@@ -192,6 +203,23 @@ def viewer_scene_file(
     )
 
 
+@router.get("/analyses/{analysis_id}/preview.png", name="viewer_preview")
+def viewer_preview(
+    request: Request, analysis_id: ViewerId, user: PageUser, session: SessionDep
+) -> Response:
+    """A static picture of the sphere from the viewer's initial camera, shown by the
+    result page in the viewer's place until the 3D view has drawn it."""
+    analysis = _viewable(session, analysis_id, user, "stress")
+    try:
+        data = service_for(request.app).preview(
+            _scene_request(session, analysis, "stress", user))
+    except (ValueError, KeyError, TypeError):  # a record the scene cannot be built of
+        log.exception("stress preview failed", extra={"analysis": analysis.id})
+        raise NotFound("this analysis has no stress map to show") from None
+    return Response(data, media_type="image/png",
+                    headers={"Cache-Control": "private, max-age=300"})
+
+
 @router.get("/analyses/{analysis_id}/static", response_class=HTMLResponse,
             name="viewer_static_page")
 def viewer_static_page(
@@ -280,6 +308,9 @@ async def _relay(websocket: WebSocket, analysis_id: int, kind: str) -> None:
         return
 
     service = service_for(websocket.app)
+    early = kind == "stress"  # the stress sphere is built while the browser's viewer loads
+    if early:
+        request = dataclasses.replace(request, early=True)
     try:
         ticket = await run_in_threadpool(service.issue_ticket, request)
     except Exception:  # noqa: BLE001 - viser could not start: refuse, do not crash
@@ -301,6 +332,8 @@ async def _relay(websocket: WebSocket, analysis_id: int, kind: str) -> None:
         return
 
     await websocket.accept(subprotocol=SUBPROTOCOL)
+    if early:
+        await upstream.send(provisional_camera_message())
 
     async def downstream() -> None:
         async for frame in upstream:
