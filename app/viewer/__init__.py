@@ -4,6 +4,8 @@
   stored inputs and results (mesh, per-vertex colours, rim, force, pole, axes, legend).
 - :mod:`app.viewer.service` runs the private viser server and gives each authorised
   browser connection its own scene; :mod:`app.api.routes.viewer` relays the websocket.
+- :mod:`app.viewer.preview` draws the static picture of the sphere from the viewer's
+  initial camera that the result page shows until the 3D view has drawn.
 
 :func:`lifespan_hooks` is what :func:`app.main.create_app` calls to start and stop the
 service with the application.

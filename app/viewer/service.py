@@ -12,7 +12,13 @@ connection without a valid ticket gets an empty scene.
 
 Scene descriptions (mesh, colours, geometry, and the glTF bytes of the coloured sphere)
 are cached per (analysis id, :class:`~app.viewer.scene.SceneOptions`); stored analyses
-are immutable, so the id identifies the content.
+are immutable, so the id identifies the content. The result page's static picture
+(:meth:`ViewerService.preview`) is drawn from the same cached scene, so asking for it
+also builds what the websocket sends next.
+
+First picture (issue 14): a relay connection made before the browser's viewer is ready
+(:attr:`SceneRequest.early`) gets the sphere alone at once; the controls and the other
+nodes follow the browser's own first camera message.
 """
 
 from __future__ import annotations
@@ -556,6 +562,8 @@ class _ClientView:
             self._sent_glb = glb
         self._controls_pending = True
         self.client.camera.on_update(self._on_camera)
+        # the browser's camera may have come while this ran, before the callback was on
+        self._on_camera(self.client.camera)
         timer = threading.Timer(_EARLY_WAIT_S, self._finish_setup)
         timer.daemon = True
         timer.start()

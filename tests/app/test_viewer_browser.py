@@ -182,3 +182,40 @@ def test_viewer_page_without_login_shows_no_scene(live: LiveApp, browser: Any) -
         assert page.locator("canvas").count() == 0
     finally:
         context.close()
+
+
+_PLACEHOLDER_LOADED = """() => {
+  const img = document.querySelector('#viewer-placeholder img');
+  return img !== null && img.complete && img.naturalWidth === 640;
+}"""
+
+
+def test_result_page_shows_a_static_map_until_the_3d_view_has_drawn(
+        live: LiveApp, browser: Any) -> None:
+    """The result page shows the static stress map in the viewer's place at once; the
+    viewer in the frame replaces it once it has drawn the sphere."""
+    with _logged_in_page(browser, live, viewport={"width": 1200, "height": 1000}) as page:
+        errors: list[str] = []
+        page.on("pageerror", lambda exc: errors.append(str(exc)))
+        page.goto(f"{live.base_url}/analyses/{live.other_analysis_id}",
+                  wait_until="domcontentloaded")
+        embed = page.locator("#viewer-embed")
+        placeholder = page.locator("#viewer-placeholder")
+        # nothing has been drawn in the frame yet: the static map is what is shown
+        assert "viewer-ready" not in (embed.get_attribute("class") or "")
+        placeholder.scroll_into_view_if_needed()
+        page.wait_for_function(_PLACEHOLDER_LOADED, timeout=30_000)
+        assert placeholder.is_visible()
+        shot = placeholder.screenshot()
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        (ARTIFACTS / "result-page-static-map.png").write_bytes(shot)
+        _assert_graded_map(viridis_fraction(shot))
+
+        # the viewer says it has drawn the sphere: the live view takes the place
+        page.wait_for_selector("#viewer-embed.viewer-ready", state="attached",
+                               timeout=90_000)
+        assert not placeholder.is_visible()
+        frame_el = page.locator("iframe#viewer-frame")
+        _assert_graded_map(
+            _wait_for_sphere(frame_el.screenshot, page, "result-page-after-static.png")[1])
+        assert not errors, errors

@@ -171,3 +171,15 @@ def glb_colours(glb: bytes) -> tuple[dict[str, Any], np.ndarray]:
     start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
     colours = np.frombuffer(binary, np.uint8, count=acc["count"] * 4, offset=start)
     return doc, colours.reshape(-1, 4)
+
+
+def glb_positions(glb: bytes) -> np.ndarray:
+    """POSITION (float32 VEC3) of the first primitive of a binary glTF."""
+    json_len = struct.unpack_from("<I", glb, 12)[0]
+    doc = json.loads(glb[20:20 + json_len])
+    binary = glb[20 + json_len + 8:]
+    acc = doc["accessors"][doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"]]
+    view = doc["bufferViews"][acc["bufferView"]]
+    assert acc["componentType"] == 5126 and acc["type"] == "VEC3"  # float32
+    start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+    return np.frombuffer(binary, "<f4", count=acc["count"] * 3, offset=start).reshape(-1, 3)

@@ -7,12 +7,18 @@
   force of the static optimisation).
 - ``GET /viewer/analyses/{id}/scene.viser``: the stress scene as a static file, played
   by ``GET /viewer/analyses/{id}/static`` (viser's client with ``?playbackPath=``).
+- ``GET /viewer/analyses/{id}/preview.png``: a static picture of the sphere from the
+  viewer's initial camera; the result page shows it in the frame's place until the
+  client (``static/js/viewer-ready.js``, loaded into its page) reports the sphere drawn.
 - ``WS /viewer/analyses/{id}`` (the same path: the client connects to its own URL) is
   the relay. It authenticates the connection (session cookie or API key), checks the
   Origin and the right to see the analysis *before* accepting, accepts the client's
   ``viser-v1.1.1`` subprotocol, then forwards frames both ways to the private viser
   server with a one-time ticket bound to that analysis. Refused connections get an
-  HTTP 403 at the handshake and never a scene message.
+  HTTP 403 at the handshake and never a scene message. For the stress map the relay
+  also sends a provisional camera message at once (viser builds a client's scene only
+  after its first camera message, which the browser sends seconds later, once its
+  bundle has run), so the sphere is built and on its way while the client starts.
 """
 
 from __future__ import annotations
