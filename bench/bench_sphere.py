@@ -14,10 +14,15 @@ milliseconds after the navigation start of the result page:
 (b) ``ws created``: the viewer client creates its websocket; ``first frame``: its first
     message from the server arrives (the connection is open);
 (c) ``mesh``: the websocket message that carries the sphere (``/hip/sphere``) arrives;
-(d) ``sphere``: the sphere is on the canvas — every 30 ms a probe reads the middle of
-    the WebGL drawing buffer (kept with ``preserveDrawingBuffer``, for both servers
-    alike) and waits until most of those pixels are strongly coloured (the colour map
-    or the red necrotic cap, not the white/grey background);
+(d) ``draw call``: the page issues the WebGL draw call of the sphere (the only mesh of
+    over 100,000 indices); ``sphere``: the sphere is on the canvas — every 30 ms a
+    probe reads the middle of the WebGL drawing buffer (kept with
+    ``preserveDrawingBuffer``, for both servers alike) and waits until most of those
+    pixels are strongly coloured (the colour map or the red necrotic cap, not the
+    white/grey background). The probe runs on the page's main thread, so it can see
+    the picture only once that thread is free again: work that follows the first
+    frame (new: the controls and the rest of the scene arrive after the sphere) may
+    delay the probe more than the picture;
 (e) ``3D shown``: the new page has swapped its placeholder for the 3D view.
 
 Every page view uses an analysis not shown before (the server's scene cache is cold,
@@ -62,7 +67,8 @@ VIEWPORT: Any = {"width": 1280, "height": 3200}  # the viewer is in view without
 # (timeOrigin + now), comparable between the result page and its iframe.
 PROBE = r"""(() => {
   const now = () => performance.timeOrigin + performance.now();
-  const rec = window.__hsBench = {drawn: null, placeholder: null, swapped: null};
+  const rec = window.__hsBench = {drawn: null, drawCall: null, placeholder: null,
+                                  swapped: null};
   let gl = null;
   const getContext = HTMLCanvasElement.prototype.getContext;
   HTMLCanvasElement.prototype.getContext = function (type, attrs) {
@@ -70,6 +76,15 @@ PROBE = r"""(() => {
     const c = getContext.call(this, type,
                               Object.assign({}, attrs || {}, {preserveDrawingBuffer: true}));
     if (c && (!gl || this.width * this.height >= gl.canvas.width * gl.canvas.height)) gl = c;
+    if (c && !c.__hsWrapped) {
+      // the sphere's draw call: the only mesh with over 100,000 indices (48 rings)
+      const draw = c.drawElements;
+      c.drawElements = function (mode, count, type, offset) {
+        if (rec.drawCall === null && count > 100000) rec.drawCall = now();
+        return draw.call(this, mode, count, type, offset);
+      };
+      c.__hsWrapped = true;
+    }
     return c;
   };
   const coloured = () => {
@@ -104,11 +119,12 @@ PROBE = r"""(() => {
   setTimeout(tick, 30);
 })();"""
 
-COLLECT = """() => ({drawn: window.__hsBench.drawn, placeholder: window.__hsBench.placeholder,
+COLLECT = """() => ({drawn: window.__hsBench.drawn, drawCall: window.__hsBench.drawCall,
+  placeholder: window.__hsBench.placeholder,
   swapped: window.__hsBench.swapped, origin: performance.timeOrigin})"""
 
 PHASES = (("static map", "placeholder"), ("ws created", "ws"), ("first frame", "first_frame"),
-          ("mesh", "mesh"),
+          ("mesh", "mesh"), ("draw call", "draw_call"),
           ("sphere", "drawn"), ("3D shown", "swapped"))
 
 
@@ -218,6 +234,7 @@ def _view(page: Any, server: Server, timeout_s: float = 90.0) -> dict[str, float
         if top[key] is not None:
             out[key] = top[key] - t0
     out["drawn"] = inner["drawn"] - t0
+    out["draw_call"] = inner["drawCall"] - t0 if inner["drawCall"] else None
     out["ws"] = next((t - t0 for kind, t, _ in events if kind == "created"), None)
     out["first_frame"] = next((t - t0 for kind, t, _ in events if kind == "frame"), None)
     out["mesh"] = None
