@@ -1,4 +1,4 @@
-/* Inside the 3D viewer's frame on the result page (loaded before viser's client by
+/* Inside the 3D viewer's frame on the result page (inlined before viser's client by
    app/api/routes/viewer.py): tells the page once the stress sphere is on the canvas,
    so that it swaps its static map for the live view (static/js/viewer-embed.js).
 

@@ -42,6 +42,7 @@ from sqlalchemy.orm import Session
 from starlette.websockets import WebSocketDisconnect
 
 from app.api.deps import PageUser, SessionDep, user_from_connection
+from app.core.config import BASE_DIR
 from app.core.db import get_database
 from app.models import Analysis, Patient, User
 from app.services import audit
@@ -76,15 +77,17 @@ _RECHECK_S = 30.0  # interval of the access re-check of an open viewer connectio
 @lru_cache(maxsize=1)
 def client_html() -> bytes:
     """viser's bundled single-file client (``viser/client/build/index.html``), titled,
-    with ``static/js/viewer-ready.js`` loaded first."""
+    with ``static/js/viewer-ready.js`` inlined before viser's code."""
     import viser
 
     page = (Path(viser.__file__).parent / "client" / "build" / "index.html").read_bytes()
     page = page.replace(b"<title>Viser</title>", b"<title>HIPSTRESS 3D viewer</title>", 1)
-    # Before viser's code: tells the result page when the sphere is drawn (it shows a
-    # static map until then); it does nothing outside a frame.
-    return page.replace(b"<head>", b'<head>\n<script src="/static/js/viewer-ready.js" defer>'
-                        b"</script>", 1)
+    # Tells the result page when the sphere is drawn (it shows a static map until then;
+    # it does nothing outside a frame). Inline: as a file it would hold the page's
+    # DOMContentLoaded, hence viser's start, until fetched (the page's own policy is
+    # frame-ancestors only, as viser's loader is an inline script too).
+    ready = (BASE_DIR / "static" / "js" / "viewer-ready.js").read_bytes()
+    return page.replace(b"<head>", b"<head>\n<script>" + ready + b"</script>", 1)
 
 
 @lru_cache(maxsize=1)
