@@ -168,9 +168,10 @@ def test_static_picture_of_the_sphere(live: LiveApp) -> None:
     assert res.get(f"/viewer/analyses/{live.own_analysis_id}/preview.png").status_code == 200
 
 
-def test_result_page_preloads_the_static_picture(live: LiveApp) -> None:
+def test_result_page_has_the_static_picture_after_the_frame(live: LiveApp) -> None:
     page = login(live.base_url, "clin").get(f"/analyses/{live.analysis_id}")
     assert page.status_code == 200
     src = f"/viewer/analyses/{live.analysis_id}/preview.png"
-    assert f'<link rel="preload" as="image" href="{src}"' in page.text
     assert 'id="viewer-placeholder"' in page.text and f'<img src="{src}"' in page.text
+    # the frame's page is asked for first: the viewer's start-up is the longer path
+    assert page.text.index('id="viewer-frame"') < page.text.index(f'<img src="{src}"')
