@@ -7,18 +7,25 @@
   force of the static optimisation).
 - ``GET /viewer/analyses/{id}/scene.viser``: the stress scene as a static file, played
   by ``GET /viewer/analyses/{id}/static`` (viser's client with ``?playbackPath=``).
+- ``GET /viewer/analyses/{id}/preview.png``: a static picture of the sphere from the
+  viewer's initial camera; the result page shows it in the frame's place until the
+  client (``static/js/viewer-ready.js``, loaded into its page) reports the sphere drawn.
 - ``WS /viewer/analyses/{id}`` (the same path: the client connects to its own URL) is
   the relay. It authenticates the connection (session cookie or API key), checks the
   Origin and the right to see the analysis *before* accepting, accepts the client's
   ``viser-v1.1.1`` subprotocol, then forwards frames both ways to the private viser
   server with a one-time ticket bound to that analysis. Refused connections get an
-  HTTP 403 at the handshake and never a scene message.
+  HTTP 403 at the handshake and never a scene message. For the stress map the relay
+  also sends a provisional camera message at once (viser builds a client's scene only
+  after its first camera message, which the browser sends seconds later, once its
+  bundle has run), so the sphere is built and on its way while the client starts.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import logging
 from collections.abc import Callable
 from functools import lru_cache
@@ -36,13 +43,19 @@ from sqlalchemy.orm import Session
 from starlette.websockets import WebSocketDisconnect
 
 from app.api.deps import PageUser, SessionDep, user_from_connection
+from app.core.config import BASE_DIR
 from app.core.db import get_database
 from app.models import Analysis, Patient, User
 from app.services import audit
 from app.services.analyses import get_analysis_for_user
 from app.services.errors import NotFound
 from app.services.reports import side_of
-from app.viewer.service import SUBPROTOCOL, SceneRequest, service_for
+from app.viewer.service import (
+    SUBPROTOCOL,
+    SceneRequest,
+    provisional_camera_message,
+    service_for,
+)
 
 __all__ = ["router", "client_html"]
 
@@ -64,11 +77,18 @@ _RECHECK_S = 30.0  # interval of the access re-check of an open viewer connectio
 
 @lru_cache(maxsize=1)
 def client_html() -> bytes:
-    """viser's bundled single-file client (``viser/client/build/index.html``), titled."""
+    """viser's bundled single-file client (``viser/client/build/index.html``), titled,
+    with ``static/js/viewer-ready.js`` inlined before viser's code."""
     import viser
 
     page = (Path(viser.__file__).parent / "client" / "build" / "index.html").read_bytes()
-    return page.replace(b"<title>Viser</title>", b"<title>HIPSTRESS 3D viewer</title>", 1)
+    page = page.replace(b"<title>Viser</title>", b"<title>HIPSTRESS 3D viewer</title>", 1)
+    # Tells the result page when the sphere is drawn (it shows a static map until then;
+    # it does nothing outside a frame). Inline: as a file it would hold the page's
+    # DOMContentLoaded, hence viser's start, until fetched (the page's own policy is
+    # frame-ancestors only, as viser's loader is an inline script too).
+    ready = (BASE_DIR / "static" / "js" / "viewer-ready.js").read_bytes()
+    return page.replace(b"<head>", b"<head>\n<script>" + ready + b"</script>", 1)
 
 
 @lru_cache(maxsize=1)
@@ -193,6 +213,23 @@ def viewer_scene_file(
     )
 
 
+@router.get("/analyses/{analysis_id}/preview.png", name="viewer_preview")
+def viewer_preview(
+    request: Request, analysis_id: ViewerId, user: PageUser, session: SessionDep
+) -> Response:
+    """A static picture of the sphere from the viewer's initial camera, shown by the
+    result page in the viewer's place until the 3D view has drawn it."""
+    analysis = _viewable(session, analysis_id, user, "stress")
+    try:
+        data = service_for(request.app).preview(
+            _scene_request(session, analysis, "stress", user))
+    except (ValueError, KeyError, TypeError):  # a record the scene cannot be built of
+        log.exception("stress preview failed", extra={"analysis": analysis.id})
+        raise NotFound("this analysis has no stress map to show") from None
+    return Response(data, media_type="image/png",
+                    headers={"Cache-Control": "private, max-age=300"})
+
+
 @router.get("/analyses/{analysis_id}/static", response_class=HTMLResponse,
             name="viewer_static_page")
 def viewer_static_page(
@@ -293,6 +330,9 @@ async def _relay(websocket: WebSocket, analysis_id: int, kind: str,
         return
 
     service = service_for(websocket.app)
+    early = kind == "stress"  # the stress sphere is built while the browser's viewer loads
+    if early:
+        request = dataclasses.replace(request, early=True)
     try:
         ticket = await run_in_threadpool(service.issue_ticket, request)
     except Exception:  # noqa: BLE001 - viser could not start: refuse, do not crash
@@ -314,6 +354,8 @@ async def _relay(websocket: WebSocket, analysis_id: int, kind: str,
         return
 
     await websocket.accept(subprotocol=SUBPROTOCOL)
+    if early:
+        await upstream.send(provisional_camera_message())
 
     async def downstream() -> None:
         async for frame in upstream:
