@@ -8,6 +8,7 @@ first use.
 
 from __future__ import annotations
 
+import gc
 import logging
 import threading
 from collections.abc import AsyncIterator
@@ -27,7 +28,7 @@ from app.core.db import Database
 from app.core.headers import SecurityHeadersMiddleware
 from app.core.idempotency import IdempotencyMiddleware
 from app.core.logging import RequestLogMiddleware
-from app.services import reports
+from app.services import key_cache, reports
 from app.web.activity import router as activity_router
 from app.web.admin import router as admin_router
 from app.web.archive import router as archive_pages_router
@@ -75,6 +76,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         await run_in_threadpool(db.migrate)
+        # Start-up objects (modules, mappers, the app) live as long as the process: out
+        # of the collector's sight, a full collection no longer walks them (a pause of
+        # every request in flight; measured by bench/bench_api.py).
+        gc.collect()
+        gc.freeze()
         threading.Thread(target=reports.warm_up, args=(settings.static_dir.parent,),
                          name="report-warm-up", daemon=True).start()
         _log.info("started", extra={"database": db.engine.dialect.name})
@@ -110,6 +116,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.db = db
+    app.state.api_keys = key_cache.ApiKeyCache(settings.api_key_cache_s)
+    key_cache.install(app.state.api_keys, db.session_factory)
     app.state.templates = make_templates(str(settings.templates_dir))
 
     # Innermost: it reads the session cookie; replays still get the headers and the log.

@@ -1,21 +1,35 @@
-"""HTTP load benchmark of the REST API on loopback (SQLite in a temporary directory).
+"""HTTP benchmark of the API write path: this tree against a baseline, side by side.
 
-Starts ``hipstress serve`` on a free port, then drives it with a small asyncio HTTP/1.1
-keep-alive client (light enough not to be the bottleneck) and prints:
+For each database (SQLite in a temporary directory, PostgreSQL in a fresh schema of the
+local ``test`` database) and each server size (one and two uvicorn processes) it starts
+``hipstress serve`` twice on a fresh database — once from the **baseline** (``git
+archive`` of ``--baseline``, ``main`` by default, extracted to a temporary directory) and
+once from **this tree**, both started the same way — and drives each with 32 keep-alive
+clients storing analyses (``POST /api/v1/patients/{id}/analyses``). It prints, old and
+new and their ratio:
 
-- compute-and-store (``POST /api/v1/patients/{id}/analyses``) requests/s and p50/p99
-  latency at 1 and 32 concurrent clients;
-- compute only (``POST /api/v1/compute``) for comparison;
-- report PDF time (``GET /api/v1/analyses/{id}/report.pdf``): first request of an analysis
-  (figures and PDF built) and repeated (cached).
+- server CPU per stored analysis [ms] (user + system time of the server processes over
+  the phase, from /proc; robust to other load, unlike the rates);
+- stored analyses per second, p50 and p99 latency at 32 clients;
 
-Bounded in count and time: every phase stops after ``--requests`` requests or
-``--seconds`` seconds, whichever comes first. Targets (issue 4): ≥ 300 stored analyses/s,
-p99 < 50 ms at 32 clients, PDF < 1 s.
+then, for one process of each, the stalls a probe (bench/_probe.py) saw in the same
+load: garbage-collector pauses, event-loop lag, slow COMMITs (a SQLite commit that runs
+a WAL checkpoint fsyncs), waits for SQLite's write lock, PostgreSQL pre-pings and thread
+hand-offs; and the CPU of a stored analysis split into phases (cProfile shares scaled to
+the unprofiled CPU per request, so the profiler's own overhead cancels).
+
+Targets (issue 14): ≤ 1 ms server CPU per stored analysis, ≥ 300 stored/s and
+p99 < 50 ms at 32 clients. The load generator runs on the same cores as the server(s);
+the load average before each run is printed.
+
+``--extras`` also times compute-only requests and report PDFs of this tree (the
+figures of the README's API table).
 
 Usage::
 
-    .venv/bin/python bench/bench_api.py [--requests 3000] [--seconds 20] [--json]
+    .venv/bin/python bench/bench_api.py [--requests 3000] [--seconds 15]
+        [--backends sqlite postgres] [--workers 1 2] [--baseline main] [--no-probe]
+        [--extras] [--json]
 """
 
 from __future__ import annotations
@@ -24,12 +38,17 @@ import argparse
 import asyncio
 import json
 import os
+import secrets
+import shutil
+import signal
 import socket
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -47,12 +66,26 @@ def _free_port() -> int:
 
 
 def _cpu_seconds(pid: int) -> float | None:
-    """User + system CPU time of a process [s] (Linux /proc; None elsewhere)."""
+    """User + system CPU time [s] of a process and of its live descendants (uvicorn's
+    worker processes) (Linux /proc; None elsewhere)."""
     try:
         fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     except OSError:
         return None
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    total = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    for child in _children(pid):
+        total += _cpu_seconds(child) or 0.0
+    return total
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for task in Path(f"/proc/{pid}/task").glob("*/children"):
+        try:
+            out += [int(x) for x in task.read_text().split()]
+        except OSError:
+            pass
+    return out
 
 
 def _wait_ready(base: str) -> None:
@@ -164,54 +197,279 @@ async def _load(port: int, key: str, path: str, body: bytes, clients: int, reque
     }
 
 
+PG_ADMIN_URL = "postgresql://postgres@127.0.0.1:5432/test"
+
+#: Phases of a stored analysis in the profile: label and the functions (``file suffix``,
+#: name) whose inclusive time it is. The write-path phases are inside "store service".
+PHASES: tuple[tuple[str, tuple[tuple[str, str], ...]], ...] = (
+    ("auth (API key → user)", (("services/users.py", "user_for_api_key"),
+                               ("api/deps.py", "_cached_key_user"))),
+    ("body validation", (("fastapi/dependencies/utils.py", "request_body_to_args"),)),
+    ("store service (create_analysis)", (("services/analyses.py", "create_analysis"),)),
+    ("  compute (hipmodel)", (("services/compute.py", "compute"),)),
+    ("  visibility query", (("services/patients.py", "get_patient_for_user"),)),
+    ("  ORM flush", (("orm/session.py", "flush"),)),
+    ("  statements (Session.execute)", (("orm/session.py", "execute"),)),
+    ("  audit.record", (("services/audit.py", "record"),)),
+    ("  commit", (("orm/session.py", "commit"),)),
+    ("serialisation", (("services/analyses.py", "analysis_public"),
+                       ("fastapi/routing.py", "serialize_response"))),
+)
+_TOTAL = (("protocols/http/httptools_impl.py", "run_asgi"), ("bench/_probe.py", "in_thread"))
+_TOP = ("auth (API key → user)", "body validation", "store service (create_analysis)",
+        "serialisation")
+
+
+@contextmanager
+def _database(backend: str, tmp: Path) -> Iterator[str]:
+    """A fresh database URL of ``backend`` (PostgreSQL: a schema dropped afterwards)."""
+    if backend == "sqlite":
+        yield f"sqlite:///{tmp / 'bench.db'}"
+        return
+    import psycopg
+
+    name = f"hs_bench_{secrets.token_hex(5)}"
+    with psycopg.connect(PG_ADMIN_URL, autocommit=True) as conn:
+        conn.execute(f'CREATE SCHEMA "{name}"')
+    base = PG_ADMIN_URL.replace("postgresql://", "postgresql+psycopg://", 1)
+    try:
+        yield f"{base}?options=-csearch_path%3D{name}"
+    finally:
+        with psycopg.connect(PG_ADMIN_URL, autocommit=True) as conn:
+            conn.execute(f'DROP SCHEMA IF EXISTS "{name}" CASCADE')
+
+
+def _baseline_tree(ref: str) -> Path:
+    """``git archive ref`` of this repository, extracted to a temporary directory."""
+    out = Path(tempfile.mkdtemp(prefix="hipstress-baseline-"))
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", ref], check=True,
+                             capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(out)], input=archive, check=True)
+    return out
+
+
+def _server_env(tree: Path, url: str, tmp: Path) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("HIPSTRESS_")}
+    env.update({"HIPSTRESS_DATABASE_URL": url, "HIPSTRESS_DATA_DIR": str(tmp),
+                "HIPSTRESS_LOG_LEVEL": "WARNING", "HIPSTRESS_SECRET_KEY": "b" * 40,
+                # Serve `tree`'s code (the venv's editable install may point elsewhere).
+                "PYTHONPATH": str(tree)})
+    return env
+
+
+def _store_run(tree: Path, backend: str, workers: int, clients: int, requests: int,
+               seconds: float, probe: str | None = None) -> dict[str, Any]:
+    """Start a server of ``tree`` (``hipstress serve``, or the probe) on a fresh
+    database, store analyses with ``clients`` clients, stop it; the figures."""
+    tmp = Path(tempfile.mkdtemp(prefix="hipstress-bench-"))
+    try:
+        with _database(backend, tmp) as url:
+            key = _seed(url)
+            port = _free_port()
+            env = _server_env(tree, url, tmp)
+            out_json = tmp / "probe.json"
+            if probe is None:
+                cmd = [str(Path(sys.executable).with_name("hipstress")), "serve", "--port",
+                       str(port), "--workers", str(workers)]
+            else:
+                cmd = [sys.executable, str(ROOT / "bench" / "_probe.py"), str(port),
+                       str(out_json)] + (["--profile"] if probe == "profile" else [])
+            log = open(tmp / "server.log", "wb")  # noqa: SIM115 - handed to the server
+            server = subprocess.Popen(cmd, env=env, cwd=tmp, stdout=subprocess.DEVNULL,
+                                      stderr=log)
+            try:
+                base = f"http://127.0.0.1:{port}"
+                _wait_ready(base)
+                pid = httpx.post(base + "/api/v1/patients", json={"identifier": "BENCH-1"},
+                                 headers={"X-API-Key": key}).json()["id"]
+                body = json.dumps(HIP_A).encode()
+                path = f"/api/v1/patients/{pid}/analyses"
+                asyncio.run(_load(port, key, path, body, 8, 300, 5, 201))  # warm-up
+                load = os.getloadavg()[0]
+                if probe is not None:
+                    server.send_signal(signal.SIGUSR1)
+                    time.sleep(0.2)
+                r = _measure(server.pid, port, key, path, body, clients, requests, seconds,
+                             201)
+                if probe is not None:
+                    server.send_signal(signal.SIGUSR2)
+                    time.sleep(0.2)
+                r["load_average_before"] = load
+            except Exception:
+                print((tmp / "server.log").read_text()[-3000:], file=sys.stderr)
+                raise
+            finally:
+                server.send_signal(signal.SIGINT)
+                try:
+                    server.wait(30)
+                except subprocess.TimeoutExpired:
+                    server.kill()
+                    server.wait(5)
+                log.close()
+            if probe is not None:
+                r["probe"] = json.loads(out_json.read_text())
+            return r
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _phases(profile: dict[str, list[float]], cpu_ms: float, n: int) -> dict[str, float]:
+    """Profiled inclusive time per phase [ms per request], scaled so that the profiled
+    total equals the unprofiled server CPU per request ``cpu_ms``."""
+
+    def inclusive(funcs: tuple[tuple[str, str], ...]) -> float:
+        t = 0.0
+        for key, (_calls, cum, _own) in profile.items():
+            file, _, name = key.rpartition(":")
+            if any(name == f and file.endswith(suffix) for suffix, f in funcs):
+                t += cum
+        return t
+
+    total = inclusive(_TOTAL)
+    if total <= 0:
+        return {}
+    scale = cpu_ms / (total / n * 1e3)
+    out = {label: inclusive(funcs) / n * 1e3 * scale for label, funcs in PHASES}
+    out["FastAPI, middleware, uvicorn (the rest)"] = cpu_ms - sum(out[k] for k in _TOP)
+    return out
+
+
+def _ratio(new: float, old: float) -> str:
+    return f"×{new / old:.2f}" if old else "—"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--requests", type=int, default=3000, help="max requests per phase")
-    ap.add_argument("--seconds", type=float, default=20.0, help="max seconds per phase")
-    ap.add_argument("--clients", type=int, nargs="+", default=[1, 32])
-    ap.add_argument("--pdfs", type=int, default=5, help="analyses whose PDF is timed")
-    ap.add_argument("--workers", type=int, default=1,
-                    help="uvicorn worker processes (server CPU is then not measured)")
+    ap.add_argument("--seconds", type=float, default=15.0, help="max seconds per phase")
+    ap.add_argument("--clients", type=int, default=32)
+    ap.add_argument("--backends", nargs="+", default=["sqlite", "postgres"])
+    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--baseline", default="main", help="git ref of the old implementation")
+    ap.add_argument("--no-probe", action="store_true", help="skip the stall/phase probes")
+    ap.add_argument("--extras", action="store_true",
+                    help="also compute-only and report-PDF figures of this tree")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = ap.parse_args(argv)
 
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    old_tree = _baseline_tree(args.baseline)
+    trees = {"old": old_tree, "new": ROOT}
+    out: dict[str, Any] = {"load_average_before": os.getloadavg()[0],
+                           "baseline": args.baseline, "store": [], "probes": []}
+    try:
+        for backend in args.backends:
+            for workers in args.workers:
+                row: dict[str, Any] = {"backend": backend, "workers": workers}
+                for name, tree in trees.items():
+                    row[name] = _store_run(tree, backend, workers, args.clients,
+                                           args.requests, args.seconds)
+                out["store"].append(row)
+            if not args.no_probe:
+                row = {"backend": backend}
+                for name, tree in trees.items():
+                    stalls = _store_run(tree, backend, 1, args.clients, args.requests,
+                                        args.seconds, probe="stalls")
+                    prof = _store_run(tree, backend, 1, args.clients,
+                                      min(args.requests, 1500), args.seconds,
+                                      probe="profile")
+                    cpu = next(r[name]["server_cpu_ms_per_request"] for r in out["store"]
+                               if r["backend"] == backend and r["workers"] == 1) \
+                        if 1 in args.workers else stalls["server_cpu_ms_per_request"]
+                    row[name] = {"stalls": stalls["probe"], "requests": stalls["requests"],
+                                 "phases": _phases(prof["probe"].get("profile", {}), cpu,
+                                                   prof["requests"])}
+                out["probes"].append(row)
+        if args.extras:
+            out["extras"] = _extras(args)
+    finally:
+        shutil.rmtree(old_tree, ignore_errors=True)
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    _print(out, args)
+    return 0
+
+
+def _print(out: dict[str, Any], args: argparse.Namespace) -> None:
+    print(f"HIPSTRESS API write path, {args.clients} clients storing analyses, old = "
+          f"{args.baseline}, new = this tree; {os.cpu_count()} CPUs shared with the load "
+          f"generator; load average before the run {out['load_average_before']:.2f}")
+    print(f"{'':22}{'server CPU ms/stored':>24}{'stored/s':>22}{'p50 ms':>22}"
+          f"{'p99 ms':>22}  errors")
+    for r in out["store"]:
+        o, n = r["old"], r["new"]
+        cells = []
+        for k in ("server_cpu_ms_per_request", "per_s", "p50_ms", "p99_ms"):
+            cells.append(f"{o[k]:>7.2f} → {n[k]:>7.2f} {_ratio(n[k], o[k]):>6}")
+        print(f"{r['backend']:9}{r['workers']} process(es) " + "".join(
+            f"{c:>22}" for c in cells) + f"  {o['errors']}/{n['errors']}  (load "
+            f"{o['load_average_before']:.1f}/{n['load_average_before']:.1f})")
+    for r in out["probes"]:
+        print(f"\nstalls and phases, {r['backend']}, 1 process, {args.clients} clients "
+              f"(old → new)")
+        so, sn = r["old"]["stalls"], r["new"]["stalls"]
+        no, nn = r["old"]["requests"], r["new"]["requests"]
+        for g in ("0", "1", "2"):
+            a, b = so["gc"][g], sn["gc"][g]
+            print(f"  GC gen {g}: {a['n']} → {b['n']} collections, {a['ms']:.1f} → "
+                  f"{b['ms']:.1f} ms in all, longest {a['max_ms']:.1f} → {b['max_ms']:.1f} ms")
+        a, b = so["loop"], sn["loop"]
+        print(f"  event loop late > 5 ms: {a['lag_over_5ms']} → {b['lag_over_5ms']} times, "
+              f"worst {a['max_lag_ms']:.1f} → {b['max_lag_ms']:.1f} ms")
+        a, b = so["commit"], sn["commit"]
+        print(f"  COMMIT: {a['n'] / no:.2f} → {b['n'] / nn:.2f} per request, "
+              f"{a['ms'] / no:.3f} → {b['ms'] / nn:.3f} ms per request, "
+              f"> 5 ms: {a['over_5ms']} → {b['over_5ms']}, longest {a['max_ms']:.1f} → "
+              f"{b['max_ms']:.1f} ms")
+        a, b = so["write_lock"], sn["write_lock"]
+        print(f"  SQLite write-lock wait: {a['ms'] / no:.3f} → {b['ms'] / nn:.3f} ms per "
+              f"request, longest {a['max_ms']:.1f} → {b['max_ms']:.1f} ms")
+        print(f"  pool pre-pings: {so['ping']['n'] / no:.2f} → {sn['ping']['n'] / nn:.2f} "
+              f"per request; thread hand-offs: {so['threads']['n'] / no:.2f} → "
+              f"{sn['threads']['n'] / nn:.2f} per request")
+        po, pn = r["old"]["phases"], r["new"]["phases"]
+        print("  server CPU per stored analysis by phase [ms] (cProfile shares scaled to "
+              "the unprofiled CPU; indented ones are inside the store service):")
+        for label in list(po) or list(pn):
+            print(f"    {label:42} {po.get(label, 0):7.3f} → {pn.get(label, 0):7.3f}")
+    if "extras" in out:
+        e = out["extras"]
+        print("\nthis tree, SQLite, 1 process:")
+        for r in e["compute"]:
+            print(f"  compute only, {r['clients']:>2} clients: {r['per_s']:.1f} req/s, "
+                  f"p50 {r['p50_ms']:.2f} ms, p99 {r['p99_ms']:.2f} ms, server CPU "
+                  f"{r.get('server_cpu_ms_per_request', float('nan')):.2f} ms/request")
+        print(f"  report PDF: first request {e['pdf_first_median_ms']} ms (median of 5), "
+              f"cached {e['pdf_cached_median_ms']} ms")
+
+
+def _extras(args: argparse.Namespace) -> dict[str, Any]:
+    """Compute-only rate and report PDF times of this tree (SQLite, one process)."""
     tmp = Path(tempfile.mkdtemp(prefix="hipstress-bench-"))
     url = f"sqlite:///{tmp / 'bench.db'}"
     key = _seed(url)
     port = _free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("HIPSTRESS_")}
-    env.update({"HIPSTRESS_DATABASE_URL": url, "HIPSTRESS_DATA_DIR": str(tmp),
-                "HIPSTRESS_LOG_LEVEL": "WARNING", "HIPSTRESS_SECRET_KEY": "b" * 40})
-    exe = str(Path(sys.executable).with_name("hipstress"))
-    server = subprocess.Popen([exe, "serve", "--port", str(port), "--workers",
-                               str(args.workers)], env=env, cwd=tmp,
-                              stdout=subprocess.DEVNULL, stderr=open(tmp / "server.log", "wb"))
-    out: dict[str, Any] = {"load_average_before": load, "store": [], "compute": [],
-                           "pdf": {}}
+    server = subprocess.Popen([str(Path(sys.executable).with_name("hipstress")), "serve",
+                               "--port", str(port)], env=_server_env(ROOT, url, tmp),
+                              cwd=tmp, stdout=subprocess.DEVNULL,
+                              stderr=open(tmp / "server.log", "wb"))  # noqa: SIM115
     try:
         base = f"http://127.0.0.1:{port}"
         _wait_ready(base)
         h = {"X-API-Key": key}
-        pid_for_cpu = server.pid if args.workers == 1 else 0
         pid = httpx.post(base + "/api/v1/patients", json={"identifier": "BENCH-1"},
                          headers=h).json()["id"]
         body = json.dumps(HIP_A).encode()
-        store_path = f"/api/v1/patients/{pid}/analyses"
-        asyncio.run(_load(port, key, store_path, body, 8, 200, 5, 201))  # warm-up
-        for c in args.clients:
-            out["store"].append(_measure(pid_for_cpu, port, key, store_path, body, c,
-                                         args.requests, args.seconds, 201))
-        for c in args.clients:
-            out["compute"].append(_measure(pid_for_cpu, port, key, "/api/v1/compute", body, c,
-                                           args.requests, args.seconds, 200))
+        compute = [_measure(server.pid, port, key, "/api/v1/compute", body, c,
+                            args.requests, args.seconds, 200) for c in (1, args.clients)]
         time.sleep(2)  # let the start-up warm-up of the PDF renderer finish
         first, cached = [], []
         with httpx.Client(base_url=base, headers=h, timeout=60) as c:
-            for i in range(args.pdfs):
-                a = c.post(store_path, json={**HIP_A, "ce_deg": 20.0 + i,
-                                             "necrosis": {"theta_deg": 4, "phi_deg": 180,
-                                                          "size_deg": 28}}).json()
+            for i in range(5):
+                a = c.post(f"/api/v1/patients/{pid}/analyses",
+                           json={**HIP_A, "ce_deg": 20.0 + i,
+                                 "necrosis": {"theta_deg": 4, "phi_deg": 180,
+                                              "size_deg": 28}}).json()
                 t0 = time.perf_counter()
                 r = c.get(f"/api/v1/analyses/{a['id']}/report.pdf")
                 first.append(time.perf_counter() - t0)
@@ -219,36 +477,13 @@ def main(argv: list[str] | None = None) -> int:
                 t0 = time.perf_counter()
                 c.get(f"/api/v1/analyses/{a['id']}/report.pdf").raise_for_status()
                 cached.append(time.perf_counter() - t0)
-        out["pdf"] = {"first_ms": [round(x * 1e3) for x in first],
-                      "first_median_ms": round(statistics.median(first) * 1e3),
-                      "cached_median_ms": round(statistics.median(cached) * 1e3, 1),
-                      "bytes": len(r.content)}
-    except Exception:
-        print((tmp / "server.log").read_text()[-3000:], file=sys.stderr)
-        raise
     finally:
         server.terminate()
         server.wait(15)
-    if args.json:
-        print(json.dumps(out, indent=2))
-        return 0
-    print(f"HIPSTRESS API on loopback, SQLite, {args.workers} uvicorn worker(s), "
-          f"{os.cpu_count()} CPUs, "
-          f"load average before the run {load:.2f}")
-    for title, rows in (("compute and store  POST /api/v1/patients/{id}/analyses",
-                         out["store"]), ("compute only       POST /api/v1/compute",
-                                         out["compute"])):
-        print(title)
-        for r in rows:
-            print(f"  {r['clients']:>3} clients: {r['per_s']:8.1f} req/s  p50 {r['p50_ms']:7.2f}"
-                  f" ms  p99 {r['p99_ms']:7.2f} ms  ({r['requests']} requests, "
-                  f"{r['errors']} errors; server CPU "
-                  f"{r.get('server_cpu_ms_per_request', float('nan')):.2f} ms/request)")
-    p = out["pdf"]
-    print(f"report PDF: first request {p['first_median_ms']} ms (median of "
-          f"{len(p['first_ms'])}: {p['first_ms']}), cached {p['cached_median_ms']} ms, "
-          f"{p['bytes']} bytes")
-    return 0
+        shutil.rmtree(tmp, ignore_errors=True)
+    return {"compute": compute,
+            "pdf_first_median_ms": round(statistics.median(first) * 1e3),
+            "pdf_cached_median_ms": round(statistics.median(cached) * 1e3, 1)}
 
 
 if __name__ == "__main__":

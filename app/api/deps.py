@@ -18,7 +18,9 @@ from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBea
 from sqlalchemy.orm import Session
 
 from app.core.db import get_database, get_session
+from app.core.security import hash_api_key
 from app.models import User
+from app.services.key_cache import ApiKeyCache
 from app.services.users import user_for_api_key
 
 __all__ = [
@@ -88,8 +90,29 @@ def user_from_connection(conn: HTTPConnection, session: Session) -> User | None:
         if auth[:7].lower() == "bearer ":
             key = auth[7:].strip()
     if key:
-        return user_for_api_key(session, key)
+        user, remember = _cached_key_user(conn, session, key)
+        return user if user is not None else remember(user_for_api_key(session, key))
     return _cookie_user(conn, session)
+
+
+def _cached_key_user(conn: HTTPConnection, session: Session, key: str
+                     ) -> tuple[User | None, Callable[[User | None], User | None]]:
+    """The user of ``key`` from the application's cache (``app.state.api_keys``,
+    :mod:`app.services.key_cache`) or ``None``, and the function that stores the answer
+    of a database lookup (returning it)."""
+    cache: ApiKeyCache | None = getattr(conn.app.state, "api_keys", None)
+    if cache is None:
+        return None, lambda u: u
+    key_hash = hash_api_key(key)
+    user = cache.get(session, key_hash)
+    generation = cache.generation  # read before the lookup: see ApiKeyCache.put
+
+    def remember(found: User | None) -> User | None:
+        if found is not None:
+            cache.put(key_hash, found, generation)
+        return found
+
+    return user, remember
 
 
 def _cookie_user(conn: HTTPConnection, session: Session) -> User | None:
@@ -128,7 +151,11 @@ async def get_current_user(
     key = api_key or (bearer.credentials if bearer is not None else None)
     db = get_database(request)
     if key:
-        user = await db.run(_released, session, user_for_api_key, session, key)
+        # A cached key needs no database work at all (no read transaction, no thread).
+        user, remember = _cached_key_user(request, session, key)
+        if user is None:
+            user = remember(await db.run(_released, session, user_for_api_key, session,
+                                         key))
     else:
         user = await db.run(_released, session, _cookie_user, request, session)
     if user is None:

@@ -49,6 +49,11 @@ class Settings(BaseSettings):
     login_address_lockout_s: int = Field(default=5 * 60, ge=1)
     login_hash_queue_timeout_s: float = Field(default=30.0, gt=0, description="longest wait "
                                               "for a password-hashing slot [s]")
+    api_key_cache_s: float = Field(
+        default=5.0, ge=0, le=60, description="how long [s] a process may keep using an "
+        "API key's user without looking it up again: a revoked key or deactivated "
+        "account is refused at once by the process that revoked it and within this "
+        "time by every other process; 0 looks the key up on every request")
     log_level: str = "INFO"
     log_json: bool = True
     fhir_identifier_system: str = Field(

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 from typing import Any, TypeVar
@@ -17,6 +18,7 @@ from typing import Any, TypeVar
 from fastapi.requests import HTTPConnection
 from sqlalchemy import Engine, create_engine, event, text
 from sqlalchemy.engine import make_url
+from sqlalchemy.exc import DisconnectionError
 from sqlalchemy.orm import Session, sessionmaker
 from starlette.concurrency import run_in_threadpool
 
@@ -139,6 +141,29 @@ def _sqlite_pragmas(dbapi_conn: Any, _record: Any) -> None:
     cur.close()
 
 
+#: A PostgreSQL connection idle for longer than this [s] is pinged before it is used
+#: (the server may have restarted meanwhile); a busy pool reuses its connections within
+#: milliseconds and so pings none.
+PING_IDLE_S = 1.0
+
+
+def _checked_in(_dbapi_conn: Any, record: Any) -> None:
+    record.info["checked_in_at"] = time.monotonic()
+
+
+def _ping_if_idle(dbapi_conn: Any, record: Any, _proxy: Any) -> None:
+    """Pool ``checkout`` hook: ``SELECT 1`` on a connection idle for ``PING_IDLE_S``;
+    a dead one raises ``DisconnectionError``, on which the pool opens a new connection
+    (SQLAlchemy's documented pessimistic handling, done here only when it can matter)."""
+    if time.monotonic() - record.info.get("checked_in_at", 0.0) < PING_IDLE_S:
+        return
+    try:
+        with dbapi_conn.cursor() as cur:
+            cur.execute("SELECT 1")  # the request's statements follow in its transaction
+    except Exception as exc:  # noqa: BLE001 - any failure means: not usable
+        raise DisconnectionError() from exc
+
+
 class Database:
     """Engine and session factory for one database URL.
 
@@ -152,7 +177,7 @@ class Database:
         self.url = url
         u = make_url(url)
         self.is_sqlite = u.get_backend_name() == "sqlite"
-        kwargs: dict[str, Any] = {"pool_pre_ping": not self.is_sqlite}
+        kwargs: dict[str, Any] = {}
         if self.is_sqlite:
             if u.database and u.database != ":memory:" and not u.database.startswith(
                     "file:"):
@@ -166,12 +191,21 @@ class Database:
             # clients stalled one process with 10 + 20). Overflow ones close when idle.
             kwargs["pool_size"] = 10
             kwargs["max_overflow"] = 35
+            # No ping per checkout (a round trip and a third of a request's CPU): only a
+            # connection idle for PING_IDLE_S is pinged (_ping_if_idle), one in steady
+            # use is not; a connection dropped while in use fails its request, and
+            # SQLAlchemy then replaces every older connection of the pool.
+            kwargs["pool_recycle"] = 1800
         # Error messages (and so logs) must not carry the statement's parameters: they
         # hold names, MRNs and user names (``[parameters: ...]`` in SQLAlchemy errors).
         kwargs["hide_parameters"] = True
         self.engine: Engine = create_engine(url, **kwargs)
         if self.is_sqlite:
             event.listen(self.engine, "connect", _sqlite_pragmas)
+        else:
+            event.listen(self.engine, "connect", _checked_in)  # a new one is alive
+            event.listen(self.engine, "checkin", _checked_in)
+            event.listen(self.engine, "checkout", _ping_if_idle)
         self.session_factory: sessionmaker[Session]
         if self.is_sqlite:
             cls = type("SerialWriteSession", (_SerialWriteSession,),
@@ -252,4 +286,7 @@ async def get_session(conn: HTTPConnection) -> AsyncIterator[Session]:
     try:
         yield session
     finally:
-        await db.run(session.close)
+        if session.in_transaction():  # a rollback to send (PostgreSQL: via a thread)
+            await db.run(session.close)
+        else:  # committed or never used: closing does no I/O
+            session.close()

@@ -11,13 +11,15 @@ visible to its author and to administrators.
 
 from __future__ import annotations
 
-from typing import Any
+from functools import cache
+from typing import Any, cast
 
-from sqlalchemy import Select, func, select
+from sqlalchemy import Executable, Select, Table, bindparam, exists, func, insert, select
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, make_transient_to_detached
+from sqlalchemy.orm.instrumentation import manager_of_class
 
-from app.models import Analysis, Correction, Patient, User
+from app.models import Analysis, AuditEvent, Correction, Patient, User, utcnow
 from app.schemas.inputs import HipInputs
 from app.services import audit
 from app.services.compute import compute
@@ -102,6 +104,10 @@ def create_analysis(session: Session, inputs: HipInputs, *, user: User,
         a previous analysis of another patient, a deleted patient (administrators), or a
         previous analysis that is already corrected (the message names the current one).
     """
+    if previous_id is None and commit:
+        stored = _insert_new(session, inputs, user, patient_id, channel)
+        if stored is not None:
+            return stored
     if previous_id is not None:
         prev = get_analysis_for_user(session, previous_id, user)
         if patient_id is None:
@@ -114,8 +120,7 @@ def create_analysis(session: Session, inputs: HipInputs, *, user: User,
     if patient_id is not None:
         if not user.may_see_patients:
             raise Forbidden("your role does not give access to patient records")
-        if get_patient_for_user(session, patient_id, user).is_deleted:
-            raise Conflict("the patient record is deleted; restore it before adding analyses")
+        _check_patient(session, patient_id, user)
     results = compute(inputs)
     a = Analysis(
         patient_id=patient_id,
@@ -145,6 +150,90 @@ def create_analysis(session: Session, inputs: HipInputs, *, user: User,
     if commit:
         session.commit()
     return a
+
+
+_ANALYSES = cast(Table, Analysis.__table__)
+_AUDIT = cast(Table, AuditEvent.__table__)
+#: Columns written by :func:`_insert_new`, each from the bound parameter of its name.
+_COLUMNS = ("patient_id", "kind", "inputs", "results", "model_version", "created_at",
+            "created_by")
+_AUDIT_COLUMNS = ("at", "user_id", "actor", "action", "entity", "entity_id", "channel")
+
+
+@cache
+def _insert_statement(with_patient: bool, with_audit: bool) -> Executable:
+    """``INSERT INTO analyses ... SELECT <parameters> [WHERE <the patient is live>]
+    RETURNING id`` and, with ``with_audit`` (PostgreSQL: DML in a ``WITH``), the audit row
+    in the same statement: visibility check, insert and audit in one round trip.
+
+    Built once per variant: its compiled form is cached by SQLAlchemy after the first use.
+    """
+    values = select(*(bindparam(c, type_=_ANALYSES.c[c].type) for c in _COLUMNS))
+    if with_patient:
+        values = values.where(exists().where(Patient.id == bindparam("patient_id"),
+                                             Patient.deleted_at.is_(None)))
+    ins = insert(_ANALYSES).from_select(list(_COLUMNS), values).returning(_ANALYSES.c.id)
+    if not with_audit:
+        return ins
+    new = ins.cte("new_analysis")
+    audit_values = select(
+        *(bindparam(c if c != "at" else "created_at",
+                    type_=_AUDIT.c[c].type) for c in _AUDIT_COLUMNS[:-2]),
+        new.c.id, bindparam("channel", type_=_AUDIT.c.channel.type))
+    trail = insert(_AUDIT).from_select(list(_AUDIT_COLUMNS), audit_values).cte("trail")
+    return select(new.c.id).add_cte(trail)
+
+
+def _insert_new(session: Session, inputs: HipInputs, user: User, patient_id: int | None,
+                channel: str) -> Analysis | None:
+    """Store a new (not correcting) analysis with its audit row and commit; ``None``
+    when ``patient_id`` is not a live patient (nothing stored: the caller's checks then
+    give the reason, NotFound or Conflict).
+
+    The patient's visibility is part of the INSERT (``WHERE EXISTS``), and the record is
+    built from the values sent rather than read back, so the happy path is one
+    statement (PostgreSQL) or two (SQLite, which has no DML in ``WITH``) and a commit.
+    """
+    if patient_id is not None and not user.may_see_patients:
+        raise Forbidden("your role does not give access to patient records")
+    try:
+        results = compute(inputs)
+    except Exception:
+        if patient_id is not None:  # an unknown or deleted patient is said first
+            _check_patient(session, patient_id, user)
+        raise
+    params: dict[str, Any] = {
+        "patient_id": patient_id, "kind": "hip", "inputs": inputs.model_dump(mode="json"),
+        "results": results, "model_version": str(results["model_version"]),
+        "created_at": utcnow(), "created_by": user.id,
+    }
+    pg = session.get_bind().dialect.name == "postgresql"
+    if pg:
+        params.update(user_id=user.id, actor=user.username, action="analysis.create",
+                      entity="analysis", channel=channel)
+    new_id = session.execute(_insert_statement(patient_id is not None, pg), params).scalar()
+    if new_id is None:
+        session.rollback()
+        return None
+    if not pg:
+        audit.record(session, user=user, action="analysis.create", entity="analysis",
+                     entity_id=new_id, channel=channel, at=params["created_at"])
+    session.commit()
+    # The record as a query would load it (as SQLAlchemy's loader does: a new instance
+    # and its dict filled), without the attribute events of the constructor.
+    a: Analysis = manager_of_class(Analysis).new_instance()
+    a.__dict__.update({k: v for k, v in params.items() if k in _COLUMNS}, id=new_id,
+                      previous_id=None, provenance=None,
+                      superseded_by=None,  # nothing corrects a new record yet
+                      author=user)
+    make_transient_to_detached(a)  # every column loaded, nothing pending
+    session.add(a)
+    return a
+
+
+def _check_patient(session: Session, patient_id: int, user: User) -> None:
+    if get_patient_for_user(session, patient_id, user).is_deleted:
+        raise Conflict("the patient record is deleted; restore it before adding analyses")
 
 
 def _page(session: Session, stmt: Select[Analysis], limit: int, offset: int,

@@ -22,11 +22,15 @@ __all__ = ["record", "record_access", "record_list", "recent", "AuditFilter", "s
 EXPORT_MAX_ROWS = 100_000
 
 _TABLE = cast(Table, AuditEvent.__table__)
+#: One statement for every event, its values bound at execution (building ``.values()``
+#: per call cost more than the INSERT itself).
+_INSERT = insert(_TABLE)
 
 
 def record(session: Session, *, user: User | None, action: str, entity: str | None = None,
            entity_id: int | None = None, channel: str = "web",
-           actor: str | None = None, record_count: int | None = None) -> None:
+           actor: str | None = None, record_count: int | None = None,
+           at: datetime | None = None) -> None:
     """Add an audit event (committed with the caller's transaction).
 
     Parameters
@@ -39,6 +43,8 @@ def record(session: Session, *, user: User | None, action: str, entity: str | No
         ``"web"``, ``"api"`` or ``"cli"``.
     record_count : int or None
         For a list or export: how many records it returned.
+    at : datetime, optional
+        When it happened (UTC; default now), e.g. the ``created_at`` of the record.
 
     Notes
     -----
@@ -47,13 +53,13 @@ def record(session: Session, *, user: User | None, action: str, entity: str | No
     """
     # A plain INSERT in the caller's transaction: audit rows are never read back in the
     # same request, so they need none of the ORM's bookkeeping (a second flush).
-    session.execute(insert(_TABLE).values(
-        at=utcnow(),
-        user_id=user.id if user is not None else None,
-        actor=actor or (user.username if user is not None else "system"),
-        action=action, entity=entity, entity_id=entity_id, channel=channel,
-        record_count=record_count,
-    ))
+    session.execute(_INSERT, {
+        "at": at or utcnow(),
+        "user_id": user.id if user is not None else None,
+        "actor": actor or (user.username if user is not None else "system"),
+        "action": action, "entity": entity, "entity_id": entity_id, "channel": channel,
+        "record_count": record_count,
+    })
 
 
 def record_access(session: Session, *, user: User, action: str, entity: str,

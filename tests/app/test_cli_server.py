@@ -53,9 +53,12 @@ def test_users_and_api_keys(tmp_path: Path) -> None:
     listing = _run(tmp_path, "api-keys", "list").stdout
     assert "his\t" in listing and "active" in listing and key not in listing
 
-    # the key works over HTTP until it is revoked
+    # the key works over HTTP until it is revoked (the CLI is another process: without
+    # the key cache the server refuses the key at once; with it, within its bound, which
+    # tests/app/test_key_cache.py tests)
     port = free_port()
-    env = _env(tmp_path) | {"HIPSTRESS_ADMIN_PASSWORD": "first-keeper-pw"}
+    env = _env(tmp_path) | {"HIPSTRESS_ADMIN_PASSWORD": "first-keeper-pw",
+                            "HIPSTRESS_API_KEY_CACHE_S": "0"}
     proc = subprocess.Popen([HIPSTRESS, "serve", "--port", str(port)], env=env, cwd=tmp_path,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
