@@ -76,6 +76,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         await run_in_threadpool(db.migrate)
+        db.start_checkpointer()
         # Start-up objects (modules, mappers, the app) live as long as the process: out
         # of the collector's sight, a full collection no longer walks them (a pause of
         # every request in flight; measured by bench/bench_api.py).

@@ -9,6 +9,7 @@ used as is. The schema is owned by the Alembic migrations in :mod:`app.migration
 from __future__ import annotations
 
 import os
+import select
 import threading
 import time
 from collections.abc import AsyncIterator, Callable
@@ -131,19 +132,61 @@ def _private_sqlite_file(database: str) -> None:
             os.chmod(side, 0o600)
 
 
-def _sqlite_pragmas(dbapi_conn: Any, _record: Any) -> None:
+def _sqlite_pragmas(dbapi_conn: Any, _record: Any, *, autocheckpoint: bool = True) -> None:
     cur = dbapi_conn.cursor()
     cur.execute("PRAGMA foreign_keys=ON")
     cur.execute("PRAGMA journal_mode=WAL")
-    # Durable across application crashes; a power cut may lose the last transactions.
+    # In WAL mode a commit is durable across application and OS crashes only once the
+    # WAL is synced: NORMAL syncs it at checkpoints, not at every commit, so a power cut
+    # may lose the last transactions (never corrupt the database); an application crash
+    # loses nothing.
     cur.execute("PRAGMA synchronous=NORMAL")
     cur.execute("PRAGMA busy_timeout=10000")
+    if not autocheckpoint:  # the Checkpointer thread does it
+        cur.execute("PRAGMA wal_autocheckpoint=0")
     cur.close()
 
 
+class _Checkpointer(threading.Thread):
+    """Copies the WAL into the database file every ``period`` seconds, off the request
+    path.
+
+    By default the commit that fills the WAL past 1000 pages runs the checkpoint itself:
+    it copies the pages and fsyncs the database file while holding the write lock, and
+    since SQLite work runs on the event loop, every request in flight waits (measured by
+    bench/bench_api.py: a COMMIT of 10-30 ms every few hundred). A PASSIVE checkpoint
+    from this thread (its own connection; sqlite3 releases the GIL) blocks neither
+    writers nor readers.
+    """
+
+    def __init__(self, database: str, period: float = 0.5) -> None:
+        super().__init__(name="sqlite-checkpoint", daemon=True)
+        self.database = database
+        self.period = period
+        self.stopping = threading.Event()
+
+    def run(self) -> None:
+        import sqlite3
+
+        conn = sqlite3.connect(self.database, timeout=1, check_same_thread=False)
+        try:
+            while not self.stopping.wait(self.period):
+                try:
+                    conn.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchall()
+                except sqlite3.Error:  # busy or locked: the next round will do
+                    pass
+            conn.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchall()
+        finally:
+            conn.close()
+
+    def stop(self) -> None:
+        self.stopping.set()
+        self.join(5)
+
+
 #: A PostgreSQL connection idle for longer than this [s] is pinged before it is used
-#: (the server may have restarted meanwhile); a busy pool reuses its connections within
-#: milliseconds and so pings none.
+#: (a network device may have dropped it silently); a busy pool reuses its connections
+#: within milliseconds and so pings none.
 PING_IDLE_S = 1.0
 
 
@@ -151,10 +194,23 @@ def _checked_in(_dbapi_conn: Any, record: Any) -> None:
     record.info["checked_in_at"] = time.monotonic()
 
 
-def _ping_if_idle(dbapi_conn: Any, record: Any, _proxy: Any) -> None:
-    """Pool ``checkout`` hook: ``SELECT 1`` on a connection idle for ``PING_IDLE_S``;
-    a dead one raises ``DisconnectionError``, on which the pool opens a new connection
-    (SQLAlchemy's documented pessimistic handling, done here only when it can matter)."""
+def _check_alive(dbapi_conn: Any, record: Any, _proxy: Any) -> None:
+    """Pool ``checkout`` hook in place of a pre-ping per checkout (a round trip each).
+
+    - An idle connection has nothing to read: if its socket is readable, the server has
+      closed it or sent its last words (a restart, ``pg_terminate_backend``, an idle
+      timeout) — found by a zero-timeout poll, no round trip.
+    - One idle for ``PING_IDLE_S`` is pinged as well (a silently dropped connection).
+
+    A dead one raises ``DisconnectionError``, on which the pool opens a new connection
+    (SQLAlchemy's documented pessimistic disconnect handling).
+    """
+    try:
+        readable = bool(select.select([dbapi_conn.fileno()], [], [], 0)[0])
+    except (OSError, ValueError) as exc:  # closed descriptor
+        raise DisconnectionError() from exc
+    if readable:
+        raise DisconnectionError()
     if time.monotonic() - record.info.get("checked_in_at", 0.0) < PING_IDLE_S:
         return
     try:
@@ -191,21 +247,21 @@ class Database:
             # clients stalled one process with 10 + 20). Overflow ones close when idle.
             kwargs["pool_size"] = 10
             kwargs["max_overflow"] = 35
-            # No ping per checkout (a round trip and a third of a request's CPU): only a
-            # connection idle for PING_IDLE_S is pinged (_ping_if_idle), one in steady
-            # use is not; a connection dropped while in use fails its request, and
-            # SQLAlchemy then replaces every older connection of the pool.
+            # No ping per checkout (a round trip per request): _check_alive finds closed
+            # connections without one. A connection dropped while in use fails its
+            # request, and SQLAlchemy then replaces every older connection of the pool.
             kwargs["pool_recycle"] = 1800
         # Error messages (and so logs) must not carry the statement's parameters: they
         # hold names, MRNs and user names (``[parameters: ...]`` in SQLAlchemy errors).
         kwargs["hide_parameters"] = True
         self.engine: Engine = create_engine(url, **kwargs)
+        self._checkpointer: _Checkpointer | None = None
         if self.is_sqlite:
-            event.listen(self.engine, "connect", _sqlite_pragmas)
+            event.listen(self.engine, "connect", self._on_sqlite_connect)
         else:
             event.listen(self.engine, "connect", _checked_in)  # a new one is alive
             event.listen(self.engine, "checkin", _checked_in)
-            event.listen(self.engine, "checkout", _ping_if_idle)
+            event.listen(self.engine, "checkout", _check_alive)
         self.session_factory: sessionmaker[Session]
         if self.is_sqlite:
             cls = type("SerialWriteSession", (_SerialWriteSession,),
@@ -261,8 +317,26 @@ class Database:
         except Exception:  # noqa: BLE001 - readiness must report, not raise
             return False
 
+    def _on_sqlite_connect(self, dbapi_conn: Any, record: Any) -> None:
+        _sqlite_pragmas(dbapi_conn, record, autocheckpoint=self._checkpointer is None)
+
+    def start_checkpointer(self) -> None:
+        """SQLite file: checkpoint the WAL in a background thread rather than in the
+        commits of requests (:class:`_Checkpointer`); a server does this at start-up.
+        No-op for PostgreSQL and in-memory databases."""
+        database = make_url(self.url).database
+        if (not self.is_sqlite or self._checkpointer is not None or not database
+                or database == ":memory:" or database.startswith("file:")):
+            return
+        self._checkpointer = _Checkpointer(database)
+        self._checkpointer.start()
+        self.engine.dispose()  # pooled connections reopen without the autocheckpoint
+
     def dispose(self) -> None:
-        """Close every pooled connection."""
+        """Close every pooled connection (and stop the checkpoint thread)."""
+        if self._checkpointer is not None:
+            self._checkpointer.stop()
+            self._checkpointer = None
         self.engine.dispose()
 
 
