@@ -5,15 +5,16 @@ the tree under test (this branch or the baseline), it runs the application as
 ``hipstress serve`` does (one uvicorn worker, same options) and, at shutdown (SIGINT),
 writes what it saw to ``OUT.json``:
 
-- ``gc``: collections per generation, their total and longest pause [ms];
+- ``gc``: collections per generation, their total and longest pause [ms CPU];
 - ``loop``: event-loop lag: a task sleeping 2 ms measures how late it wakes (anything
   that blocks the loop: GC, a WAL checkpoint in a commit, inline database work);
 - ``commit``: database COMMITs (count, total, longest, how many took > 5 ms: a SQLite
   commit that runs a WAL checkpoint fsyncs the database file);
 - ``write_lock``: time SQLite writers waited for the process's write lock;
 - ``ping``: PostgreSQL pool pre-pings; ``threads``: hand-offs to the thread pool;
-- with ``--profile``: cProfile of the event loop thread and of every worker thread,
-  reduced to the inclusive time of the phases of a request (bench_api.PHASES).
+- with ``--profile``: cProfile (thread CPU time) of the event loop thread and of every
+  worker thread, reduced to the inclusive time of the phases of a request
+  (bench_api.PHASES).
 
 Nothing here is imported by the application.
 """
@@ -49,10 +50,11 @@ _local = threading.local()
 def _gc_cb(phase: str, info: dict[str, Any]) -> None:
     if not _stats.get("window"):
         return
+    # CPU time: on a loaded machine the wall time of a collection is mostly preemption.
     if phase == "start":
-        _gc_t0[0] = time.perf_counter()
+        _gc_t0[0] = time.thread_time()
         return
-    ms = (time.perf_counter() - _gc_t0[0]) * 1e3
+    ms = (time.thread_time() - _gc_t0[0]) * 1e3
     g = _stats["gc"][str(info["generation"])]
     g["n"] += 1
     g["ms"] += ms
@@ -85,7 +87,7 @@ def _install(profile: bool) -> None:
     from sqlalchemy.engine.default import DefaultDialect
 
     _timed(DefaultDialect, "do_commit", "commit", slow_ms=5.0)
-    _timed(DefaultDialect, "do_ping", "ping")
+    _timed(DefaultDialect, "_do_ping_w_event", "ping")  # pool pre-ping, every dialect
     import app.core.db as db
 
     _timed(db._SerialWriteSession, "_take", "write_lock")
@@ -104,7 +106,7 @@ def _install(profile: bool) -> None:
         def in_thread(*a: Any) -> Any:
             p = getattr(_local, "profiler", None)
             if p is None:
-                p = _local.profiler = cProfile.Profile()
+                p = _local.profiler = cProfile.Profile(time.thread_time)
                 _profilers.append(p)
             p.enable()
             try:
@@ -146,7 +148,9 @@ def main() -> None:
     _install(profile)
     from app.main import app as application
 
-    main_profiler = cProfile.Profile()
+    # CPU time of the thread, not wall time: waits (network, locks, other processes
+    # on these cores) are not the request's CPU.
+    main_profiler = cProfile.Profile(time.thread_time)
     if profile:
         _profilers.append(main_profiler)
 

@@ -220,6 +220,15 @@ def _check_alive(dbapi_conn: Any, record: Any, _proxy: Any) -> None:
         raise DisconnectionError() from exc
 
 
+def _connected(session: Session, _transaction: Any, _connection: Any) -> None:
+    session.info["_connected"] = True
+
+
+def _released(session: Session, transaction: Any) -> None:
+    if transaction.parent is None:
+        session.info.pop("_connected", None)
+
+
 class Database:
     """Engine and session factory for one database URL.
 
@@ -270,6 +279,10 @@ class Database:
                                                 expire_on_commit=False)
         else:
             self.session_factory = sessionmaker(self.engine, expire_on_commit=False)
+        # Whether a session holds a connection (a transaction begun on it), so that
+        # get_session knows when closing it needs I/O (a rollback).
+        event.listen(self.session_factory, "after_begin", _connected)
+        event.listen(self.session_factory, "after_transaction_end", _released)
         self._migrated = False
         self._lock = threading.Lock()
 
@@ -360,7 +373,7 @@ async def get_session(conn: HTTPConnection) -> AsyncIterator[Session]:
     try:
         yield session
     finally:
-        if session.in_transaction():  # a rollback to send (PostgreSQL: via a thread)
+        if session.info.get("_connected"):  # a rollback to send (PostgreSQL: a thread)
             await db.run(session.close)
-        else:  # committed or never used: closing does no I/O
+        else:  # committed or never connected: closing does no I/O
             session.close()

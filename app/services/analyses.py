@@ -218,7 +218,6 @@ def _insert_new(session: Session, inputs: HipInputs, user: User, patient_id: int
     if not pg:
         audit.record(session, user=user, action="analysis.create", entity="analysis",
                      entity_id=new_id, channel=channel, at=params["created_at"])
-    session.commit()
     # The record as a query would load it (as SQLAlchemy's loader does: a new instance
     # and its dict filled), without the attribute events of the constructor.
     a: Analysis = manager_of_class(Analysis).new_instance()
@@ -227,7 +226,8 @@ def _insert_new(session: Session, inputs: HipInputs, user: User, patient_id: int
                       superseded_by=None,  # nothing corrects a new record yet
                       author=user)
     make_transient_to_detached(a)  # every column loaded, nothing pending
-    session.add(a)
+    session.add(a)  # before the commit: adding after it would begin a new transaction
+    session.commit()
     return a
 
 
