@@ -110,13 +110,17 @@ def _install(profile: bool) -> None:
                 _profilers.append(p)
             p.enable()
             try:
-                return func(*a)
+                return _work(func, *a)  # profiled as a whole: the thread's share
             finally:
                 p.disable()
 
         return await orig_run_sync(in_thread, *args, **kwargs)
 
     anyio.to_thread.run_sync = run_sync  # type: ignore[assignment]
+
+
+def _work(func: Any, *args: Any) -> Any:
+    return func(*args)
 
 
 async def _lag_monitor() -> None:

@@ -215,7 +215,7 @@ PHASES: tuple[tuple[str, tuple[tuple[str, str], ...]], ...] = (
     ("serialisation", (("services/analyses.py", "analysis_public"),
                        ("fastapi/routing.py", "serialize_response"))),
 )
-_TOTAL = (("protocols/http/httptools_impl.py", "run_asgi"), ("bench/_probe.py", "in_thread"))
+_TOTAL = (("protocols/http/httptools_impl.py", "run_asgi"), ("bench/_probe.py", "_work"))
 _TOP = ("auth (API key → user)", "body validation", "store service (create_analysis)",
         "serialisation")
 
@@ -417,7 +417,7 @@ def _print(out: dict[str, Any], args: argparse.Namespace) -> None:
         print(f"  event loop late > 5 ms: {a['lag_over_5ms']} → {b['lag_over_5ms']} times, "
               f"worst {a['max_lag_ms']:.1f} → {b['max_lag_ms']:.1f} ms")
         a, b = so["commit"], sn["commit"]
-        print(f"  COMMIT: {a['n'] / no:.2f} → {b['n'] / nn:.2f} per request, "
+        print(f"  COMMIT (wall time): {a['n'] / no:.2f} → {b['n'] / nn:.2f} per request, "
               f"{a['ms'] / no:.3f} → {b['ms'] / nn:.3f} ms per request, "
               f"> 5 ms: {a['over_5ms']} → {b['over_5ms']}, longest {a['max_ms']:.1f} → "
               f"{b['max_ms']:.1f} ms")
