@@ -68,6 +68,23 @@ def _viewer_hooks(app: FastAPI) -> list[Any]:
     return list(hooks(app)) if callable(hooks) else []
 
 
+def _freeze_heap() -> None:
+    """Move every object alive now out of the garbage collector's sight.
+
+    Start-up objects (modules, mappers, the app, WeasyPrint and matplotlib after the
+    warm-up) live as long as the process; a full collection walking them paused every
+    request in flight (bench/bench_api.py: up to 170 ms of CPU before, 47 ms with the
+    freeze after migrations only).
+    """
+    gc.collect()
+    gc.freeze()
+
+
+def _warm_up(base_dir: Any) -> None:
+    reports.warm_up(base_dir)
+    _freeze_heap()  # again: the warm-up imported the report modules
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the application (no database connection is opened until start-up)."""
     settings = settings or get_settings()
@@ -77,12 +94,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         await run_in_threadpool(db.migrate)
         db.start_checkpointer()
-        # Start-up objects (modules, mappers, the app) live as long as the process: out
-        # of the collector's sight, a full collection no longer walks them (a pause of
-        # every request in flight; measured by bench/bench_api.py).
-        gc.collect()
-        gc.freeze()
-        threading.Thread(target=reports.warm_up, args=(settings.static_dir.parent,),
+        _freeze_heap()
+        threading.Thread(target=_warm_up, args=(settings.static_dir.parent,),
                          name="report-warm-up", daemon=True).start()
         _log.info("started", extra={"database": db.engine.dialect.name})
         hooks = _viewer_hooks(app)
