@@ -394,15 +394,15 @@ def _print(out: dict[str, Any], args: argparse.Namespace) -> None:
     print(f"HIPSTRESS API write path, {args.clients} clients storing analyses, old = "
           f"{args.baseline}, new = this tree; {os.cpu_count()} CPUs shared with the load "
           f"generator; load average before the run {out['load_average_before']:.2f}")
-    print(f"{'':22}{'server CPU ms/stored':>24}{'stored/s':>22}{'p50 ms':>22}"
-          f"{'p99 ms':>22}  errors")
+    print(f"{'':22}{'server CPU ms/stored':>26}{'stored/s':>26}{'p50 ms':>26}"
+          f"{'p99 ms':>26}  errors")
     for r in out["store"]:
         o, n = r["old"], r["new"]
         cells = []
         for k in ("server_cpu_ms_per_request", "per_s", "p50_ms", "p99_ms"):
-            cells.append(f"{o[k]:>7.2f} → {n[k]:>7.2f} {_ratio(n[k], o[k]):>6}")
+            cells.append(f"{o[k]:>8.2f} → {n[k]:>8.2f} {_ratio(n[k], o[k]):>6}")
         print(f"{r['backend']:9}{r['workers']} process(es) " + "".join(
-            f"{c:>22}" for c in cells) + f"  {o['errors']}/{n['errors']}  (load "
+            f"{c:>26}" for c in cells) + f"  {o['errors']}/{n['errors']}  (load "
             f"{o['load_average_before']:.1f}/{n['load_average_before']:.1f})")
     for r in out["probes"]:
         print(f"\nstalls and phases, {r['backend']}, 1 process, {args.clients} clients "
