@@ -21,18 +21,19 @@ from starlette.concurrency import run_in_threadpool
 from starlette.middleware.sessions import SessionMiddleware
 
 from app.api.errors import install_exception_handlers
-from app.api.routes import analyses, archive, compute, docs, fhir, health, patients
+from app.api.routes import analyses, archive, compute, cup, docs, fhir, health, patients
 from app.core import limits
 from app.core.config import Settings, get_settings
 from app.core.db import Database
 from app.core.headers import SecurityHeadersMiddleware
 from app.core.idempotency import IdempotencyMiddleware
 from app.core.logging import RequestLogMiddleware
-from app.services import key_cache, reports
+from app.services import figure_cache, key_cache, reports
 from app.web.activity import router as activity_router
 from app.web.admin import router as admin_router
 from app.web.archive import router as archive_pages_router
 from app.web.batch import router as batch_router
+from app.web.cup import router as cup_router
 from app.web.help import router as help_router
 from app.web.nomograms import router as nomograms_router
 from app.web.pages import router as pages_router
@@ -71,18 +72,13 @@ def _viewer_hooks(app: FastAPI) -> list[Any]:
 def _freeze_heap() -> None:
     """Move every object alive now out of the garbage collector's sight.
 
-    Start-up objects (modules, mappers, the app, WeasyPrint and matplotlib after the
-    warm-up) live as long as the process; a full collection walking them paused every
-    request in flight (bench/bench_api.py: up to 170 ms of CPU before, 47 ms with the
-    freeze after migrations only).
+    Start-up objects (modules, mappers, the app) live as long as the process; a full
+    collection walking them paused every request in flight (bench/bench_api.py,
+    PostgreSQL: up to 157 ms of CPU per full collection before, 2.3 ms with the heap
+    frozen after the migrations and again after the report warm-up).
     """
     gc.collect()
     gc.freeze()
-
-
-def _warm_up(base_dir: Any) -> None:
-    reports.warm_up(base_dir)
-    _freeze_heap()  # again: the warm-up imported the report modules
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -95,7 +91,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         await run_in_threadpool(db.migrate)
         db.start_checkpointer()
         _freeze_heap()
-        threading.Thread(target=_warm_up, args=(settings.static_dir.parent,),
+        # pictures of stored analyses, drawn once and kept across restarts
+        figure_cache.configure(settings.data_dir)
+        # (the warm-up freezes the heap again when it is done: reports.warm_up)
+        threading.Thread(target=reports.warm_up, args=(settings.static_dir.parent,),
+                         kwargs={"env": app.state.templates.env},
                          name="report-warm-up", daemon=True).start()
         _log.info("started", extra={"database": db.engine.dialect.name})
         hooks = _viewer_hooks(app)
@@ -151,6 +151,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.include_router(health.router)
     app.include_router(compute.router)
+    app.include_router(cup.router)
     app.include_router(patients.router)
     app.include_router(analyses.router)
     app.include_router(archive.router)
@@ -163,7 +164,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if exc.name != "app.api.routes.viewer":
             raise
     else:
+        from app.api.routes.viewer_activity import router as viewer_activity_router
+
         app.include_router(viewer_router)
+        app.include_router(viewer_activity_router)
     # ----------------------------------------------------------------------------------
     app.include_router(admin_router)
     app.include_router(pages_router)
@@ -176,6 +180,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(batch_router)
     app.include_router(nomograms_router)
     app.include_router(activity_router)
+    app.include_router(cup_router)
     app.mount("/static", StaticFiles(directory=str(settings.static_dir)), name="static")
     return app
 

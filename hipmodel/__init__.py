@@ -6,13 +6,16 @@ See ``docs/models.md`` for the equations and their validity, and
 """
 
 from hipmodel.analysis import (
+    BATCH_REASONS,
     BatchResult,
+    BatchStress,
     HipAnalysis,
     NecroticCap,
     analyse_batch,
     analyse_force,
     analyse_hip,
 )
+from hipmodel.cup import CupHole, CupResult, cup_stress, cup_stress_single
 from hipmodel.force import ForceResult, resultant_force
 from hipmodel.indices import Classification, Criterion, classify
 from hipmodel.necrosis import NecrosisResult, necrosis_stress, necrosis_stress_numerical
@@ -30,9 +33,13 @@ MODEL_VERSION = "hipstress-models 1.1.0"
 
 __all__ = [
     "MODEL_VERSION",
+    "BATCH_REASONS",
     "BatchResult",
+    "BatchStress",
     "Classification",
     "Criterion",
+    "CupHole",
+    "CupResult",
     "ForceResult",
     "HipAnalysis",
     "InputRangeError",
@@ -48,6 +55,8 @@ __all__ = [
     "classify",
     "contact_stress",
     "contact_stress_frontal",
+    "cup_stress",
+    "cup_stress_single",
     "necrosis_stress",
     "necrosis_stress_numerical",
     "pelvic_to_acetabular",

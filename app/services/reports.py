@@ -1,13 +1,18 @@
 """Presentation of a stored analysis: result rows, figures, printable report, PDF and the
 JSON/CSV files that other programs read.
 
-Everything here is derived from the stored record; figures and PDFs are cached per
-analysis id, which is safe because analyses never change.
+Everything here is derived from the stored record. The pictures depend only on what an
+analysis can never change (inputs, results, model version) and the hip's side, and are
+drawn once (memory, and the disk cache of :mod:`app.services.figure_cache` that survives
+restarts). A PDF is cached in memory under a key read fresh from the database on every
+request — the analysis that supersedes it, the patient record's version — so a
+correction shows on the old report at once, in every process.
 """
 
 from __future__ import annotations
 
 import csv
+import gc
 import io
 import json
 import logging
@@ -24,6 +29,7 @@ from sqlalchemy.orm import Session, object_session
 from app.core.csvsafe import csv_cell
 from app.core.formatting import fmt_quantity
 from app.models import Analysis, Patient, User
+from app.services import figure_cache
 from app.services.readings import current_results, summary
 
 __all__ = [
@@ -170,9 +176,10 @@ def _figures_module() -> Any:
     return figures
 
 
-def _figure_key(a: Analysis, pngs: bool, side: str | None) -> tuple[Any, ...]:
-    # The pictures follow from the inputs, the model version and the hip's side alone.
-    return (json.dumps(a.inputs, sort_keys=True), a.model_version, pngs, side)
+def _figure_key(a: Analysis, pngs: bool, side: str | None) -> str:
+    # The pictures follow from the inputs and results, the model version, the drawing
+    # code and the hip's side alone (app.services.figure_cache).
+    return figure_cache.figure_key(a.id, a.inputs, a.results, a.model_version, side, pngs)
 
 
 def side_of(session: Session | None, a: Analysis) -> str | None:
@@ -184,21 +191,60 @@ def side_of(session: Session | None, a: Analysis) -> str | None:
     return side if side in ("left", "right") else None
 
 
+# Keys being drawn now: a second request for them waits for the first drawing instead of
+# drawing again (a prefetch and the report it prepares for often meet here).
+_drawing: dict[str, threading.Event] = {}
+_drawing_lock = threading.Lock()
+
+
 def figures_for(a: Analysis, *, pngs: bool = False, side: str | None = None) -> dict[str, Any]:
     """Frontal-plane drawings (inline SVG; intact and, with necrosis, necrotic) and, with
     ``pngs``, the top and frontal stress maps as SVG ``data:`` URIs (``map_top``,
     ``map_frontal``: vector graphics with real text, so the PDF keeps it). ``side`` is the
     patient's hip: a left hip is drawn mirrored, None in the right-hip convention with a
-    note. Missing pieces are ``None`` (the page says so) rather than an error."""
+    note. Missing pieces are ``None`` (the page says so) rather than an error.
+
+    Drawn once per analysis and side: kept in memory and, when the app configured one,
+    in the disk cache of :mod:`app.services.figure_cache` (which survives restarts)."""
     key = _figure_key(a, pngs, side)
-    cached = _figure_cache.get(key)
-    if cached is not None:
-        return dict(cached)
+    while True:
+        cached = _figure_cache.get(key)
+        if cached is not None:
+            return dict(cached)
+        disk = figure_cache.active()
+        stored = disk.get(key) if disk is not None else None
+        if stored is not None:
+            _figure_cache.put(key, stored)
+            return dict(stored)
+        with _drawing_lock:
+            busy = _drawing.get(key)
+            if busy is None:
+                done = _drawing[key] = threading.Event()
+        if busy is None:
+            break
+        busy.wait(60)  # then look again (a failed drawing leaves nothing: draw here)
+        if not busy.is_set():
+            return _draw(a, pngs, side)[0]
+    try:
+        out, complete = _draw(a, pngs, side)
+        if complete:
+            _figure_cache.put(key, dict(out))
+            if disk is not None:
+                disk.put(key, out)
+        return out
+    finally:
+        with _drawing_lock:
+            _drawing.pop(key, None)
+        done.set()
+
+
+def _draw(a: Analysis, pngs: bool, side: str | None) -> tuple[dict[str, Any], bool]:
+    """The pictures, and whether all of them could be drawn (only then are they kept)."""
     out: dict[str, Any] = {"svg": None, "svg_necrosis": None, "map_top": None,
                            "map_frontal": None}
     figs = _figures_module()
     if figs is None:
-        return out
+        return out, False
     nec = a.results.get("necrosis_stress") or {}
     with_nec = bool(nec.get("valid"))
     try:
@@ -214,8 +260,8 @@ def figures_for(a: Analysis, *, pngs: bool = False, side: str | None = None) -> 
                 out[f"map_{view}"] = figs.svg_data_uri(svg)
     except Exception:  # a broken figure must not hide the numbers
         _log.exception("figure rendering failed", extra={"analysis_id": a.id})
-    _figure_cache.put(key, dict(out))
-    return out
+        return out, False
+    return out, True
 
 
 _prefetcher = ThreadPoolExecutor(max_workers=1, thread_name_prefix="figure-prefetch")
@@ -256,8 +302,6 @@ def report_context(session: Session, a: Analysis, user: User, *,
     the correction links — ``superseded`` (the analysis that corrects this one) and
     ``corrects`` (the one this corrects, with the inputs that changed)."""
     patient = session.get(Patient, a.patient_id) if a.patient_id is not None else None
-    results = current_results(a.inputs, a.results)
-    nec = results.get("necrosis_stress")
     superseded = corrects = None
     if a.superseded_by is not None:
         nxt = session.get(Analysis, a.superseded_by)
@@ -268,9 +312,20 @@ def report_context(session: Session, a: Analysis, user: User, *,
         corrects = {"id": a.previous_id,
                     "created_at": prev.created_at if prev is not None else None,
                     "changes": input_changes(prev.inputs, a.inputs) if prev else []}
+    return _context(a, patient=patient if user.may_see_patients else None,
+                    superseded=superseded, corrects=corrects,
+                    figures=figures_for(a, pngs=pngs, side=side_of(session, a)),
+                    author=a.author.username if a.author else "")
+
+
+def _context(a: Analysis, *, patient: Patient | None, superseded: dict[str, Any] | None,
+             corrects: dict[str, Any] | None, figures: dict[str, Any],
+             author: str) -> dict[str, Any]:
+    results = current_results(a.inputs, a.results)
+    nec = results.get("necrosis_stress")
     return {
         "analysis": a,
-        "patient": patient if user.may_see_patients else None,
+        "patient": patient,
         "inputs": input_rows(a.inputs),
         "rows": result_rows(results),
         "rows_necrosis": (result_rows(results, "necrosis_stress")
@@ -281,8 +336,8 @@ def report_context(session: Session, a: Analysis, user: User, *,
         "summary": summary(results),
         "superseded": superseded,
         "corrects": corrects,
-        "figures": figures_for(a, pngs=pngs, side=side_of(session, a)),
-        "author": a.author.username if a.author else "",
+        "figures": figures,
+        "author": author,
     }
 
 
@@ -354,27 +409,93 @@ def report_pdf(env: Environment, session: Session, a: Analysis, user: User, *,
     return bytes(pdf)
 
 
+# WeasyPrint's font configuration (fontconfig and Pango state, with the fonts it has
+# loaded) and the parsed report stylesheet, made once per process instead of once per PDF,
+# so that the warm-up's fonts serve the first report. Pango's font map is not to be used
+# by two threads at once: PDFs are written one at a time (under the GIL they were mostly
+# one at a time already).
+_pdf_lock = threading.Lock()
+_pdf_resources_cache: dict[str, Any] = {}
+
+
+def _pdf_resources(base_dir: Path) -> tuple[Any, Any, Any]:
+    """``(url_fetcher, stylesheet, font_config)`` for ``base_dir`` (hold ``_pdf_lock``)."""
+    from weasyprint import CSS
+    from weasyprint.text.fonts import FontConfiguration
+
+    css_path = base_dir / "static" / "css" / "report.css"
+    stamp = (str(base_dir), css_path.stat().st_mtime_ns)
+    cached = _pdf_resources_cache.get("current")
+    if cached is None or cached[0] != stamp:
+        fetcher = restricted_url_fetcher(base_dir / "static")
+        fonts = FontConfiguration()
+        css = CSS(filename=str(css_path), url_fetcher=fetcher, font_config=fonts)
+        cached = _pdf_resources_cache["current"] = (stamp, (fetcher, css, fonts))
+    return cached[1]
+
+
 def html_to_pdf(html: str, *, base_dir: Path) -> bytes:
     """``html`` (a report) as PDF with the report stylesheet, fetching nothing but the
-    files of ``base_dir/static`` and ``data:`` URIs (:func:`restricted_url_fetcher`)."""
-    from weasyprint import CSS, HTML
+    files of ``base_dir/static`` and ``data:`` URIs (:func:`restricted_url_fetcher`).
 
-    fetcher = restricted_url_fetcher(base_dir / "static")
-    css = CSS(filename=str(base_dir / "static" / "css" / "report.css"), url_fetcher=fetcher)
-    pdf = HTML(string=html, base_url=str(base_dir), url_fetcher=fetcher).write_pdf(
-        stylesheets=[css])
+    One WeasyPrint pass: the document is parsed, laid out once (two pages, no
+    repagination: the page counters sit in margin boxes, laid out after pagination)
+    and written."""
+    from weasyprint import HTML
+
+    with _pdf_lock:
+        fetcher, css, fonts = _pdf_resources(base_dir)
+        pdf = HTML(string=html, base_url=str(base_dir), url_fetcher=fetcher).write_pdf(
+            stylesheets=[css], font_config=fonts)
     assert pdf is not None
     return bytes(pdf)
 
 
-def warm_up(base_dir: Path) -> None:
-    """Load WeasyPrint, its fonts and the plotting module once, so that the first report
-    a clinician asks for is not the slow one (run in a background thread at start-up)."""
+#: Hip A of the spec (§9) with a necrosis: the warm-up draws all four pictures.
+_WARM_UP_HIP: dict[str, Any] = {
+    "l_mm": 199.1, "c_mm": 60.9, "h_mm": 143.1, "z_mm": 60.6, "x_mm": 17.4, "r_mm": 22.5,
+    "ce_deg": 32.0, "weight_kg": 70.0,
+    "necrosis": {"theta_deg": 4.0, "phi_deg": 180.0, "size_deg": 28.0},
+}
+
+
+def warm_up(base_dir: Path, env: Environment | None = None) -> None:
+    """Load WeasyPrint, its fonts and the plotting code once, so that the first report
+    a clinician asks for is not the slow one (run in a background thread at start-up).
+
+    With ``env``, prints the whole report of a published hip (not a stored analysis: its
+    pictures are drawn here and kept nowhere), superseded and with a patient, so that
+    every template, font, the SVG, table and page-margin code of WeasyPrint and
+    matplotlib's fonts and mathtext are loaded; else a line of text."""
     try:
-        html_to_pdf("<p>HIPSTRESS <b>warm-up</b> 3582 m⁻²</p>", base_dir=base_dir)
-        _figures_module()
+        figs = _figures_module()
+        if env is None or figs is None:
+            html_to_pdf("<p>HIPSTRESS <b>warm-up</b> 3582 m⁻²</p>", base_dir=base_dir)
+            return
+        from datetime import UTC, datetime
+
+        from app.schemas.inputs import HipInputs
+        from app.services.compute import compute
+
+        inputs = HipInputs(**_WARM_UP_HIP)
+        results = compute(inputs)
+        now = datetime.now(UTC)
+        a = Analysis(id=0, kind="hip", inputs=inputs.model_dump(mode="json"),
+                     results=results, model_version=str(results["model_version"]),
+                     created_at=now)
+        patient = Patient(identifier="WARM-UP", name="Warm Up", side="right")
+        figures, _ = _draw(a, True, "right")
+        context = _context(a, patient=patient, superseded={"id": 1, "created_at": now},
+                           corrects=None, figures=figures, author="warm-up")
+        html_to_pdf(report_html(env, context, for_pdf=True), base_dir=base_dir)
     except Exception:  # only an optimisation; the real request will report errors
         _log.warning("report warm-up failed", exc_info=True)
+        return
+    # Everything loaded so far (modules, fonts, templates) lives as long as the process:
+    # out of the collector's sight, a full collection no longer walks it — one fell into
+    # every second or third report, ~0.1 s each (bench/bench_pdf.py).
+    gc.collect()
+    gc.freeze()
 
 
 def export_json(public: dict[str, Any]) -> str:

@@ -24,6 +24,7 @@ from app.api.deps import PageUser
 from app.services.errors import NotFound
 from app.web.pages import HIP_FIELDS, OPTIONAL_FIELDS, form_fields
 from app.web.render import render
+from hipmodel.cup import REASONS as CUP_REASONS
 from hipmodel.force import resultant_force
 from hipmodel.indices import (
     CARTILAGE_DAMAGE_THRESHOLD_PA,
@@ -36,9 +37,11 @@ from hipmodel.indices import (
     classify,
 )
 from hipmodel.muscles import REFERENCE_PELVIS_M
+from hipmodel.stress import MIN_FUNCTIONAL_ANGLE_DEG
 from hipmodel.validation import PARAMETERS
 
-__all__ = ["router", "INPUT_HELP", "DOMAIN_ERRORS", "REFERENCES", "MODELS_DOC", "schematic_for"]
+__all__ = ["router", "INPUT_HELP", "PATIENT_HELP", "DOMAIN_ERRORS", "REFERENCES", "MODELS_DOC",
+           "schematic_for"]
 
 router = APIRouter(include_in_schema=False)
 
@@ -83,6 +86,32 @@ INPUT_HELP: dict[str, str] = {
                 "measured elsewhere, instead of the reduction model).",
     "theta_r_deg": "Inclination of that given force from the vertical, positive "
                    "laterally (API only).",
+}
+
+#: What each field of the patient record is for; constraints are read from
+#: :class:`app.services.patients.PatientData` by :func:`_patient_help`.
+PATIENT_HELP: dict[str, tuple[str, str]] = {
+    "identifier": ("Identifier (MRN)",
+                   "The hospital's medical record number. Required and unique: two "
+                   "records cannot share it, whatever the letter case (\"ab12\" and "
+                   "\"AB12\" are the same patient). In FHIR exports it is the Patient "
+                   "identifier, in the namespace the administrator configured."),
+    "name": ("Name",
+             "The patient's name as the hospital writes it. Optional. The search finds it "
+             "without accents or letter case (\"ziga\" finds \"Žiga\")."),
+    "sex": ("Sex",
+            "Administrative sex, as in the hospital record (FHIR Patient.gender). "
+            "Optional; it does not enter any computation."),
+    "birth_date": ("Birth date",
+                   "Optional; shown on the record and the report, exported as "
+                   "FHIR Patient.birthDate. It does not enter any computation."),
+    "side": ("Hip examined",
+             "The side of the analysed hip. The models are formulated for a right hip; a "
+             "left hip is analysed the same way and its figures and 3D view are drawn "
+             "mirrored, labelled L/R. Unset, pictures say \"right-hip convention (side "
+             "not recorded)\". Exported as the SNOMED CT laterality of the results."),
+    "notes": ("Notes",
+              "Free text for the clinical team (API and archive files)."),
 }
 
 _SYMBOLS = {n: (s, lab) for n, s, lab in HIP_FIELDS + OPTIONAL_FIELDS} | {
@@ -182,6 +211,10 @@ DOMAIN_ERRORS = [
     ("force_outside_acetabulum", "The resultant force points out of the acetabular "
      "hemisphere (ϑ_CE + ϑ_R ≤ 0): the cosine model cannot carry it.",
      "3. Contact stress: the cosine model"),
+    ("weight_bearing_area_too_small", "The weight-bearing area is a band narrower than "
+     f"a functional angle ϑ_F of {MIN_FUNCTIONAL_ANGLE_DEG:g}° (in the frontal plane: "
+     "ϑ_CE + ϑ_R below about 3.3°): the thin-layer cosine model does not describe so "
+     "narrow a contact, so no stress is given.", "3. Contact stress: the cosine model"),
     ("cap_beyond_lateral_rim", "The necrotic cap leaves the acetabular hemisphere (for a "
      "lateral cap ϑ_N + ϑ_0 > ϑ_CE): the necrotic head is not evaluated.",
      "4. Necrosis of the femoral head"),
@@ -190,6 +223,10 @@ DOMAIN_ERRORS = [
     ("no_solution", "No stress pole balances the force with this cap, even after the "
      "numerical check: the necrotic head is not evaluated.",
      "4. Necrosis of the femoral head"),
+    # the physiognomic cup (research page; docs/cup.md), its texts from the model itself
+    *((code, CUP_REASONS[code][0].upper() + CUP_REASONS[code][1:] + ".", None)
+      for code in ("hole_beyond_rim", "hole_crosses_loaded_border",
+                   "medial_direction_along_axis")),
 ]
 
 #: Literature the models and the reading rest on (docs/models.md, References).
@@ -225,6 +262,31 @@ def _criteria() -> list[dict[str, Any]]:
     return out
 
 
+def _patient_help() -> list[dict[str, Any]]:
+    """One entry per field of the patient record, with the constraints the service
+    enforces (length, choices, date range) read from its model."""
+    import typing
+
+    from app.services.patients import PatientData
+
+    out = []
+    for name, info in PatientData.model_fields.items():
+        label, how = PATIENT_HELP[name]
+        rules = []
+        for meta in info.metadata:
+            if getattr(meta, "max_length", None):
+                rules.append(f"up to {meta.max_length} characters")
+        choices = [a for a in typing.get_args(info.annotation) if a is not type(None)]
+        literals = [v for a in choices for v in typing.get_args(a)] or None
+        if literals and all(isinstance(v, str) for v in literals):
+            rules.append("one of " + ", ".join(literals))
+        if name == "birth_date":
+            rules.append("1890-01-01 to today")
+        out.append({"name": name, "label": label, "how": how,
+                    "required": info.is_required(), "rules": "; ".join(rules)})
+    return out
+
+
 @lru_cache(maxsize=1)
 def _content() -> dict[str, Any]:
     inputs = []
@@ -232,7 +294,8 @@ def _content() -> dict[str, Any]:
         p = PARAMETERS[f["name"]]
         inputs.append({**f, "how": INPUT_HELP[f["name"]], "parameter": p.label,
                        "api_only": f["name"] in ("force_bw", "theta_r_deg")})
-    return {"inputs": inputs, "results": _result_help(), "criteria": _criteria(),
+    return {"inputs": inputs, "patient_fields": _patient_help(), "results": _result_help(),
+            "criteria": _criteria(),
             "domain_errors": DOMAIN_ERRORS, "references": REFERENCES,
             "disclaimer": DISCLAIMER, "ce_dysplastic": f"{CE_DYSPLASTIC_DEG:g}",
             "ce_borderline": f"{CE_BORDERLINE_DEG:g}"}
