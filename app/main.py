@@ -8,6 +8,7 @@ first use.
 
 from __future__ import annotations
 
+import gc
 import logging
 import threading
 from collections.abc import AsyncIterator
@@ -27,7 +28,7 @@ from app.core.db import Database
 from app.core.headers import SecurityHeadersMiddleware
 from app.core.idempotency import IdempotencyMiddleware
 from app.core.logging import RequestLogMiddleware
-from app.services import figure_cache, reports
+from app.services import figure_cache, key_cache, reports
 from app.web.activity import router as activity_router
 from app.web.admin import router as admin_router
 from app.web.archive import router as archive_pages_router
@@ -68,6 +69,18 @@ def _viewer_hooks(app: FastAPI) -> list[Any]:
     return list(hooks(app)) if callable(hooks) else []
 
 
+def _freeze_heap() -> None:
+    """Move every object alive now out of the garbage collector's sight.
+
+    Start-up objects (modules, mappers, the app) live as long as the process; a full
+    collection walking them paused every request in flight (bench/bench_api.py,
+    PostgreSQL: up to 157 ms of CPU per full collection before, 2.3 ms with the heap
+    frozen after the migrations and again after the report warm-up).
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """Build the application (no database connection is opened until start-up)."""
     settings = settings or get_settings()
@@ -76,8 +89,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         await run_in_threadpool(db.migrate)
+        db.start_checkpointer()
+        _freeze_heap()
         # pictures of stored analyses, drawn once and kept across restarts
         figure_cache.configure(settings.data_dir)
+        # (the warm-up freezes the heap again when it is done: reports.warm_up)
         threading.Thread(target=reports.warm_up, args=(settings.static_dir.parent,),
                          kwargs={"env": app.state.templates.env},
                          name="report-warm-up", daemon=True).start()
@@ -114,6 +130,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.db = db
+    app.state.api_keys = key_cache.ApiKeyCache(settings.api_key_cache_s)
+    key_cache.install(app.state.api_keys, db.session_factory)
     app.state.templates = make_templates(str(settings.templates_dir))
 
     # Innermost: it reads the session cookie; replays still get the headers and the log.

@@ -9,7 +9,9 @@ used as is. The schema is owned by the Alembic migrations in :mod:`app.migration
 from __future__ import annotations
 
 import os
+import select
 import threading
+import time
 from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 from typing import Any, TypeVar
@@ -17,6 +19,7 @@ from typing import Any, TypeVar
 from fastapi.requests import HTTPConnection
 from sqlalchemy import Engine, create_engine, event, text
 from sqlalchemy.engine import make_url
+from sqlalchemy.exc import DisconnectionError
 from sqlalchemy.orm import Session, sessionmaker
 from starlette.concurrency import run_in_threadpool
 
@@ -129,14 +132,101 @@ def _private_sqlite_file(database: str) -> None:
             os.chmod(side, 0o600)
 
 
-def _sqlite_pragmas(dbapi_conn: Any, _record: Any) -> None:
+def _sqlite_pragmas(dbapi_conn: Any, _record: Any, *, autocheckpoint: bool = True) -> None:
     cur = dbapi_conn.cursor()
     cur.execute("PRAGMA foreign_keys=ON")
     cur.execute("PRAGMA journal_mode=WAL")
-    # Durable across application crashes; a power cut may lose the last transactions.
+    # In WAL mode a commit is durable across application and OS crashes only once the
+    # WAL is synced: NORMAL syncs it at checkpoints, not at every commit, so a power cut
+    # may lose the last transactions (never corrupt the database); an application crash
+    # loses nothing.
     cur.execute("PRAGMA synchronous=NORMAL")
     cur.execute("PRAGMA busy_timeout=10000")
+    if not autocheckpoint:  # the Checkpointer thread does it
+        cur.execute("PRAGMA wal_autocheckpoint=0")
     cur.close()
+
+
+class _Checkpointer(threading.Thread):
+    """Copies the WAL into the database file every ``period`` seconds, off the request
+    path.
+
+    By default the commit that fills the WAL past 1000 pages runs the checkpoint itself:
+    it copies the pages and fsyncs the database file while holding the write lock, and
+    since SQLite work runs on the event loop, every request in flight waits (measured by
+    bench/bench_api.py: a COMMIT of 10-30 ms every few hundred). A PASSIVE checkpoint
+    from this thread (its own connection; sqlite3 releases the GIL) blocks neither
+    writers nor readers.
+    """
+
+    def __init__(self, database: str, period: float = 0.5) -> None:
+        super().__init__(name="sqlite-checkpoint", daemon=True)
+        self.database = database
+        self.period = period
+        self.stopping = threading.Event()
+
+    def run(self) -> None:
+        import sqlite3
+
+        conn = sqlite3.connect(self.database, timeout=1, check_same_thread=False)
+        try:
+            while not self.stopping.wait(self.period):
+                try:
+                    conn.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchall()
+                except sqlite3.Error:  # busy or locked: the next round will do
+                    pass
+            conn.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchall()
+        finally:
+            conn.close()
+
+    def stop(self) -> None:
+        self.stopping.set()
+        self.join(5)
+
+
+#: A PostgreSQL connection idle for longer than this [s] is pinged before it is used
+#: (a network device may have dropped it silently); a busy pool reuses its connections
+#: within milliseconds and so pings none.
+PING_IDLE_S = 1.0
+
+
+def _checked_in(_dbapi_conn: Any, record: Any) -> None:
+    record.info["checked_in_at"] = time.monotonic()
+
+
+def _check_alive(dbapi_conn: Any, record: Any, _proxy: Any) -> None:
+    """Pool ``checkout`` hook in place of a pre-ping per checkout (a round trip each).
+
+    - An idle connection has nothing to read: if its socket is readable, the server has
+      closed it or sent its last words (a restart, ``pg_terminate_backend``, an idle
+      timeout) — found by a zero-timeout poll, no round trip.
+    - One idle for ``PING_IDLE_S`` is pinged as well (a silently dropped connection).
+
+    A dead one raises ``DisconnectionError``, on which the pool opens a new connection
+    (SQLAlchemy's documented pessimistic disconnect handling).
+    """
+    try:
+        readable = bool(select.select([dbapi_conn.fileno()], [], [], 0)[0])
+    except (OSError, ValueError) as exc:  # closed descriptor
+        raise DisconnectionError() from exc
+    if readable:
+        raise DisconnectionError()
+    if time.monotonic() - record.info.get("checked_in_at", 0.0) < PING_IDLE_S:
+        return
+    try:
+        with dbapi_conn.cursor() as cur:
+            cur.execute("SELECT 1")  # the request's statements follow in its transaction
+    except Exception as exc:  # noqa: BLE001 - any failure means: not usable
+        raise DisconnectionError() from exc
+
+
+def _connected(session: Session, _transaction: Any, _connection: Any) -> None:
+    session.info["_connected"] = True
+
+
+def _released(session: Session, transaction: Any) -> None:
+    if transaction.parent is None:
+        session.info.pop("_connected", None)
 
 
 class Database:
@@ -152,7 +242,7 @@ class Database:
         self.url = url
         u = make_url(url)
         self.is_sqlite = u.get_backend_name() == "sqlite"
-        kwargs: dict[str, Any] = {"pool_pre_ping": not self.is_sqlite}
+        kwargs: dict[str, Any] = {}
         if self.is_sqlite:
             if u.database and u.database != ":memory:" and not u.database.startswith(
                     "file:"):
@@ -166,12 +256,21 @@ class Database:
             # clients stalled one process with 10 + 20). Overflow ones close when idle.
             kwargs["pool_size"] = 10
             kwargs["max_overflow"] = 35
+            # No ping per checkout (a round trip per request): _check_alive finds closed
+            # connections without one. A connection dropped while in use fails its
+            # request, and SQLAlchemy then replaces every older connection of the pool.
+            kwargs["pool_recycle"] = 1800
         # Error messages (and so logs) must not carry the statement's parameters: they
         # hold names, MRNs and user names (``[parameters: ...]`` in SQLAlchemy errors).
         kwargs["hide_parameters"] = True
         self.engine: Engine = create_engine(url, **kwargs)
+        self._checkpointer: _Checkpointer | None = None
         if self.is_sqlite:
-            event.listen(self.engine, "connect", _sqlite_pragmas)
+            event.listen(self.engine, "connect", self._on_sqlite_connect)
+        else:
+            event.listen(self.engine, "connect", _checked_in)  # a new one is alive
+            event.listen(self.engine, "checkin", _checked_in)
+            event.listen(self.engine, "checkout", _check_alive)
         self.session_factory: sessionmaker[Session]
         if self.is_sqlite:
             cls = type("SerialWriteSession", (_SerialWriteSession,),
@@ -180,6 +279,10 @@ class Database:
                                                 expire_on_commit=False)
         else:
             self.session_factory = sessionmaker(self.engine, expire_on_commit=False)
+        # Whether a session holds a connection (a transaction begun on it), so that
+        # get_session knows when closing it needs I/O (a rollback).
+        event.listen(self.session_factory, "after_begin", _connected)
+        event.listen(self.session_factory, "after_transaction_end", _released)
         self._migrated = False
         self._lock = threading.Lock()
 
@@ -227,8 +330,26 @@ class Database:
         except Exception:  # noqa: BLE001 - readiness must report, not raise
             return False
 
+    def _on_sqlite_connect(self, dbapi_conn: Any, record: Any) -> None:
+        _sqlite_pragmas(dbapi_conn, record, autocheckpoint=self._checkpointer is None)
+
+    def start_checkpointer(self) -> None:
+        """SQLite file: checkpoint the WAL in a background thread rather than in the
+        commits of requests (:class:`_Checkpointer`); a server does this at start-up.
+        No-op for PostgreSQL and in-memory databases."""
+        database = make_url(self.url).database
+        if (not self.is_sqlite or self._checkpointer is not None or not database
+                or database == ":memory:" or database.startswith("file:")):
+            return
+        self._checkpointer = _Checkpointer(database)
+        self._checkpointer.start()
+        self.engine.dispose()  # pooled connections reopen without the autocheckpoint
+
     def dispose(self) -> None:
-        """Close every pooled connection."""
+        """Close every pooled connection (and stop the checkpoint thread)."""
+        if self._checkpointer is not None:
+            self._checkpointer.stop()
+            self._checkpointer = None
         self.engine.dispose()
 
 
@@ -252,4 +373,7 @@ async def get_session(conn: HTTPConnection) -> AsyncIterator[Session]:
     try:
         yield session
     finally:
-        await db.run(session.close)
+        if session.info.get("_connected"):  # a rollback to send (PostgreSQL: a thread)
+            await db.run(session.close)
+        else:  # committed or never connected: closing does no I/O
+            session.close()
