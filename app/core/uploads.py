@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from starlette.datastructures import UploadFile
 from starlette.requests import Request
 
-__all__ = ["read_limited", "declared_length"]
+__all__ = ["read_limited", "declared_length", "read_text_upload"]
 
 
 def declared_length(request: Request) -> int | None:
@@ -25,3 +26,15 @@ async def read_limited(request: Request, limit: int) -> bytes | None:
         if len(buf) > limit:
             return None
     return bytes(buf)
+
+
+async def read_text_upload(upload: UploadFile, limit: int) -> tuple[str | None, str | None]:
+    """The text of an uploaded file (UTF-8, a BOM dropped) and ``None``, or ``None`` and
+    the message for the form: larger than ``limit`` bytes, or not UTF-8."""
+    data = await upload.read(limit + 1)
+    if len(data) > limit:
+        return None, f"the file is larger than {limit / 2**20:g} MiB"
+    try:
+        return data.decode("utf-8-sig"), None
+    except UnicodeDecodeError:
+        return None, "the file is not UTF-8 text"

@@ -21,6 +21,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 
 from app.api.deps import PageUser
+from app.core.uploads import read_text_upload
 from app.web.render import attachment, check_csrf, render
 
 __all__ = ["router"]
@@ -114,15 +115,9 @@ async def activity_run(request: Request, user: PageUser) -> Response:
     elif fields.get("text") and not has_file:
         text, name = fields["text"], (fields.get("source") or "previous series")[:200]
     elif isinstance(upload, UploadFile) and upload.filename:
-        data = await upload.read(MAX_UPLOAD_BYTES + 1)
         name = upload.filename
-        if len(data) > MAX_UPLOAD_BYTES:
-            errors.append("the file is larger than 2 MiB")
-        else:
-            try:
-                text = data.decode("utf-8-sig")
-            except UnicodeDecodeError:
-                errors.append("the file is not UTF-8 text")
+        text, problem = await read_text_upload(upload, MAX_UPLOAD_BYTES)
+        errors += [problem] if problem else []
     else:
         errors.append("choose a CSV file or use the synthetic example")
     await form.close()

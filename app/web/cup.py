@@ -17,6 +17,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 
 from app.api.deps import PageUser
+from app.core.uploads import read_text_upload
 from app.services.cup import DEFAULTS
 from app.web.render import check_csrf, render
 
@@ -151,15 +152,9 @@ async def cup_run(request: Request, user: PageUser) -> Response:
     elif mode == "example":
         text, name = synthetic_csv(), "synthetic example"
     elif has_file and isinstance(upload, UploadFile):
-        data = await upload.read(MAX_UPLOAD_BYTES + 1)
         name = upload.filename or ""
-        if len(data) > MAX_UPLOAD_BYTES:
-            errors.append("the file is larger than 2 MiB")
-        else:
-            try:
-                text = data.decode("utf-8-sig")
-            except UnicodeDecodeError:
-                errors.append("the file is not UTF-8 text")
+        text, problem = await read_text_upload(upload, MAX_UPLOAD_BYTES)
+        errors += [problem] if problem else []
     elif fields.get("text"):
         text, name = fields["text"], "the series"
     else:
