@@ -8,7 +8,9 @@
 - :mod:`app.viewer.activity` animates a measured force series (R and the stress map per
   sample, normal or dysplastic orientation, Play/Pause) kept by the activity page.
 - :mod:`app.viewer.service` runs the private viser server and gives each authorised
-  browser connection its own scene; :mod:`app.api.routes.viewer` relays the websocket.
+  browser connection its own scene (:mod:`app.viewer.views`: the controls of the
+  stress and muscle scenes; :mod:`app.viewer.drawing`: the stress scene's nodes, shared
+  with the exported ``.viser`` file); :mod:`app.api.routes.viewer` relays the websocket.
 - :mod:`app.viewer.preview` draws the static picture of the sphere from the viewer's
   initial camera that the result page shows until the 3D view has drawn.
 

@@ -323,7 +323,7 @@ class ActivityView:
         return {o: f"{o} (β {b[o]:g}°)" for o in ORIENTATIONS}
 
     def setup(self) -> None:
-        from app.viewer.service import AMBIENT_INTENSITY
+        from app.viewer.drawing import AMBIENT_INTENSITY
 
         gui = self.client.gui
         gui.configure_theme(show_share_button=False, show_logo=False, control_width="medium",

@@ -50,12 +50,8 @@ from app.services import audit
 from app.services.analyses import get_analysis_for_user
 from app.services.errors import NotFound
 from app.services.reports import side_of
-from app.viewer.service import (
-    SUBPROTOCOL,
-    SceneRequest,
-    provisional_camera_message,
-    service_for,
-)
+from app.viewer.drawing import provisional_camera_message
+from app.viewer.service import SUBPROTOCOL, SceneRequest, service_for
 
 __all__ = ["router", "client_html"]
 
