@@ -3,7 +3,8 @@
 For each database (SQLite in a temporary directory, PostgreSQL in a fresh schema of the
 local ``test`` database) and each server size (one and two uvicorn processes) it starts
 ``hipstress serve`` twice on a fresh database — once from the **baseline** (``git
-archive`` of ``--baseline``, ``main`` by default, extracted to a temporary directory) and
+archive`` of ``--baseline``, by default b8c441f — main before the write-path work of
+issue 14 — extracted to a temporary directory) and
 once from **this tree**, both started the same way — and drives each with 32 keep-alive
 clients storing analyses (``POST /api/v1/patients/{id}/analyses``). It prints, old and
 new and their ratio:
@@ -28,7 +29,7 @@ figures of the README's API table).
 Usage::
 
     .venv/bin/python bench/bench_api.py [--requests 3000] [--seconds 15]
-        [--backends sqlite postgres] [--workers 1 2] [--baseline main] [--no-probe]
+        [--backends sqlite postgres] [--workers 1 2] [--baseline b8c441f] [--no-probe]
         [--extras] [--json]
 """
 
@@ -345,7 +346,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--clients", type=int, default=32)
     ap.add_argument("--backends", nargs="+", default=["sqlite", "postgres"])
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
-    ap.add_argument("--baseline", default="main", help="git ref of the old implementation")
+    ap.add_argument("--baseline", default="b8c441f",
+                    help="git ref of the old implementation (main before issue 14's write path)")
     ap.add_argument("--no-probe", action="store_true", help="skip the stall/phase probes")
     ap.add_argument("--extras", action="store_true",
                     help="also compute-only and report-PDF figures of this tree")

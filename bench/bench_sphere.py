@@ -1,8 +1,9 @@
 """First stress sphere in the browser (issue 14, part 4): phases from opening the result
-page to a drawn sphere, ``main`` and this working tree side by side in one run.
+page to a drawn sphere, b8c441f (before this work) and this working tree side by side in
+one run.
 
 Two application servers run at once on fresh SQLite databases (``_sphere_server.py``):
-one from a ``git archive`` copy of a git revision (default ``main``, the previous
+one from a ``git archive`` copy of a git revision (default b8c441f, the previous
 implementation) and one from this tree. Headless Debian chromium (Playwright, WebGL in
 software through SwiftShader) opens the result page ``/analyses/{id}`` of hip A (with
 necrosis), old and new alternately, and an init script in every frame records, as
@@ -35,7 +36,7 @@ parsing the viewer's bundle are slower than in a browser with a GPU, and the two
 shared cores of this machine also run the servers. The per-phase differences show what
 is software rendering: (c)→(d) is mostly the WebGL work.
 
-Run: ``.venv/bin/python bench/bench_sphere.py [--rounds 5] [--base main]``
+Run: ``.venv/bin/python bench/bench_sphere.py [--rounds 5] [--base b8c441f]``
 """
 
 from __future__ import annotations
@@ -264,7 +265,8 @@ def _fmt(v: float | None, unit: str = "ms") -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=5)
-    parser.add_argument("--base", default="main", help="git revision of the old side")
+    parser.add_argument("--base", default="b8c441f",
+                        help="git revision of the old side (main before issue 14's viewer work)")
     args = parser.parse_args()
 
     from playwright.sync_api import sync_playwright
