@@ -231,11 +231,12 @@ def backend(request: pytest.FixtureRequest) -> str:
 
 
 @contextmanager
-def running_server(backend: str, tmp: Path) -> Iterator[LiveServer]:
-    """A seeded server on a fresh database of ``backend`` in ``tmp``, stopped (and its
-    PostgreSQL schema dropped) on exit."""
+def running_server(backend: str, tmp: Path,
+                   extra_env: dict[str, str] | None = None) -> Iterator[LiveServer]:
+    """A seeded server on a fresh database of ``backend`` in ``tmp`` (with the settings
+    ``extra_env``), stopped (and its PostgreSQL schema dropped) on exit."""
     url, schema = make_database_url(backend, tmp)
-    server = LiveServer(database_url=url, data_dir=tmp)
+    server = LiveServer(database_url=url, data_dir=tmp, extra_env=dict(extra_env or {}))
     try:
         server.seed()
         server.start()

@@ -16,7 +16,14 @@ import pytest
 
 from app.core.db import Database
 from app.services import audit, throttle, users
-from tests.conftest import ADMIN_PASSWORD, PASSWORD, LiveServer, csrf_from, make_database_url
+from tests.conftest import (
+    ADMIN_PASSWORD,
+    PASSWORD,
+    LiveServer,
+    csrf_from,
+    make_database_url,
+    running_server,
+)
 
 GOOD = "orchid-lantern-9"
 
@@ -159,13 +166,9 @@ def test_client_address_behind_a_reverse_proxy(tmp_path: Path, trusted: bool) ->
     each forwarded client on its own (one client's failures do not lock the others out);
     without it X-Forwarded-For is ignored, so a client cannot escape the limit by
     sending a different header with every attempt."""
-    url, _ = make_database_url("sqlite", tmp_path)
-    srv = LiveServer(database_url=url, data_dir=tmp_path, extra_env={
-        "HIPSTRESS_LOGIN_ADDRESS_MAX_FAILURES": "3",
-        **({"HIPSTRESS_FORWARDED_ALLOW_IPS": "127.0.0.1"} if trusted else {})})
-    srv.seed()
-    srv.start()
-    try:
+    env = {"HIPSTRESS_LOGIN_ADDRESS_MAX_FAILURES": "3",
+           **({"HIPSTRESS_FORWARDED_ALLOW_IPS": "127.0.0.1"} if trusted else {})}
+    with running_server("sqlite", tmp_path, env) as srv:
         for i in range(3):  # three accounts, each attempt claiming another client
             assert _login_from(srv.url, f"nobody{i}", "wrong-password-x",
                                f"203.0.113.{i + 1}") == 401
@@ -176,8 +179,6 @@ def test_client_address_behind_a_reverse_proxy(tmp_path: Path, trusted: bool) ->
         for _ in range(3):
             _login_from(srv.url, "nobody9", "wrong-password-x", "203.0.113.1")
         assert _login_from(srv.url, "clin", PASSWORD, "203.0.113.1") == 429
-    finally:
-        srv.stop()
 
 
 # --- services, in-process -------------------------------------------------------------
