@@ -37,17 +37,33 @@ def test_no_csp_violation_in_the_browser(live_server: LiveServer,
     page = context.new_page()
     messages: list[str] = []
     page.on("console", lambda m: messages.append(m.text))
+    # requests still open, named in a failure (a wait that times out says what it waited on)
+    pending: dict[Any, str] = {}
+    page.on("request", lambda r: pending.__setitem__(r, r.url))
+    page.on("requestfinished", lambda r: pending.pop(r, None))
+    page.on("requestfailed", lambda r: pending.pop(r, None))
     page.add_init_script(_LISTEN.replace("() => {", "(() => {", 1) + ")()")
     try:
         page.goto(live_server.url + "/login")
         page.fill("#username", "clin")
         page.fill("#password", PASSWORD)
         page.click("button[type=submit]")
-        page.wait_for_load_state("networkidle")
+        page.wait_for_url("**/patients")
         for path in (f"/analyses/{aid}", f"/analyses/new?patient_id={pid}", "/docs", "/help",
                      f"/analyses/{aid}/report", f"/patients/{pid}"):
+            # goto waits for the load event (frames and images included); the result
+            # page is read once its 3D viewer has drawn the sphere, so everything the
+            # viewer's client loads and injects while starting up has been checked
             assert page.goto(live_server.url + path).status == 200, path
-            page.wait_for_load_state("networkidle")
+            if path == f"/analyses/{aid}":
+                # (a frame out of view is not rendered)
+                page.locator("iframe#viewer-frame").scroll_into_view_if_needed()
+                try:
+                    page.wait_for_selector("#viewer-embed.viewer-ready", state="attached",
+                                           timeout=90_000)
+                except Exception as exc:
+                    raise AssertionError(f"{path}: viewer not drawn; open requests: "
+                                         f"{sorted(pending.values())}") from exc
             page.wait_for_timeout(500)
             seen = page.evaluate("window.__csp")
             assert seen == [], (path, seen)
