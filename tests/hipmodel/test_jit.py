@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hipmodel import BATCH_REASONS, analyse_batch
+from hipmodel import BATCH_REASONS, _jit, analyse_batch
 from hipmodel._jit import kernel
 from hipmodel.force import resultant_force
 from hipmodel.stress import contact_stress_frontal
@@ -53,17 +53,28 @@ def _max_error(jit, ref, r):
 
 
 @pytest.mark.parametrize("workers", [1, 2])
-def test_numba_equals_numpy_kernel_on_1e5_hips_over_the_input_ranges(workers):
-    assert kernel() is not None  # numba is a dependency: the compiled engine runs
+def test_numba_equals_numpy_kernel_on_1e5_hips_over_the_input_ranges(workers, monkeypatch):
+    compiled = kernel()
+    assert compiled is not None  # numba is a dependency: the compiled engine runs
+    # Not a path compared with itself: every hip of the numba engine goes through the
+    # compiled function, and none of the numpy engine's. (Whether their last bits differ
+    # depends on the machine: numpy's SIMD sin/cos/atan2 or the C library's.)
+    done: list[int] = []
+
+    def counted(*args):  # (7 inputs, bounds, start, stop, tolerance, outputs...)
+        done.append(args[9] - args[8])
+        return compiled(*args)
+
+    monkeypatch.setitem(_jit._compiled, "hips", counted)
     pop = _population(100_000, 14)  # every tenth value at a range bound
     jit = analyse_batch(*pop, workers=workers, engine="numba")
+    assert sum(done) == 100_000 and len(done) >= workers
+    done.clear()
     ref = analyse_batch(*pop, engine="numpy")
+    assert done == []
     errors, unequal = _max_error(jit, ref, pop[5])
     assert not unequal and max(errors.values()) < TOL, (unequal, errors)
     np.testing.assert_array_equal(jit.valid, ref.valid)
-    # Not the same code: sin/cos/atan2 of the C library differ from numpy's in the last
-    # bit somewhere among 1e5 hips (else this test would compare a path with itself).
-    assert max(errors.values()) > 0
     # The population reaches every branch (see test_kernel): both refusal reasons.
     assert set(np.unique(jit.stress.reason_code)) == {0, 1, 2}
     # The default engine is the compiled one.
