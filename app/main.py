@@ -94,9 +94,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # pictures of stored analyses, drawn once and kept across restarts
         figure_cache.configure(settings.data_dir)
         # (the warm-up freezes the heap again when it is done: reports.warm_up)
-        threading.Thread(target=reports.warm_up, args=(settings.static_dir.parent,),
-                         kwargs={"env": app.state.templates.env},
-                         name="report-warm-up", daemon=True).start()
+        warmed: threading.Event = app.state.warmed_up
+
+        def warm() -> None:
+            try:
+                reports.warm_up(settings.static_dir.parent, env=app.state.templates.env)
+            finally:
+                warmed.set()  # reported by /readyz (a load balancer may wait for it)
+
+        threading.Thread(target=warm, name="report-warm-up", daemon=True).start()
         _log.info("started", extra={"database": db.engine.dialect.name})
         hooks = _viewer_hooks(app)
         # Each hook is an async context manager factory (start on enter, stop on exit).
@@ -133,6 +139,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.api_keys = key_cache.ApiKeyCache(settings.api_key_cache_s)
     key_cache.install(app.state.api_keys, db.session_factory)
     app.state.templates = make_templates(str(settings.templates_dir))
+    app.state.warmed_up = threading.Event()  # set when the report warm-up has finished
 
     # Innermost: it reads the session cookie; replays still get the headers and the log.
     app.add_middleware(IdempotencyMiddleware)

@@ -14,7 +14,8 @@ writes what it saw to ``OUT.json``:
 - ``ping``: PostgreSQL pool pre-pings; ``threads``: hand-offs to the thread pool;
 - with ``--profile``: cProfile (thread CPU time) of the event loop thread and of every
   worker thread, reduced to the inclusive time of the phases of a request
-  (bench_api.PHASES).
+  (bench_api.PHASES); with ``PROBE_PSTATS=FILE`` in the environment also the
+  whole profile as a pstats file.
 
 Nothing here is imported by the application.
 """
@@ -25,6 +26,7 @@ import asyncio
 import cProfile
 import gc
 import json
+import os
 import pstats
 import signal
 import sys
@@ -192,6 +194,8 @@ def main() -> None:
             for p in _profilers[1:]:
                 p.create_stats()
                 st.add(p)
+            if os.environ.get("PROBE_PSTATS"):  # the whole profile, for pstats
+                st.dump_stats(os.environ["PROBE_PSTATS"])
             result["profile"] = {f"{k[0]}:{k[2]}": [v[1], v[3], v[2]]
                                  for k, v in st.stats.items()}  # type: ignore[attr-defined]
         with open(out, "w") as f:

@@ -90,14 +90,24 @@ def _children(pid: int) -> list[int]:
 
 
 def _wait_ready(base: str) -> None:
-    """Wait up to ~30 s for ``base/readyz`` to answer 200."""
+    """Wait up to ~30 s for ``base/readyz`` to answer 200, then up to 60 s more for the
+    start-up warm-up to end (``warmed_up``; a baseline without the field: at once): a
+    warm-up still running in the measured window adds its CPU and its full garbage
+    collection (a stall of ~50 ms) to the figures."""
     for _ in range(300):
         try:
             if httpx.get(base + "/readyz", timeout=1).status_code == 200:
-                return
+                break
         except httpx.HTTPError:
-            time.sleep(0.1)
-    raise SystemExit("server did not start")
+            pass
+        time.sleep(0.1)
+    else:
+        raise SystemExit("server did not start")
+    for _ in range(600):
+        if httpx.get(base + "/readyz", timeout=1).json().get("warmed_up", True):
+            return
+        time.sleep(0.1)
+    raise SystemExit("server did not finish its warm-up")
 
 
 def _seed(url: str) -> str:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import secrets
+import time
 
 import pytest
 from pypdf import PdfReader
@@ -203,6 +204,12 @@ def test_health_probes(live_server: LiveServer) -> None:
     assert httpx.get(live_server.url + "/healthz").json() == {"status": "ok"}
     r = httpx.get(live_server.url + "/readyz")
     assert r.status_code == 200 and r.json()["database"] is True
+    for _ in range(600):  # the start-up warm-up ends within seconds and says so
+        if httpx.get(live_server.url + "/readyz").json()["warmed_up"] is True:
+            break
+        time.sleep(0.1)
+    else:
+        raise AssertionError("the report warm-up did not finish in 60 s")
 
 
 def test_openapi_documents_paths(live_server: LiveServer) -> None:
