@@ -28,7 +28,7 @@ from app.core.db import Database
 from app.core.headers import SecurityHeadersMiddleware
 from app.core.idempotency import IdempotencyMiddleware
 from app.core.logging import RequestLogMiddleware
-from app.services import figure_cache, key_cache, reports
+from app.services import figure_cache, key_cache, pdf_pool, reports
 from app.web.activity import router as activity_router
 from app.web.admin import router as admin_router
 from app.web.archive import router as archive_pages_router
@@ -94,6 +94,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # pictures of stored analyses, drawn once and kept across restarts
         figure_cache.configure(settings.data_dir)
         # (the warm-up freezes the heap again when it is done: reports.warm_up)
+        pdf_pool.start(settings.pdf_workers)
         warmed: threading.Event = app.state.warmed_up
 
         def warm() -> None:
@@ -116,6 +117,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         finally:
             for cm in reversed(entered):
                 await cm.__aexit__(None, None, None)
+            pdf_pool.stop()
             db.dispose()
             _log.info("stopped")
 

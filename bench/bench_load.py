@@ -11,7 +11,10 @@ uvicorn processes on it.
 Usage::
 
     .venv/bin/python bench/bench_load.py [--clients 50] [--seconds 60]
-        [--backends sqlite postgres] [--workers 1 2] [--json]
+        [--backends sqlite postgres] [--workers 1 2] [--pdf-workers 0 1] [--json]
+
+The PDFs' own p50/p99 and the p99 of everything else are printed too: a report written in
+the server process (``--pdf-workers 0``) stalls the other requests in flight.
 """
 
 from __future__ import annotations
@@ -94,7 +97,8 @@ async def _client(port: int, key: str, pid: int, ids: list[int], deadline: float
         conn.close()
 
 
-def _phase(backend: str, workers: int, clients: int, seconds: float) -> dict[str, Any]:
+def _phase(backend: str, workers: int, clients: int, seconds: float,
+           pdf_workers: int = 1) -> dict[str, Any]:
     tmp = Path(tempfile.mkdtemp(prefix="hipstress-load-"))
     url, schema = _database(backend, tmp)
     try:
@@ -102,7 +106,8 @@ def _phase(backend: str, workers: int, clients: int, seconds: float) -> dict[str
         port = _free_port()
         env = {k: v for k, v in os.environ.items() if not k.startswith("HIPSTRESS_")}
         env.update({"HIPSTRESS_DATABASE_URL": url, "HIPSTRESS_DATA_DIR": str(tmp),
-                    "HIPSTRESS_LOG_LEVEL": "WARNING", "HIPSTRESS_SECRET_KEY": "l" * 40})
+                    "HIPSTRESS_LOG_LEVEL": "WARNING", "HIPSTRESS_SECRET_KEY": "l" * 40,
+                    "HIPSTRESS_PDF_WORKERS": str(pdf_workers)})
         exe = str(Path(sys.executable).with_name("hipstress"))
         log = open(tmp / "server.log", "wb")  # noqa: SIM115 - handed to the server
         server = subprocess.Popen([exe, "serve", "--port", str(port), "--workers",
@@ -137,13 +142,18 @@ def _phase(backend: str, workers: int, clients: int, seconds: float) -> dict[str
     every = sorted(x for v in lat.values() for x in v)
     n = len(every)
 
-    def q(p: float) -> float:
-        return round(every[min(n - 1, int(n * p))] * 1e3, 1)
+    def q(p: float, values: list[float] | None = None) -> float:
+        v = every if values is None else sorted(values)
+        return round(v[min(len(v) - 1, int(len(v) * p))] * 1e3, 1) if v else float("nan")
+
+    others = [x for k, v in lat.items() if k != "pdf" for x in v]
 
     return {"backend": backend, "workers": workers, "clients": clients,
             "seconds": round(wall, 1), "requests": n, "per_s": round(n / wall, 1),
             "errors": sum(errors.values()), "errors_by_kind": errors,
             "p50_ms": q(0.50), "p95_ms": q(0.95), "p99_ms": q(0.99),
+            "pdf_workers": pdf_workers, "pdf_p50_ms": q(0.5, lat["pdf"]),
+            "pdf_p99_ms": q(0.99, lat["pdf"]), "others_p99_ms": q(0.99, others),
             "requests_by_kind": {k: len(v) for k, v in lat.items()},
             "load_average_before": load}
 
@@ -154,20 +164,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--backends", nargs="+", default=["sqlite", "postgres"])
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--pdf-workers", type=int, nargs="+", default=[1],
+                    help="HIPSTRESS_PDF_WORKERS of the server (several: one phase each, "
+                         "side by side; 0 = reports written in the server process)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    rows = [_phase(b, w, args.clients, args.seconds)
-            for b in args.backends for w in args.workers]
+    rows = [_phase(b, w, args.clients, args.seconds, pw)
+            for b in args.backends for w in args.workers for pw in args.pdf_workers]
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
     print(f"HIPSTRESS mixed load, {args.clients} clients × {args.seconds:g} s, "
           f"{os.cpu_count()} CPUs (load generator on the same machine)")
     for r in rows:
-        print(f"  {r['backend']:8} {r['workers']} process(es): {r['per_s']:7.1f} req/s, "
-              f"p50 {r['p50_ms']} ms, p95 {r['p95_ms']} ms, p99 {r['p99_ms']} ms, "
-              f"{r['errors']} errors of {r['requests']} (load before "
-              f"{r['load_average_before']:.2f})")
+        print(f"  {r['backend']:8} {r['workers']} process(es), {r['pdf_workers']} PDF "
+              f"worker(s): {r['per_s']:7.1f} req/s, "
+              f"p50 {r['p50_ms']} ms, p95 {r['p95_ms']} ms, p99 {r['p99_ms']} ms; "
+              f"PDFs p50 {r['pdf_p50_ms']} / p99 {r['pdf_p99_ms']} ms, the rest p99 "
+              f"{r['others_p99_ms']} ms; {r['errors']} errors of {r['requests']} (load "
+              f"before {r['load_average_before']:.2f})")
     return 0 if all(r["errors"] == 0 for r in rows) else 1
 
 

@@ -29,7 +29,7 @@ from sqlalchemy.orm import Session, object_session
 from app.core.csvsafe import csv_cell
 from app.core.formatting import fmt_quantity
 from app.models import Analysis, Patient, User
-from app.services import figure_cache
+from app.services import figure_cache, pdf_pool
 from app.services.readings import current_results, summary
 
 __all__ = [
@@ -404,7 +404,7 @@ def report_pdf(env: Environment, session: Session, a: Analysis, user: User, *,
     if cached is not None:
         return bytes(cached)
     html = report_html(env, report_context(session, a, user), for_pdf=True)
-    pdf = html_to_pdf(html, base_dir=base_dir)
+    pdf = pdf_pool.write_pdf(html, base_dir, _html_to_pdf)
     _pdf_cache.put(key, pdf)
     return bytes(pdf)
 
@@ -451,6 +451,10 @@ def html_to_pdf(html: str, *, base_dir: Path) -> bytes:
     return bytes(pdf)
 
 
+def _html_to_pdf(html: str, base_dir: Path) -> bytes:
+    return html_to_pdf(html, base_dir=base_dir)
+
+
 #: Hip A of the spec (§9) with a necrosis: the warm-up draws all four pictures.
 _WARM_UP_HIP: dict[str, Any] = {
     "l_mm": 199.1, "c_mm": 60.9, "h_mm": 143.1, "z_mm": 60.6, "x_mm": 17.4, "r_mm": 22.5,
@@ -470,7 +474,8 @@ def warm_up(base_dir: Path, env: Environment | None = None) -> None:
     try:
         figs = _figures_module()
         if env is None or figs is None:
-            html_to_pdf("<p>HIPSTRESS <b>warm-up</b> 3582 m⁻²</p>", base_dir=base_dir)
+            pdf_pool.write_pdf("<p>HIPSTRESS <b>warm-up</b> 3582 m⁻²</p>", base_dir,
+                               _html_to_pdf, warm_up=True)
             return
         from datetime import UTC, datetime
 
@@ -487,7 +492,9 @@ def warm_up(base_dir: Path, env: Environment | None = None) -> None:
         figures, _ = _draw(a, True, "right")
         context = _context(a, patient=patient, superseded={"id": 1, "created_at": now},
                            corrects=None, figures=figures, author="warm-up")
-        html_to_pdf(report_html(env, context, for_pdf=True), base_dir=base_dir)
+        # in the PDF workers when there are any (app.services.pdf_pool)
+        pdf_pool.write_pdf(report_html(env, context, for_pdf=True), base_dir, _html_to_pdf,
+                           warm_up=True)
     except Exception:  # only an optimisation; the real request will report errors
         _log.warning("report warm-up failed", exc_info=True)
         return
