@@ -94,7 +94,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # pictures of stored analyses, drawn once and kept across restarts
         figure_cache.configure(settings.data_dir)
         # (the warm-up freezes the heap again when it is done: reports.warm_up)
-        pdf_pool.start(settings.pdf_workers)
+        pdf_pool.start(settings.pdf_workers, log_level=settings.log_level,
+                       log_json=settings.log_json)
         warmed: threading.Event = app.state.warmed_up
 
         def warm() -> None:

@@ -61,10 +61,10 @@ class Settings(BaseSettings):
         "account is refused at once by the process that revoked it and within this "
         "time by every other process; 0 looks the key up on every request")
     pdf_workers: int = Field(
-        default=1, ge=0, le=8, description="worker processes that write PDF reports "
-        "(app.services.pdf_pool), so that a report does not stall the server's other "
-        "requests; each holds WeasyPrint and its fonts (≈ 100 MB); 0 writes them in the "
-        "server process")
+        default=1, ge=0, le=8, description="worker processes that draw the reports' stress "
+        "maps and write their PDFs (app.services.pdf_pool), so that a report does not "
+        "stall the server's other requests; each holds WeasyPrint, matplotlib and fonts "
+        "(≈ 100 MB); 0 makes them in the server process")
     log_level: str = "INFO"
     log_json: bool = True
     fhir_identifier_system: str = Field(

@@ -1,16 +1,18 @@
-"""PDF reports written in worker processes (``HIPSTRESS_PDF_WORKERS``, default 1).
+"""Report pictures and PDFs made in worker processes (``HIPSTRESS_PDF_WORKERS``, default 1).
 
-WeasyPrint's layout and PDF writer are pure Python: ≈ 0.3–0.6 s of CPU per report, all of
-it under the server process's GIL. Written in the server, a report stalls every request
-in flight for that time, and under load the reports queue behind one another
-(bench/bench_load.py: a p99 of many seconds). Written in a worker process they use a core
-of their own and the server thread only waits (GIL released) for the bytes.
+WeasyPrint's layout and PDF writer and matplotlib's stress maps are pure Python:
+≈ 0.3–0.6 s of CPU per report whose pictures are not drawn yet, all of it under the
+server process's GIL. Made in the server, a report stalls every request in flight for
+that time, and under load the reports queue behind one another (bench/bench_load.py: a
+median wait of 30 s). Made in a worker process they use a core of their own, and the
+server thread only waits (GIL released) for the result.
 
-The worker gets the report's finished HTML (the pictures are drawn, and cached, by the
-server: :mod:`app.services.reports`) and returns the PDF; it is warmed up with a whole
-report at start-up, so that the first clinician's report does not load fonts. With 0
-workers, or before :func:`start`, PDFs are written in the calling process. A worker that
-dies is replaced; the report it was writing is then written in the calling process.
+The workers are stateless: a job gets plain data (an analysis's inputs and results, or a
+report's finished HTML) and returns SVG strings or PDF bytes; caching stays in the
+server (:mod:`app.services.reports`, :mod:`app.services.figure_cache`). They are warmed up
+with a whole report at start-up, so that the first clinician's report loads no fonts.
+With 0 workers, or before :func:`start`, jobs run in the calling process. A worker that
+dies is replaced; the job it was on then runs in the calling process.
 """
 
 from __future__ import annotations
@@ -22,44 +24,51 @@ import threading
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from pathlib import Path
+from typing import Any, TypeVar
 
-__all__ = ["start", "stop", "write_pdf", "active"]
+__all__ = ["start", "stop", "run", "active", "freeze_heap"]
 
 _log = logging.getLogger(__name__)
 _lock = threading.Lock()
 _pool: ProcessPoolExecutor | None = None
 _workers = 0
+_logging: tuple[str, bool] = ("INFO", True)
+T = TypeVar("T")
 
 
-def _in_worker(html: str, base_dir: str, freeze: bool) -> bytes:
-    """Runs in a worker: ``html`` → PDF bytes (``freeze``: the warm-up job, after which
-    the worker's heap is moved out of the garbage collector's sight)."""
-    from app.services.reports import html_to_pdf
+def _init_worker(level: str, json_lines: bool) -> None:
+    from app.core.logging import configure_logging
 
-    pdf = html_to_pdf(html, base_dir=Path(base_dir))
-    if freeze:
-        gc.collect()
-        gc.freeze()
-    return pdf
+    configure_logging(level, json_lines=json_lines)  # the server's log format
 
 
-def start(workers: int) -> None:
-    """Start ``workers`` worker processes (0: none, PDFs in the calling process).
+def freeze_heap() -> None:
+    """Move what is alive now out of the garbage collector's sight (after a warm-up:
+    modules, fonts and the plotting state live as long as the process)."""
+    gc.collect()
+    gc.freeze()
 
-    Spawned, not forked: the server's threads, sockets and database connections stay
-    out of the workers."""
-    global _pool, _workers
+
+def _new_pool() -> ProcessPoolExecutor:
+    # Spawned, not forked: the server's threads, sockets and database connections stay
+    # out of the workers.
+    return ProcessPoolExecutor(max_workers=_workers,
+                               mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_init_worker, initargs=_logging)
+
+
+def start(workers: int, *, log_level: str = "INFO", log_json: bool = True) -> None:
+    """Start ``workers`` worker processes (0: none, jobs run in the calling process)."""
+    global _pool, _workers, _logging
     with _lock:
         if _pool is not None or workers <= 0:
             return
-        _workers = workers
-        _pool = ProcessPoolExecutor(max_workers=workers,
-                                    mp_context=multiprocessing.get_context("spawn"))
+        _workers, _logging = workers, (log_level, log_json)
+        _pool = _new_pool()
 
 
 def stop() -> None:
-    """Stop the workers (reports in progress are abandoned)."""
+    """Stop the workers (jobs in progress are abandoned)."""
     global _pool
     with _lock:
         pool, _pool = _pool, None
@@ -68,28 +77,25 @@ def stop() -> None:
 
 
 def active() -> bool:
-    """Whether PDFs go to worker processes."""
+    """Whether jobs go to worker processes."""
     return _pool is not None
 
 
-def write_pdf(html: str, base_dir: Path, in_process: Callable[[str, Path], bytes], *,
-              warm_up: bool = False) -> bytes:
-    """``html`` as PDF, written by a worker if :func:`start` started any, else (or when
-    the worker died) by ``in_process(html, base_dir)``. ``warm_up``: the start-up
-    report, sent to every worker."""
+def run(fn: Callable[..., T], *args: Any, every_worker: bool = False) -> T:
+    """``fn(*args)`` in a worker (``fn`` a module-level function, arguments and result
+    picklable), or in the calling process without workers or when the worker died.
+    ``every_worker``: once per worker (the warm-up; the first result is returned)."""
     global _pool
     pool = _pool
     if pool is None:
-        return in_process(html, base_dir)
+        return fn(*args)
     try:
-        jobs = [pool.submit(_in_worker, html, str(base_dir), warm_up)
-                for _ in range(_workers if warm_up else 1)]
+        jobs = [pool.submit(fn, *args) for _ in range(_workers if every_worker else 1)]
         return [job.result() for job in jobs][0]
     except BrokenProcessPool:
-        _log.error("a PDF worker process died; starting new ones")
+        _log.error("a report worker process died; starting new ones")
         with _lock:
             if _pool is pool:
-                _pool = ProcessPoolExecutor(max_workers=_workers,
-                                            mp_context=multiprocessing.get_context("spawn"))
+                _pool = _new_pool()
         pool.shutdown(wait=False, cancel_futures=True)
-        return in_process(html, base_dir)
+        return fn(*args)

@@ -224,9 +224,9 @@ def figures_for(a: Analysis, *, pngs: bool = False, side: str | None = None) -> 
             break
         busy.wait(60)  # then look again (a failed drawing leaves nothing: draw here)
         if not busy.is_set():
-            return _draw(a, pngs, side)[0]
+            return _draw_here_or_in_worker(a, pngs, side)[0]
     try:
-        out, complete = _draw(a, pngs, side)
+        out, complete = _draw_here_or_in_worker(a, pngs, side)
         if complete:
             _figure_cache.put(key, dict(out))
             if disk is not None:
@@ -236,6 +236,25 @@ def figures_for(a: Analysis, *, pngs: bool = False, side: str | None = None) -> 
         with _drawing_lock:
             _drawing.pop(key, None)
         done.set()
+
+
+def _draw_here_or_in_worker(a: Analysis, pngs: bool, side: str | None
+                            ) -> tuple[dict[str, Any], bool]:
+    """The stress maps (matplotlib, ≈ 0.1 s each) in a report worker when there is one
+    (:mod:`app.services.pdf_pool`); the frontal drawings alone, for the result page,
+    here: a few milliseconds, not worth waiting behind a report in the worker's queue."""
+    if not pngs:
+        return _draw(a, pngs, side)
+    return pdf_pool.run(_draw_job, a.id, dict(a.inputs), dict(a.results),
+                        a.model_version, pngs, side)
+
+
+def _draw_job(analysis_id: int | None, inputs: dict[str, Any], results: dict[str, Any],
+              model_version: str, pngs: bool, side: str | None
+              ) -> tuple[dict[str, Any], bool]:
+    """:func:`_draw` from plain data (run by a report worker)."""
+    a = Analysis(id=analysis_id, inputs=inputs, results=results, model_version=model_version)
+    return _draw(a, pngs, side)
 
 
 def _draw(a: Analysis, pngs: bool, side: str | None) -> tuple[dict[str, Any], bool]:
@@ -404,7 +423,7 @@ def report_pdf(env: Environment, session: Session, a: Analysis, user: User, *,
     if cached is not None:
         return bytes(cached)
     html = report_html(env, report_context(session, a, user), for_pdf=True)
-    pdf = pdf_pool.write_pdf(html, base_dir, _html_to_pdf)
+    pdf = pdf_pool.run(_pdf_job, html, str(base_dir), False)
     _pdf_cache.put(key, pdf)
     return bytes(pdf)
 
@@ -451,8 +470,13 @@ def html_to_pdf(html: str, *, base_dir: Path) -> bytes:
     return bytes(pdf)
 
 
-def _html_to_pdf(html: str, base_dir: Path) -> bytes:
-    return html_to_pdf(html, base_dir=base_dir)
+def _pdf_job(html: str, base_dir: str, freeze: bool) -> bytes:
+    """:func:`html_to_pdf` (run by a report worker); ``freeze``: the warm-up's, after
+    which the worker's heap is frozen."""
+    pdf = html_to_pdf(html, base_dir=Path(base_dir))
+    if freeze:
+        pdf_pool.freeze_heap()
+    return pdf
 
 
 #: Hip A of the spec (§9) with a necrosis: the warm-up draws all four pictures.
@@ -474,8 +498,8 @@ def warm_up(base_dir: Path, env: Environment | None = None) -> None:
     try:
         figs = _figures_module()
         if env is None or figs is None:
-            pdf_pool.write_pdf("<p>HIPSTRESS <b>warm-up</b> 3582 m⁻²</p>", base_dir,
-                               _html_to_pdf, warm_up=True)
+            pdf_pool.run(_pdf_job, "<p>HIPSTRESS <b>warm-up</b> 3582 m⁻²</p>", str(base_dir),
+                         True, every_worker=True)
             return
         from datetime import UTC, datetime
 
@@ -489,12 +513,13 @@ def warm_up(base_dir: Path, env: Environment | None = None) -> None:
                      results=results, model_version=str(results["model_version"]),
                      created_at=now)
         patient = Patient(identifier="WARM-UP", name="Warm Up", side="right")
-        figures, _ = _draw(a, True, "right")
+        # in the report workers when there are any (app.services.pdf_pool)
+        figures, _ = pdf_pool.run(_draw_job, 0, a.inputs, results, a.model_version, True,
+                                  "right", every_worker=True)
         context = _context(a, patient=patient, superseded={"id": 1, "created_at": now},
                            corrects=None, figures=figures, author="warm-up")
-        # in the PDF workers when there are any (app.services.pdf_pool)
-        pdf_pool.write_pdf(report_html(env, context, for_pdf=True), base_dir, _html_to_pdf,
-                           warm_up=True)
+        pdf_pool.run(_pdf_job, report_html(env, context, for_pdf=True), str(base_dir), True,
+                     every_worker=True)
     except Exception:  # only an optimisation; the real request will report errors
         _log.warning("report warm-up failed", exc_info=True)
         return

@@ -1,6 +1,7 @@
-"""PDF worker processes (app.services.pdf_pool): the report is written by a worker, not
-the calling process; a worker that dies is replaced and its report written in the
-calling process; without workers everything is written in the calling process."""
+"""Report workers (app.services.pdf_pool): the stress maps and the PDF of a report are
+made in a worker process, not the calling one, and equal what the calling process makes;
+a worker that dies is replaced and its job done in the calling process; without workers
+everything runs in the calling process."""
 
 from __future__ import annotations
 
@@ -8,14 +9,14 @@ import io
 import os
 import signal
 from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 from pypdf import PdfReader
 
-from app.services import pdf_pool
-from app.services.reports import html_to_pdf
-from tests.conftest import ROOT
+from app.schemas.inputs import HipInputs
+from app.services import pdf_pool, reports
+from app.services.compute import compute
+from tests.conftest import HIP_A_NECROSIS, ROOT
 
 pytest.importorskip("weasyprint")
 
@@ -24,10 +25,6 @@ HTML = "<h1>HIPSTRESS</h1><p>p<sub>max</sub>/W<sub>B</sub> = 3582 m⁻²</p>"
 
 def _text(pdf: bytes) -> str:
     return "".join(p.extract_text() for p in PdfReader(io.BytesIO(pdf)).pages)
-
-
-def _refused(html: str, base_dir: Path) -> bytes:
-    raise AssertionError("written in the calling process")
 
 
 @pytest.fixture
@@ -39,47 +36,42 @@ def pool() -> Iterator[None]:
         pdf_pool.stop()
 
 
-def test_without_workers_the_calling_process_writes(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_without_workers_jobs_run_in_the_calling_process() -> None:
     assert not pdf_pool.active()
-    calls: list[str] = []
-
-    def here(html: str, base_dir: Path) -> bytes:
-        calls.append(html)
-        return html_to_pdf(html, base_dir=base_dir)
-
-    pdf = pdf_pool.write_pdf(HTML, ROOT, here)
-    assert calls == [HTML] and "3582" in _text(pdf)
+    assert pdf_pool.run(os.getpid) == os.getpid()
     pdf_pool.start(0)  # 0 workers: still none
     assert not pdf_pool.active()
+    assert "3582" in _text(pdf_pool.run(reports._pdf_job, HTML, str(ROOT), False))
 
 
-def test_a_worker_writes_the_report(pool: None) -> None:
+def test_a_worker_draws_the_maps_and_writes_the_pdf(pool: None) -> None:
     assert pdf_pool.active()
-    warm = pdf_pool.write_pdf(HTML, ROOT, _refused, warm_up=True)
-    pdf = pdf_pool.write_pdf(HTML.replace("3582", "1782"), ROOT, _refused)
+    worker = pdf_pool.run(os.getpid)
+    assert worker != os.getpid()
+    warm = pdf_pool.run(reports._pdf_job, HTML, str(ROOT), True, every_worker=True)
+    pdf = pdf_pool.run(reports._pdf_job, HTML.replace("3582", "1782"), str(ROOT), False)
     assert "3582" in _text(warm) and "1782" in _text(pdf)
-    workers = list(pdf_pool._pool._processes)  # type: ignore[union-attr]
-    assert workers and os.getpid() not in workers
+    # the pictures of a report: the same as drawn here, all four of a necrosis
+    inputs = HipInputs(**HIP_A_NECROSIS).model_dump(mode="json")
+    results = compute(HipInputs(**HIP_A_NECROSIS))
+    there = pdf_pool.run(reports._draw_job, 7, inputs, results, "x", True, "left")
+    here = reports._draw_job(7, inputs, results, "x", True, "left")
+    assert there == here and there[1] is True
+    assert all(v and len(v) > 1000 for v in there[0].values())
+    assert pdf_pool.run(os.getpid) == worker  # one worker, kept
 
 
-def test_a_dead_worker_is_replaced_and_its_report_written_here(pool: None) -> None:
-    pdf_pool.write_pdf(HTML, ROOT, _refused)  # the worker runs
+def test_a_dead_worker_is_replaced_and_its_job_done_here(pool: None) -> None:
+    worker = pdf_pool.run(os.getpid)
     old = pdf_pool._pool
-    for pid in list(old._processes):  # type: ignore[union-attr]
-        os.kill(pid, signal.SIGKILL)
-    here: list[str] = []
-
-    def fallback(html: str, base_dir: Path) -> bytes:
-        here.append(html)
-        return html_to_pdf(html, base_dir=base_dir)
-
-    # the broken pool is noticed by the next report (at once, or after the one that
-    # was queued when it died)
+    os.kill(worker, signal.SIGKILL)
+    # the broken pool is noticed by the next job (at once, or after the one that was
+    # under way when it died), which then runs here
     for _ in range(3):
-        pdf = pdf_pool.write_pdf(HTML, ROOT, fallback)
-        if here:
+        pid = pdf_pool.run(os.getpid)
+        if pid == os.getpid():
             break
-    assert here and "3582" in _text(pdf)
+    assert pid == os.getpid()
     assert pdf_pool._pool is not old and pdf_pool.active()
-    # the new worker writes the next report
-    assert "1782" in _text(pdf_pool.write_pdf(HTML.replace("3582", "1782"), ROOT, _refused))
+    new = pdf_pool.run(os.getpid)  # a new worker does the next job
+    assert new not in (worker, os.getpid())
