@@ -1,7 +1,9 @@
 """Interactive 3D stress viewer: pure scene description and its viser serving.
 
 - :mod:`app.viewer.scene` builds a :class:`~app.viewer.scene.StressScene` from the
-  stored inputs and results (mesh, per-vertex colours, rim, force, pole, axes, legend).
+  stored inputs and results (mesh, per-vertex colours, rim, force, pole, axes, legend);
+  :mod:`app.viewer.mesh` holds the sphere's triangulation and glTF encoding,
+  :mod:`app.viewer.colours` the colour map, vertex colours and legend HTML.
 - :mod:`app.viewer.musculoskeletal` builds the muscle-model scene
   (:class:`~app.viewer.musculoskeletal.MuscleScene`: the Delp 1990 pelvis and femur
   registered and scaled to the patient, muscle tubes, R of an optimisation criterion).

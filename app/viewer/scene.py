@@ -22,6 +22,10 @@ vertices take a perceptually uniform colour map (viridis), unloaded ones (outsid
 acetabular hemisphere or the cosine lobe) a neutral grey, and the necrotic cap, when the
 "with necrosis" state is shown, a red that the colour map never produces.
 
+The colour map, vertex colours and legend are in :mod:`app.viewer.colours`, the
+sphere's triangulation and the glTF encoding in :mod:`app.viewer.mesh`; their public
+names are re-exported here.
+
 Muscles. The second scene kind (bones, muscle tubes and R of a static optimisation
 criterion) is described by :mod:`app.viewer.musculoskeletal`.
 """
@@ -29,15 +33,24 @@ criterion) is described by :mod:`app.viewer.musculoskeletal`.
 from __future__ import annotations
 
 import dataclasses
-import html
 import math
 from collections.abc import Mapping
-from functools import lru_cache
 from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
+from app.viewer.colours import (
+    CAP_COLOUR,
+    COLOUR_MAP,
+    ZERO_COLOUR,
+    _fmt,
+    _legend_html,
+    colour_lut,
+    colour_values,
+    srgb_to_linear,
+)
+from app.viewer.mesh import _circle, glb_bytes, sphere_mesh
 from hipmodel.geometry import acetabular_frame, anatomical_to_model, unit_from_angles
 from hipmodel.peak import peak_location
 from hipmodel.stress import stress_field
@@ -72,12 +85,6 @@ State = Literal["intact", "necrosis"]
 #: Rows: world X (lateral), Y (anterior), Z (superior) in model coordinates.
 MODEL_TO_WORLD = np.array([[0.0, 0.0, -1.0], [0.0, -1.0, 0.0], [-1.0, 0.0, 0.0]])
 
-#: Name of the matplotlib colour map used for the stress (perceptually uniform).
-COLOUR_MAP = "viridis"
-#: RGBA of vertices that carry no stress (grey: not part of the colour map).
-ZERO_COLOUR = (165, 165, 165, 255)
-#: RGBA of the necrotic (non-weight-bearing) cap in the "with necrosis" state.
-CAP_COLOUR = (215, 48, 39, 255)
 #: Allowed mesh resolutions: rings per hemisphere (4 × as many segments around).
 RESOLUTIONS = (12, 120)
 
@@ -90,130 +97,12 @@ CAMERA_LOOK_AT = np.array([0.0, 0.0, 0.3])
 CAMERA_UP = np.array([0.0, 0.0, 1.0])
 CAMERA_FOV = math.radians(45.0)
 
-_RIM_EPS = 1e-9  # nudges the duplicated rim rings to their side of the rim [rad]
-
 
 def model_to_world(v: Any) -> NDArray[np.float64]:
     """Model-frame vectors (x down, y posterior, z medial) in the viewer's world frame
     (X lateral, Y anterior, Z superior): ``(−z, −y, −x)``, i.e. ``v @ MODEL_TO_WORLD.T``
     done as a reversal (a 3×3 matmul over many rows is several times slower)."""
     return -np.asarray(v, dtype=float)[..., ::-1]
-
-
-@lru_cache(maxsize=4)
-def colour_lut(name: str = COLOUR_MAP, n: int = 256) -> NDArray[np.uint8]:
-    """RGBA lookup table (n, 4) of a matplotlib colour map, lowest value first."""
-    import matplotlib
-
-    lut = matplotlib.colormaps[name](np.linspace(0.0, 1.0, n))
-    out = np.asarray(np.rint(lut * 255), dtype=np.uint8)
-    out.flags.writeable = False
-    return out
-
-
-def _srgb_table() -> NDArray[np.uint8]:
-    c = np.arange(256) / 255.0
-    lin = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-    return np.asarray(np.rint(lin * 255), dtype=np.uint8)
-
-
-_SRGB_TO_LINEAR = _srgb_table()
-
-
-def srgb_to_linear(rgba: NDArray[np.uint8]) -> NDArray[np.uint8]:
-    """sRGB-encoded RGBA uint8 to linear-light RGBA uint8 (alpha unchanged)."""
-    rgba = np.asarray(rgba, dtype=np.uint8)
-    out = _SRGB_TO_LINEAR[rgba]
-    out[..., 3] = rgba[..., 3]
-    return out
-
-
-def colour_values(
-    values: NDArray[np.float64], vmin: float, vmax: float, *, lut: NDArray[np.uint8] | None = None
-) -> NDArray[np.uint8]:
-    """RGBA colours (n, 4) of stress values on the scale ``[vmin, vmax]``.
-
-    Values ≤ 0 (no contact) get :data:`ZERO_COLOUR`; loaded values are clipped to the
-    scale, so ``vmax`` and above take the top colour of the map.
-    """
-    lut = colour_lut() if lut is None else lut
-    span = vmax - vmin if vmax > vmin else 1.0
-    t = np.clip((values - vmin) / span, 0.0, 1.0)
-    idx = np.rint(t * (len(lut) - 1)).astype(np.intp)
-    colours = lut[idx].copy()
-    colours[values <= 0.0] = ZERO_COLOUR
-    return colours
-
-
-@lru_cache(maxsize=16)
-def _local_sphere(
-    n_rings: int,
-) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.bool_]]:
-    """Grid of :func:`sphere_mesh` in acetabular coordinates (axis = +z), cached."""
-    n_phi = 4 * n_rings
-    half = np.pi / 2
-    theta_up = np.linspace(0.0, half - _RIM_EPS, n_rings + 1)
-    theta_low = np.linspace(half + _RIM_EPS, np.pi, n_rings + 1)
-    theta = np.concatenate([theta_up, theta_low])
-    phi = np.arange(n_phi) * (2 * np.pi / n_phi)
-    st, ct = np.sin(theta)[:, None], np.cos(theta)[:, None]
-    grid3 = np.empty((len(theta), n_phi, 3))
-    grid3[..., 0] = st * np.cos(phi)
-    grid3[..., 1] = st * np.sin(phi)
-    grid3[..., 2] = ct
-    local = grid3.reshape(-1, 3)
-
-    rows = 2 * (n_rings + 1)
-    grid = np.arange(rows * n_phi).reshape(rows, n_phi)
-    # Quads between consecutive rings of the same hemisphere only (no face crosses
-    # the rim).
-    ring = np.r_[np.arange(n_rings), np.arange(n_rings) + n_rings + 1]
-    a = grid[ring]
-    b = grid[ring + 1]
-    a1 = np.roll(a, -1, axis=1)
-    b1 = np.roll(b, -1, axis=1)
-    # θ grows downwards from the axis and φ anticlockwise about it: (a, b, b1) is
-    # counter-clockwise seen from outside.
-    faces = np.concatenate([np.stack([a, b, b1], -1).reshape(-1, 3),
-                            np.stack([a, b1, a1], -1).reshape(-1, 3)])
-    upper = np.zeros(rows * n_phi, dtype=bool)
-    upper[: (n_rings + 1) * n_phi] = True
-    for arr in (local, faces, upper):
-        arr.flags.writeable = False
-    return local, faces, upper
-
-
-def sphere_mesh(
-    n_rings: int, frame: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.bool_]]:
-    """Unit sphere meshed as two latitude–longitude hemispheres about ``frame[2]``.
-
-    The grid's pole is the acetabular axis, so the acetabular rim is a ring of vertices
-    and the boundary of the weight-bearing area stays sharp: the rim ring is duplicated,
-    one copy belongs to the loaded hemisphere and one to the unloaded one.
-
-    Parameters
-    ----------
-    n_rings : int
-        Rings per hemisphere; the grid has ``4 n_rings`` segments around, so cells are
-        square at the rim (cell size 90°/n_rings).
-    frame : ndarray, shape (3, 3)
-        Rows e1, e2, e3 (axis) of the acetabular frame in model coordinates.
-
-    Returns
-    -------
-    vertices : ndarray, shape (2 (n_rings + 1) 4 n_rings, 3)
-        Unit vectors in the model frame (also the vertex normals).
-    faces : ndarray, shape (2 · 2 n_rings · 4 n_rings, 3)
-        Counter-clockwise (outward) triangles, indices into ``vertices`` (read-only).
-    upper : ndarray of bool
-        Whether a vertex belongs to the acetabular (loaded) hemisphere (read-only).
-    """
-    local, faces, upper = _local_sphere(int(n_rings))
-    f = np.asarray(frame, dtype=float)
-    # rows of frame are the local axes in model coordinates
-    vertices = local @ f
-    return vertices, faces, upper
 
 
 @dataclasses.dataclass(frozen=True)
@@ -363,74 +252,6 @@ class StressScene:
                          self.faces)
 
 
-def glb_bytes(
-    positions: NDArray[np.float32],
-    normals: NDArray[np.float32],
-    colours: NDArray[np.uint8],
-    faces: NDArray[np.uint32],
-) -> bytes:
-    """Binary glTF of one indexed triangle mesh with per-vertex RGBA colours.
-
-    Parameters
-    ----------
-    positions, normals : ndarray (n, 3)
-        Vertex positions and unit normals [scene units].
-    colours : ndarray (n, 4) uint8
-        Linear-RGB vertex colours with alpha (normalised integers).
-    faces : ndarray (m, 3)
-        Counter-clockwise triangles.
-    """
-    import json
-    import struct
-
-    pos = np.ascontiguousarray(positions, dtype="<f4")
-    nrm = np.ascontiguousarray(normals, dtype="<f4")
-    col = np.ascontiguousarray(colours, dtype=np.uint8)
-    idx = np.ascontiguousarray(faces, dtype="<u4").reshape(-1)
-    blobs = [idx.tobytes(), pos.tobytes(), nrm.tobytes(), col.tobytes()]
-    offsets = np.cumsum([0] + [len(b) for b in blobs[:-1]]).tolist()  # all 4-aligned
-    n = len(pos)
-    views = [
-        {"buffer": 0, "byteOffset": offsets[0], "byteLength": len(blobs[0]), "target": 34963},
-        {"buffer": 0, "byteOffset": offsets[1], "byteLength": len(blobs[1]), "target": 34962},
-        {"buffer": 0, "byteOffset": offsets[2], "byteLength": len(blobs[2]), "target": 34962},
-        {"buffer": 0, "byteOffset": offsets[3], "byteLength": len(blobs[3]), "target": 34962},
-    ]
-    accessors = [
-        {"bufferView": 0, "componentType": 5125, "count": int(idx.size), "type": "SCALAR"},
-        {"bufferView": 1, "componentType": 5126, "count": n, "type": "VEC3",
-         "min": pos.min(axis=0).tolist(), "max": pos.max(axis=0).tolist()},
-        {"bufferView": 2, "componentType": 5126, "count": n, "type": "VEC3"},
-        {"bufferView": 3, "componentType": 5121, "normalized": True, "count": n,
-         "type": "VEC4"},
-    ]
-    doc = {
-        "asset": {"version": "2.0", "generator": "hipstress viewer"},
-        "scene": 0,
-        "scenes": [{"nodes": [0]}],
-        "nodes": [{"mesh": 0, "name": "articular sphere"}],
-        "meshes": [{"name": "articular sphere", "primitives": [{
-            "attributes": {"POSITION": 1, "NORMAL": 2, "COLOR_0": 3},
-            "indices": 0, "material": 0, "mode": 4}]}],
-        "materials": [{"name": "stress", "pbrMetallicRoughness": {
-            "baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0,
-            "roughnessFactor": 0.75}}],
-        "accessors": accessors,
-        "bufferViews": views,
-        "buffers": [{"byteLength": sum(len(b) for b in blobs)}],
-    }
-    chunk = json.dumps(doc, separators=(",", ":")).encode()
-    chunk += b" " * (-len(chunk) % 4)  # JSON chunks are space-padded to 4 bytes
-    binary = b"".join(blobs)
-    binary += b"\0" * (-len(binary) % 4)
-    total = 12 + 8 + len(chunk) + 8 + len(binary)
-    return b"".join([
-        struct.pack("<4sII", b"glTF", 2, total),
-        struct.pack("<I4s", len(chunk), b"JSON"), chunk,
-        struct.pack("<I4s", len(binary), b"BIN\0"), binary,
-    ])
-
-
 def has_necrosis(inputs: Mapping[str, Any], results: Mapping[str, Any]) -> bool:
     """Whether the analysis has a valid necrosis result that can be shown."""
     nec = results.get("necrosis_stress")
@@ -446,70 +267,6 @@ def stress_unit(results: Mapping[str, Any]) -> tuple[str, float]:
     if "pmax_mpa" in results["stress"] and results.get("body_weight_n"):
         return "MPa", float(results["body_weight_n"]) / 1e6
     return "m⁻²", 1.0
-
-
-def _fmt(value: float, unit: str) -> str:
-    return f"{value:.2f} MPa" if unit == "MPa" else f"{value:.0f} m⁻²"
-
-
-def _circle(
-    centre: NDArray[np.float64], radius: float, scale: float, n: int = 128
-) -> NDArray[np.float32]:
-    """Segments of the circle at angular ``radius`` [rad] about unit ``centre``."""
-    c = centre / np.linalg.norm(centre)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(c[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    u = np.cross(c, helper)
-    u /= np.linalg.norm(u)
-    v = np.cross(c, u)
-    t = np.linspace(0.0, 2 * np.pi, n + 1)
-    pts = scale * (
-        np.cos(radius) * c
-        + np.sin(radius) * (np.cos(t)[:, None] * u + np.sin(t)[:, None] * v)
-    )
-    return np.stack([pts[:-1], pts[1:]], axis=1).astype(np.float32)
-
-
-def _legend_html(
-    scale: tuple[float, float], unit: str, state: State, necrosis: bool, auto: bool,
-    side: str | None = None,
-) -> str:
-    lut = colour_lut()
-    stops = ", ".join(
-        f"rgb({r},{g},{b}) {100 * i / 10:.0f}%"
-        for i, (r, g, b, _) in enumerate(lut[np.linspace(0, 255, 11).astype(int)])
-    )
-    lo, hi = scale
-    quantity = "p" if unit == "MPa" else "p/W<sub>B</sub>"
-    ticks = "".join(
-        f"<span>{html.escape(_fmt(lo + f * (hi - lo), unit).split()[0])}</span>"
-        for f in (0.0, 0.5, 1.0)
-    )
-    swatch = (
-        '<span style="display:inline-block;width:0.9em;height:0.9em;'
-        'vertical-align:middle;border:1px solid #666;background:rgb({},{},{})"></span>'
-    )
-    items = [f"{swatch.format(*ZERO_COLOUR[:3])} no contact stress"]
-    if necrosis and state == "necrosis":
-        items.append(f"{swatch.format(*CAP_COLOUR[:3])} necrotic cap (unloaded)")
-    elif necrosis:
-        items.append("dark red circle: border of the necrotic cap (loaded in this view)")
-    items.append("black circle: acetabular rim")
-    items.append("red ball: stress pole; white ball: peak p<sub>max</sub> (where not at the "
-                 "pole)")
-    items.append("right-hip convention (side not recorded)" if side is None
-                 else f"{side} hip" + (" (mirrored from the model's right-hip convention)"
-                                       if side == "left" else ""))
-    mode = "automatic (0 … p<sub>max</sub>)" if auto else "fixed"
-    return (
-        '<div style="font:13px/1.35 system-ui,sans-serif;padding:2px 0">'
-        f"<div><b>Contact stress {quantity} [{html.escape(unit)}]</b></div>"
-        f'<div style="height:14px;border:1px solid #666;'
-        f'background:linear-gradient(to right, {stops})"></div>'
-        f'<div style="display:flex;justify-content:space-between">{ticks}</div>'
-        f"<div>scale: {mode}</div>"
-        f'<div>{"<br>".join(items)}</div>'
-        "</div>"
-    )
 
 
 def build_stress_scene(
