@@ -22,6 +22,8 @@ from typing import Any
 from starlette.exceptions import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from app.core.numbers import whole_number
+
 __all__ = ["BodyLimitMiddleware", "KeepAliveGuard", "body_limit", "install",
            "DEFAULT_LIMIT"]
 
@@ -84,7 +86,8 @@ class BodyLimitMiddleware:
         length = None
         for name, value in scope.get("headers", ()):
             if name == b"content-length":
-                length = int(value) if value.isdigit() else -1
+                n = whole_number(value.decode("latin-1"))
+                length = -1 if n is None else n
         if length is not None and (length < 0 or length > limit):
             if length < 0:
                 await _send_json(send, 400, "invalid Content-Length header")

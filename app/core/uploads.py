@@ -5,13 +5,15 @@ from __future__ import annotations
 from starlette.datastructures import UploadFile
 from starlette.requests import Request
 
+from app.core.numbers import whole_number
+
 __all__ = ["read_limited", "declared_length", "read_text_upload"]
 
 
 def declared_length(request: Request) -> int | None:
     """The ``Content-Length`` the client announced, if it is a number."""
     value = request.headers.get("content-length", "")
-    return int(value) if value.isdigit() else None
+    return whole_number(value)
 
 
 async def read_limited(request: Request, limit: int) -> bytes | None:

@@ -21,6 +21,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 
 from app.api.deps import PageUser
+from app.core.numbers import whole_number
 from app.core.uploads import read_text_upload
 from app.web.render import attachment, check_csrf, render
 
@@ -122,7 +123,7 @@ async def activity_run(request: Request, user: PageUser) -> Response:
         errors.append("choose a CSV file or use the synthetic example")
     await form.close()
     at_raw = (fields.get("at") or "").strip()
-    at = int(at_raw) if at_raw.isdigit() else None
+    at = whole_number(at_raw)
     ctx: dict[str, Any] = {"settings": settings, "out": None, "name": name, "errors": errors,
                            "text": text if text and len(text) < 200_000 else None}
     if text is not None and not errors:

@@ -17,6 +17,7 @@ from fastapi import APIRouter, Depends, Path, Query, Request
 from fastapi.responses import RedirectResponse, Response
 
 from app.api.deps import PageUser, SessionDep
+from app.core.numbers import whole_number
 from app.models import ROLES, User
 from app.schemas.text import SafeText, text_problem
 from app.services import audit
@@ -217,9 +218,8 @@ def _audit_filter(values: dict[str, str]) -> tuple[audit.AuditFilter, dict[str, 
                 errors[key] = "a date YYYY-MM-DD"
     entity_id: int | None = None
     if values["record"]:
-        if values["record"].isdigit() and 0 < int(values["record"]) < 2**31:
-            entity_id = int(values["record"])
-        else:
+        entity_id = whole_number(values["record"], low=1, high=2**31)
+        if entity_id is None:
             errors["record"] = "a record id is a positive whole number"
     if values["entity"] and values["entity"] not in _ENTITIES:
         errors["entity"] = f"one of {', '.join(_ENTITIES)}"

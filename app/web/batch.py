@@ -25,6 +25,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 
 from app.api.deps import PageUser, SessionDep
+from app.core.numbers import whole_number
 from app.services import batch as batch_service
 from app.services.study_stats import QUANTITIES, study_figures, study_statistics
 from app.web.render import attachment, check_csrf, error_page, render
@@ -93,8 +94,8 @@ def batch_page(request: Request, user: PageUser) -> Response:
 
 async def _upload(request: Request) -> tuple[dict[str, Any], bytes | None, str, str | None]:
     """Form fields, the file's bytes and name, or a message (too large, no file)."""
-    length = request.headers.get("content-length")
-    if length and length.isdigit() and int(length) > batch_service.MAX_BYTES + 65536:
+    length = whole_number(request.headers.get("content-length"))
+    if length is not None and length > batch_service.MAX_BYTES + 65536:
         return {}, None, "", (f"the file is larger than "
                               f"{batch_service.MAX_BYTES // (1024 * 1024)} MB")
     form = await request.form(max_files=1, max_fields=10)

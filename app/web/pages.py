@@ -23,6 +23,7 @@ from app.api.deps import (
     PageUser,
     SessionDep,
 )
+from app.core.numbers import whole_number
 from app.models import Analysis, Patient
 from app.schemas.inputs import HipInputs
 from app.schemas.text import SafeText
@@ -400,8 +401,7 @@ def analysis_create(request: Request, user: PageUser, session: SessionDep,
     check_csrf(request, form.get("csrf_token"))
 
     def _int(name: str) -> int | None:
-        v = form.get(name, "").strip()
-        return int(v) if v.isdigit() and 0 < int(v) < 2**31 else None
+        return whole_number(form.get(name, ""), low=1, high=2**31)
 
     previous_id = _int("previous_id")
     previous = (analyses_service.get_analysis_for_user(session, previous_id, user)

@@ -1,0 +1,30 @@
+"""Whole numbers from request text (ids, sample indices, Content-Length).
+
+``str.isdigit()`` is also true of ``"¹"``, ``"²"``, ``"①"`` and other Unicode digits that
+``int()`` refuses, and ``int()`` refuses more than 4,300 digits: a check with
+``isdigit()`` followed by ``int()`` turned such input into a 500.
+"""
+
+from __future__ import annotations
+
+__all__ = ["whole_number"]
+
+_MAX_DIGITS = 18  # anything longer is out of every range we accept (ids < 2**31)
+
+
+def whole_number(text: str | None, *, low: int = 0, high: int | None = None) -> int | None:
+    """``text`` (surrounding white space ignored) as an integer of ASCII digits within
+    ``low`` ≤ n < ``high``, else ``None``.
+
+    >>> whole_number(" 42 "), whole_number("¹"), whole_number("-3"), whole_number("7", low=8)
+    (42, None, None, None)
+    """
+    if text is None:
+        return None
+    s = text.strip()
+    if not s or len(s) > _MAX_DIGITS or not (s.isascii() and s.isdigit()):
+        return None
+    n = int(s)
+    if n < low or (high is not None and n >= high):
+        return None
+    return n
