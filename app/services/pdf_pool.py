@@ -20,6 +20,8 @@ from __future__ import annotations
 import gc
 import logging
 import multiprocessing
+import multiprocessing.connection
+import os
 import threading
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -40,6 +42,15 @@ def _init_worker(level: str, json_lines: bool) -> None:
     from app.core.logging import configure_logging
 
     configure_logging(level, json_lines=json_lines)  # the server's log format
+    # A worker ends with its server, however the server ends (a SIGKILL included):
+    # otherwise it waits for jobs forever, or writes the PDFs still queued.
+    parent = multiprocessing.parent_process()
+    if parent is not None:
+        def orphaned() -> None:
+            multiprocessing.connection.wait([parent.sentinel])
+            os._exit(0)
+
+        threading.Thread(target=orphaned, name="parent-watch", daemon=True).start()
 
 
 def freeze_heap() -> None:
@@ -73,7 +84,9 @@ def stop() -> None:
     with _lock:
         pool, _pool = _pool, None
     if pool is not None:
-        pool.shutdown(wait=False, cancel_futures=True)
+        # queued jobs cancelled; the one under way (< 1 s) is finished, then the
+        # workers exit
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def active() -> bool:

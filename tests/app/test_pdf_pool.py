@@ -8,7 +8,11 @@ from __future__ import annotations
 import io
 import os
 import signal
+import subprocess
+import sys
+import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 from pypdf import PdfReader
@@ -75,3 +79,45 @@ def test_a_dead_worker_is_replaced_and_its_job_done_here(pool: None) -> None:
     assert pdf_pool._pool is not old and pdf_pool.active()
     new = pdf_pool.run(os.getpid)  # a new worker does the next job
     assert new not in (worker, os.getpid())
+
+
+_PARENT = """
+import os, sys, time
+from app.services import pdf_pool
+pdf_pool.start(1)
+print(pdf_pool.run(os.getpid), flush=True)
+if sys.argv[1] == "kill":
+    os.kill(os.getpid(), 9)  # no shutdown code runs
+pdf_pool.stop()
+print("stopped", flush=True)
+"""
+
+
+def _gone(pid: int, seconds: float = 15.0) -> bool:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        # a zombie of an exited child counts as gone (it has no parent to reap it here)
+        try:
+            if Path(f"/proc/{pid}/stat").read_text().split(") ")[1][0] == "Z":
+                return True
+        except (FileNotFoundError, IndexError):
+            return True
+        time.sleep(0.1)
+    return False
+
+
+@pytest.mark.parametrize("how", ["stop", "kill"])
+def test_workers_end_with_their_server(how: str) -> None:
+    """Stopped, or killed with SIGKILL: the server's worker does not outlive it."""
+    proc = subprocess.run([sys.executable, "-c", _PARENT, how], capture_output=True,
+                          text=True, timeout=120, cwd=ROOT,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    lines = proc.stdout.split()
+    worker = int(lines[0])
+    assert (proc.returncode == -signal.SIGKILL) == (how == "kill"), proc.stderr[-2000:]
+    assert ("stopped" in lines) == (how == "stop")
+    assert _gone(worker), f"worker {worker} outlived its server ({how})"
