@@ -35,7 +35,9 @@ def test_odd_digits_in_forms_and_filters_never_500(live_server: LiveServer,
         token = csrf_from(c.get("/analyses/new").text)
         for field in ("patient_id", "previous_id"):
             r = c.post("/analyses/new", data=_form(token, **{field: value}))
-            assert r.status_code in (303, 404, 422), (field, r.status_code, r.text[-300:])
+            # (" 12 " is a real id: a correction of analysis 12, or 409 if it has one)
+            assert r.status_code in (303, 404, 409, 422), (field, r.status_code,
+                                                           r.text[-300:])
         for page in ("/research/activity", "/research/cup"):
             token = csrf_from(c.get(page).text)
             r = c.post(page, data={"csrf_token": token, "example": "1", "at": value})
