@@ -97,7 +97,8 @@ def active() -> bool:
 def run(fn: Callable[..., T], *args: Any, every_worker: bool = False) -> T:
     """``fn(*args)`` in a worker (``fn`` a module-level function, arguments and result
     picklable), or in the calling process without workers or when the worker died.
-    ``every_worker``: once per worker (the warm-up; the first result is returned)."""
+    ``every_worker``: as many times as there are workers, for the warm-up (each idle
+    worker takes one as a rule, not by guarantee; the first result is returned)."""
     global _pool
     pool = _pool
     if pool is None:

@@ -25,25 +25,16 @@ from hipmodel.geometry import sphere_grid
 from hipmodel.necrosis import cap_load, cap_pole
 from hipmodel.stress import hemisphere_load, measured_force_stress, pelvic_to_acetabular
 from hipmodel.validation import InputRangeError, ModelDomainError
+from tests.hipmodel.rotations import rx, rz
 
 DEG = np.pi / 180
 R_CUP = 0.027
 
 
-def _rx(a):
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
-
-
-def _rz(a):
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-
-
 def _cup_basis(beta, gamma):
     """Rows m, e2, a in the pelvic frame: the cup axis a (the rotated x axis of
     Rz(γ) Rx(β), §3.4), the medial direction projected off it, and a × m."""
-    a = (_rz(gamma) @ _rx(beta)).T @ np.array([1.0, 0.0, 0.0])
+    a = (rz(gamma) @ rx(beta)).T @ np.array([1.0, 0.0, 0.0])
     x = np.array([1.0, 0.0, 0.0])
     m = x - (x @ a) * a
     m /= np.linalg.norm(m)

@@ -20,6 +20,7 @@ from hipmodel.nomograms import (
     synthetic_cohort,
 )
 from hipmodel.stress import acetabular_stress, contact_stress_frontal, measured_force_stress
+from tests.hipmodel.rotations import rx, rz
 
 #: Stated reading error (docs/nomograms.md): 95th percentile of |relative difference|
 #: over the synthetic cohort of 200 hips, x varying ±10 mm about the chart's.
@@ -50,16 +51,6 @@ def test_cohort_reading_error_as_documented() -> None:
     assert reading_errors(cohort, use_chart_x=True).mean() < err.mean()
 
 
-def _rx(a):
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
-
-
-def _rz(a):
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-
-
 def test_rotation_hand_computed() -> None:
     from hipmodel.stress import pelvic_to_acetabular
 
@@ -70,7 +61,7 @@ def test_rotation_hand_computed() -> None:
     v = pelvic_to_acetabular([1.0, 0.0, 0.0], 0.0, np.pi / 2)
     np.testing.assert_allclose(v, [1.0, 0.0, 0.0], atol=1e-15)
     F = np.array([0.3, -0.2, -2.4])
-    w = _rz(GAMMA) @ _rx(NORMAL_BETA) @ F
+    w = rz(GAMMA) @ rx(NORMAL_BETA) @ F
     np.testing.assert_allclose(pelvic_to_acetabular(F, NORMAL_BETA, GAMMA), w[[1, 2, 0]])
 
 
@@ -84,7 +75,7 @@ def test_constant_series_gives_the_single_force_result() -> None:
         np.testing.assert_array_equal(o.p_max, np.full(7, float(one.p_max)))
         np.testing.assert_array_equal(o.pole_theta, np.full(7, float(one.theta_a)))
         # and by hand: the load −F in the acetabular frame, then §3.1
-        w = _rz(GAMMA) @ _rx(beta) @ (-F / 100)
+        w = rz(GAMMA) @ rx(beta) @ (-F / 100)
         la = w[[1, 2, 0]]
         tra = np.arctan2(np.hypot(la[0], la[1]), la[2])
         hand = acetabular_stress(np.linalg.norm(la), tra, np.arctan2(la[1], la[0]), 0.027)
