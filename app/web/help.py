@@ -114,7 +114,8 @@ PATIENT_HELP: dict[str, tuple[str, str]] = {
               "Free text for the clinical team (API and archive files)."),
 }
 
-_SYMBOLS = {n: (s, lab) for n, s, lab in HIP_FIELDS + OPTIONAL_FIELDS} | {
+_SYMBOLS: dict[str, tuple[str, str]] = {
+    n: (s, lab) for n, s, lab in HIP_FIELDS + OPTIONAL_FIELDS} | {
     "force_bw": ("R/W_B", "Given resultant force"),
     "theta_r_deg": ("ϑ_R", "Given inclination of R"),
 }
