@@ -19,9 +19,14 @@ a WAL checkpoint fsyncs), waits for SQLite's write lock, PostgreSQL pre-pings an
 hand-offs; and the CPU of a stored analysis split into phases (cProfile shares scaled to
 the unprofiled CPU per request, so the profiler's own overhead cancels).
 
+Then, on the same server, an open-loop phase: analyses due at a fixed rate (``--rate``,
+300/s) over 32 connections, with p50/p99/max latency counted from the time each was due
+(a server that cannot keep up shows it as growing latency).
+
 Targets (issue 14): ≤ 1 ms server CPU per stored analysis, ≥ 300 stored/s and
-p99 < 50 ms at 32 clients. The load generator runs on the same cores as the server(s);
-the load average before each run is printed.
+p99 < 50 ms at 32 clients (the open-loop phase: in the closed loop 32 clients have a
+mean latency of 32 / throughput, ≥ 50 ms below 640 stored/s). The load generator runs
+on the same cores as the server(s); the load average before each run is printed.
 
 ``--extras`` also times compute-only requests and report PDFs of this tree (the
 figures of the README's API table).
@@ -29,7 +34,8 @@ figures of the README's API table).
 Usage::
 
     .venv/bin/python bench/bench_api.py [--requests 3000] [--seconds 15]
-        [--backends sqlite postgres] [--workers 1 2] [--baseline b8c441f] [--no-probe]
+        [--backends sqlite postgres] [--workers 1 2] [--baseline b8c441f]
+        [--rate 300] [--paced-seconds 10] [--no-probe]
         [--extras] [--json]
 """
 
@@ -208,6 +214,54 @@ async def _load(port: int, key: str, path: str, body: bytes, clients: int, reque
     }
 
 
+async def _paced(port: int, key: str, path: str, body: bytes, connections: int,
+                 rate: float, seconds: float, expect: int) -> dict[str, Any]:
+    """Open-loop load: requests due at a fixed ``rate`` [1/s] for ``seconds``, sent over
+    ``connections`` keep-alive connections (a request waits for a free one).
+
+    Latency is counted from the time a request was *due*, not from when a connection
+    was free to send it (no coordinated omission, as in wrk2): a server that falls
+    behind the rate shows it as growing latency, not as a lower rate at a flattering
+    p99. This is the reading of "≥ 300 stored/s with p99 < 50 ms at 32 clients" that can
+    be met at all: in the closed loop, 32 clients waiting on each other give a mean
+    latency of 32 / throughput (Little's law), ≥ 50 ms below 640 stored/s."""
+    total = int(rate * seconds)
+    latencies: list[float] = []
+    errors = 0
+    nxt = 0
+    t0 = time.perf_counter() + 0.05
+
+    async def connection() -> None:
+        nonlocal nxt, errors
+        conn = _Conn(port, key)
+        await conn.open()
+        try:
+            while nxt < total:
+                due = t0 + nxt / rate
+                nxt += 1
+                wait = due - time.perf_counter()
+                if wait > 0:
+                    await asyncio.sleep(wait)
+                status, _ = await conn.request("POST", path, body)
+                latencies.append(time.perf_counter() - due)
+                if status != expect:
+                    errors += 1
+        finally:
+            conn.close()
+
+    await asyncio.gather(*(connection() for _ in range(connections)))
+    wall = time.perf_counter() - t0
+    lat = sorted(latencies)
+    n = len(lat)
+    return {
+        "offered_per_s": rate, "connections": connections, "requests": n,
+        "errors": errors, "per_s": round(n / wall, 1),
+        "p50_ms": round(lat[n // 2] * 1e3, 2),
+        "p99_ms": round(lat[min(n - 1, int(n * 0.99))] * 1e3, 2),
+        "max_ms": round(lat[-1] * 1e3, 2),
+    }
+
+
 PG_ADMIN_URL = "postgresql://postgres@127.0.0.1:5432/test"
 
 #: Phases of a stored analysis in the profile: label and the functions (``file suffix``,
@@ -269,9 +323,12 @@ def _server_env(tree: Path, url: str, tmp: Path) -> dict[str, str]:
 
 
 def _store_run(tree: Path, backend: str, workers: int, clients: int, requests: int,
-               seconds: float, probe: str | None = None) -> dict[str, Any]:
+               seconds: float, probe: str | None = None, rate: float = 0.0,
+               paced_seconds: float = 10.0) -> dict[str, Any]:
     """Start a server of ``tree`` (``hipstress serve``, or the probe) on a fresh
-    database, store analyses with ``clients`` clients, stop it; the figures."""
+    database, store analyses with ``clients`` clients (closed loop), then, with
+    ``rate``, at that fixed rate over ``clients`` connections (:func:`_paced`), stop
+    it; the figures."""
     tmp = Path(tempfile.mkdtemp(prefix="hipstress-bench-"))
     try:
         with _database(backend, tmp) as url:
@@ -302,6 +359,9 @@ def _store_run(tree: Path, backend: str, workers: int, clients: int, requests: i
                     time.sleep(0.2)
                 r = _measure(server.pid, port, key, path, body, clients, requests, seconds,
                              201)
+                if rate:
+                    r["paced"] = asyncio.run(_paced(port, key, path, body, clients, rate,
+                                                    paced_seconds, 201))
                 if probe is not None:
                     server.send_signal(signal.SIGUSR2)
                     time.sleep(0.2)
@@ -358,6 +418,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--baseline", default="b8c441f",
                     help="git ref of the old implementation (main before issue 14's write path)")
+    ap.add_argument("--rate", type=float, default=300.0,
+                    help="offered rate [stored/s] of the open-loop phase (0: none)")
+    ap.add_argument("--paced-seconds", type=float, default=10.0)
     ap.add_argument("--no-probe", action="store_true", help="skip the stall/phase probes")
     ap.add_argument("--extras", action="store_true",
                     help="also compute-only and report-PDF figures of this tree")
@@ -374,7 +437,8 @@ def main(argv: list[str] | None = None) -> int:
                 row: dict[str, Any] = {"backend": backend, "workers": workers}
                 for name, tree in trees.items():
                     row[name] = _store_run(tree, backend, workers, args.clients,
-                                           args.requests, args.seconds)
+                                           args.requests, args.seconds, rate=args.rate,
+                                           paced_seconds=args.paced_seconds)
                 out["store"].append(row)
             if not args.no_probe:
                 row = {"backend": backend}
@@ -416,6 +480,20 @@ def _print(out: dict[str, Any], args: argparse.Namespace) -> None:
         print(f"{r['backend']:9}{r['workers']} process(es) " + "".join(
             f"{c:>26}" for c in cells) + f"  {o['errors']}/{n['errors']}  (load "
             f"{o['load_average_before']:.1f}/{n['load_average_before']:.1f})")
+    paced = [r for r in out["store"] if "paced" in r["new"]]
+    if paced:
+        p0 = paced[0]["new"]["paced"]
+        print(f"\nopen loop: {p0['offered_per_s']:g} stored/s offered for "
+              f"{args.paced_seconds:g} s over {p0['connections']} connections, latency "
+              f"from the time each request was due (old → new)")
+        print(f"{'':22}{'achieved /s':>26}{'p50 ms':>26}{'p99 ms':>26}{'max ms':>26}"
+              f"  errors")
+        for r in paced:
+            o, n = r["old"]["paced"], r["new"]["paced"]
+            cells = [f"{o[k]:>8.2f} → {n[k]:>8.2f} {_ratio(n[k], o[k]):>6}"
+                     for k in ("per_s", "p50_ms", "p99_ms", "max_ms")]
+            print(f"{r['backend']:9}{r['workers']} process(es) " + "".join(
+                f"{c:>26}" for c in cells) + f"  {o['errors']}/{n['errors']}")
     for r in out["probes"]:
         print(f"\nstalls and phases, {r['backend']}, 1 process, {args.clients} clients "
               f"(old → new)")
