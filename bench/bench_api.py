@@ -193,7 +193,7 @@ async def _load(port: int, key: str, path: str, body: bytes, clients: int, reque
             while remaining > 0 and time.perf_counter() < deadline:
                 remaining -= 1
                 t0 = time.perf_counter()
-                status, _ = await conn.request("POST", path, body)
+                status, _ = await conn.request("POST" if body else "GET", path, body)
                 latencies.append(time.perf_counter() - t0)
                 if status != expect:
                     errors += 1
@@ -529,6 +529,10 @@ def _print(out: dict[str, Any], args: argparse.Namespace) -> None:
             print(f"  compute only, {r['clients']:>2} clients: {r['per_s']:.1f} req/s, "
                   f"p50 {r['p50_ms']:.2f} ms, p99 {r['p99_ms']:.2f} ms, server CPU "
                   f"{r.get('server_cpu_ms_per_request', float('nan')):.2f} ms/request")
+        f = e["floor"]
+        print(f"  GET /healthz (no body, key or database), {f['clients']} clients: "
+              f"{f['per_s']:.1f} req/s, server CPU "
+              f"{f.get('server_cpu_ms_per_request', float('nan')):.2f} ms/request")
         print(f"  report PDF: first request {e['pdf_first_median_ms']} ms (median of 5), "
               f"cached {e['pdf_cached_median_ms']} ms")
 
@@ -552,6 +556,10 @@ def _extras(args: argparse.Namespace) -> dict[str, Any]:
         body = json.dumps(HIP_A).encode()
         compute = [_measure(server.pid, port, key, "/api/v1/compute", body, c,
                             args.requests, args.seconds, 200) for c in (1, args.clients)]
+        # the floor: a route with no body, no key, no database (uvicorn, the middleware,
+        # FastAPI's routing and response)
+        floor = _measure(server.pid, port, key, "/healthz", b"", args.clients,
+                         args.requests, args.seconds, 200)
         time.sleep(2)  # let the start-up warm-up of the PDF renderer finish
         first, cached = [], []
         with httpx.Client(base_url=base, headers=h, timeout=60) as c:
@@ -571,7 +579,7 @@ def _extras(args: argparse.Namespace) -> dict[str, Any]:
         server.terminate()
         server.wait(15)
         shutil.rmtree(tmp, ignore_errors=True)
-    return {"compute": compute,
+    return {"compute": compute, "floor": floor,
             "pdf_first_median_ms": round(statistics.median(first) * 1e3),
             "pdf_cached_median_ms": round(statistics.median(cached) * 1e3, 1)}
 

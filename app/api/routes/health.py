@@ -13,8 +13,9 @@ router = APIRouter(tags=["health"])
 
 
 @router.get("/healthz", summary="The process is alive")
-def healthz() -> dict[str, str]:
-    """Always ``{"status": "ok"}`` while the process serves requests."""
+async def healthz() -> dict[str, str]:
+    """Always ``{"status": "ok"}`` while the process serves requests (answered on the
+    event loop: it needs no worker thread)."""
     return {"status": "ok"}
 
 
