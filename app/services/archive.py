@@ -217,7 +217,7 @@ def _load_json(data: bytes) -> Any:
 
 def _load_csv(data: bytes) -> dict[str, Any]:
     """Rows ``quantity,value,unit`` → the nested record (values stay text; ``""`` is
-    null), the inverse of :func:`app.services.reports.flatten`."""
+    null), the inverse of :func:`app.services.exports.flatten`."""
     text = _text(data)
     try:
         rows = list(csv.reader(io.StringIO(text, newline="")))
@@ -393,7 +393,7 @@ def patient_file(session: Session, patient_id: int, user: User, *,
 # --- comparing results ---------------------------------------------------------------
 
 def _leaves(obj: Any, prefix: str) -> Iterator[tuple[str, Any]]:
-    # The keys of reports.flatten (the CSV's), so JSON and CSV files compare alike.
+    # The keys of exports.flatten (the CSV's), so JSON and CSV files compare alike.
     if isinstance(obj, dict):
         for k, v in obj.items():
             yield from _leaves(v, f"{prefix}.{k}")

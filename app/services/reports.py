@@ -1,5 +1,5 @@
-"""Presentation of a stored analysis: result rows, figures, printable report, PDF and the
-JSON/CSV files that other programs read.
+"""Presentation of a stored analysis: result rows, figures, printable report and PDF (the
+JSON/CSV files that other programs read: :mod:`app.services.exports`, re-exported here).
 
 Everything here is derived from the stored record. The pictures depend only on what an
 analysis can never change (inputs, results, model version) and the hip's side, and are
@@ -11,10 +11,7 @@ correction shows on the old report at once, in every process.
 
 from __future__ import annotations
 
-import csv
 import gc
-import io
-import json
 import logging
 import threading
 from collections import OrderedDict
@@ -26,10 +23,10 @@ from typing import Any
 from jinja2 import Environment
 from sqlalchemy.orm import Session, object_session
 
-from app.core.csvsafe import csv_cell
 from app.core.formatting import fmt_quantity
 from app.models import Analysis, Patient, User
 from app.services import figure_cache, pdf_pool
+from app.services.exports import export_csv, export_json, flatten
 from app.services.readings import current_results, summary
 
 __all__ = [
@@ -528,50 +525,3 @@ def warm_up(base_dir: Path, env: Environment | None = None) -> None:
     # every second or third report, ~0.1 s each (bench/bench_pdf.py).
     gc.collect()
     gc.freeze()
-
-
-def export_json(public: dict[str, Any]) -> str:
-    """The stored analysis as pretty-printed JSON (UTF-8)."""
-    return json.dumps(public, indent=2, ensure_ascii=False) + "\n"
-
-
-def flatten(obj: Any, prefix: str = "") -> list[tuple[str, Any]]:
-    """Nested dicts/lists → ``[("results.force.R_bw", 2.77), ...]`` (dotted keys)."""
-    out: list[tuple[str, Any]] = []
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            out += flatten(v, f"{prefix}.{k}" if prefix else str(k))
-    elif isinstance(obj, list):
-        for i, v in enumerate(obj):
-            out += flatten(v, f"{prefix}.{i}")
-    else:
-        out.append((prefix, obj))
-    return out
-
-
-_UNITS = {
-    "_mm": "mm", "_deg": "deg", "_kg": "kg", "R_bw": "1", "R_components_bw": "1",
-    "p0_bw": "m^-2", "pmax_bw": "m^-2", "gradient_index_bw": "m^-3", "_mpa": "MPa",
-    "_mpa_per_m": "MPa/m", "_bw_per_m2": "m^-2", "muscle_forces_bw": "1", "_n": "N",
-}
-
-
-def _unit(key: str) -> str:
-    parts = [p for p in key.split(".") if not p.isdigit()]
-    for part in reversed(parts[-2:]):  # the leaf, then its parent (muscle / group names)
-        for suffix, unit in _UNITS.items():
-            if part.endswith(suffix):
-                return unit
-    return ""
-
-
-def export_csv(public: dict[str, Any]) -> str:
-    """The stored analysis as CSV with columns ``quantity,value,unit`` (one row per
-    input and result value, dotted names as in the JSON)."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["quantity", "value", "unit"])
-    for k, v in flatten(public):
-        # Names and other text could start like a formula; numbers stay numbers.
-        w.writerow([csv_cell(k), csv_cell(v), _unit(k)])
-    return buf.getvalue()
