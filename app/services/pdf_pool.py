@@ -28,12 +28,13 @@ from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
-__all__ = ["start", "stop", "run", "active", "freeze_heap"]
+__all__ = ["start", "stop", "run", "active", "idle", "freeze_heap"]
 
 _log = logging.getLogger(__name__)
 _lock = threading.Lock()
 _pool: ProcessPoolExecutor | None = None
 _workers = 0
+_busy = 0  # jobs submitted and not finished
 _logging: tuple[str, bool] = ("INFO", True)
 T = TypeVar("T")
 
@@ -94,11 +95,28 @@ def active() -> bool:
     return _pool is not None
 
 
+def idle() -> bool:
+    """Whether no job is under way or waiting (a prefetch starts only then, so that it
+    never delays a report somebody asked for by more than one job)."""
+    return _busy == 0
+
+
 def run(fn: Callable[..., T], *args: Any, every_worker: bool = False) -> T:
     """``fn(*args)`` in a worker (``fn`` a module-level function, arguments and result
     picklable), or in the calling process without workers or when the worker died.
     ``every_worker``: as many times as there are workers, for the warm-up (each idle
     worker takes one as a rule, not by guarantee; the first result is returned)."""
+    global _busy
+    with _lock:
+        _busy += 1
+    try:
+        return _run(fn, *args, every_worker=every_worker)
+    finally:
+        with _lock:
+            _busy -= 1
+
+
+def _run(fn: Callable[..., T], *args: Any, every_worker: bool) -> T:
     global _pool
     pool = _pool
     if pool is None:

@@ -14,20 +14,30 @@ from __future__ import annotations
 import gc
 import logging
 import threading
-from collections import OrderedDict
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from jinja2 import Environment
 from sqlalchemy.orm import Session, object_session
 
 from app.core.formatting import fmt_quantity
 from app.models import Analysis, Patient, User
-from app.services import figure_cache, pdf_pool
+from app.services import pdf_pool
 from app.services.exports import export_csv, export_json, flatten
 from app.services.readings import current_results, summary
+from app.services.report_figures import (
+    _LRU,
+    _draw_job,
+    _figures_module,
+    _OneAtATime,
+    _pending_lock,
+    _prefetcher,
+    figures_for,
+    prefetch_figures,
+    side_of,
+)
 
 __all__ = [
     "ResultRow",
@@ -43,10 +53,12 @@ __all__ = [
     "export_csv",
     "flatten",
     "prefetch_figures",
+    "prefetch_report",
     "warm_up",
 ]
 
 _log = logging.getLogger("hipstress.reports")
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -138,174 +150,48 @@ def input_changes(old: dict[str, Any], new: dict[str, Any]) -> list[dict[str, st
     return out
 
 
-class _LRU:
-    def __init__(self, size: int) -> None:
-        self.size = size
-        self.data: OrderedDict[Any, Any] = OrderedDict()
-        self.lock = threading.Lock()
-
-    def get(self, key: Any) -> Any:
-        with self.lock:
-            if key in self.data:
-                self.data.move_to_end(key)
-                return self.data[key]
-            return None
-
-    def put(self, key: Any, value: Any) -> None:
-        with self.lock:
-            self.data[key] = value
-            self.data.move_to_end(key)
-            while len(self.data) > self.size:
-                self.data.popitem(last=False)
-
-
-_figure_cache = _LRU(128)
 _pdf_cache = _LRU(64)
+_writing = _OneAtATime()
 
 
-def _figures_module() -> Any:
-    try:
-        import app.figures as figures  # written by the figures work; optional until then
-    except ModuleNotFoundError as exc:
-        if exc.name != "app.figures":
-            raise
-        return None
-    return figures
+_pdf_pending: set[int] = set()
 
 
-def _figure_key(a: Analysis, pngs: bool, side: str | None) -> str:
-    # The pictures follow from the inputs and results, the model version, the drawing
-    # code and the hip's side alone (app.services.figure_cache).
-    return figure_cache.figure_key(a.id, a.inputs, a.results, a.model_version, side, pngs)
+def prefetch_report(a: Analysis, user: User, *, new_session: Callable[[], Session],
+                    env: Environment, base_dir: Path) -> bool:
+    """Write the PDF of ``a`` as ``user`` gets it in the background (after the pictures of
+    :func:`prefetch_figures`), so that the PDF a clinician asks for after reading the
+    result page comes from the cache rather than from a ≈ 0.4 s render.
 
-
-def side_of(session: Session | None, a: Analysis) -> str | None:
-    """The examined hip (``"left"``, ``"right"``) of the analysis' patient, else None."""
-    if session is None or a.patient_id is None:
-        return None
-    patient = session.get(Patient, a.patient_id)
-    side = patient.side if patient is not None else None
-    return side if side in ("left", "right") else None
-
-
-# Keys being drawn now: a second request for them waits for the first drawing instead of
-# drawing again (a prefetch and the report it prepares for often meet here).
-_drawing: dict[str, threading.Event] = {}
-_drawing_lock = threading.Lock()
-
-
-def figures_for(a: Analysis, *, pngs: bool = False, side: str | None = None) -> dict[str, Any]:
-    """Frontal-plane drawings (inline SVG; intact and, with necrosis, necrotic) and, with
-    ``pngs``, the top and frontal stress maps as SVG ``data:`` URIs (``map_top``,
-    ``map_frontal``: vector graphics with real text, so the PDF keeps it). ``side`` is the
-    patient's hip: a left hip is drawn mirrored, None in the right-hip convention with a
-    note. Missing pieces are ``None`` (the page says so) rather than an error.
-
-    Drawn once per analysis and side: kept in memory and, when the app configured one,
-    in the disk cache of :mod:`app.services.figure_cache` (which survives restarts)."""
-    key = _figure_key(a, pngs, side)
-    while True:
-        cached = _figure_cache.get(key)
-        if cached is not None:
-            return dict(cached)
-        disk = figure_cache.active()
-        stored = disk.get(key) if disk is not None else None
-        if stored is not None:
-            _figure_cache.put(key, stored)
-            return dict(stored)
-        with _drawing_lock:
-            busy = _drawing.get(key)
-            if busy is None:
-                done = _drawing[key] = threading.Event()
-        if busy is None:
-            break
-        busy.wait(60)  # then look again (a failed drawing leaves nothing: draw here)
-        if not busy.is_set():
-            return _draw_here_or_in_worker(a, pngs, side)[0]
-    try:
-        out, complete = _draw_here_or_in_worker(a, pngs, side)
-        if complete:
-            _figure_cache.put(key, dict(out))
-            if disk is not None:
-                disk.put(key, out)
-        return out
-    finally:
-        with _drawing_lock:
-            _drawing.pop(key, None)
-        done.set()
-
-
-def _draw_here_or_in_worker(a: Analysis, pngs: bool, side: str | None
-                            ) -> tuple[dict[str, Any], bool]:
-    """The stress maps (matplotlib, ≈ 0.1 s each) in a report worker when there is one
-    (:mod:`app.services.pdf_pool`); the frontal drawings alone, for the result page,
-    here: a few milliseconds, not worth waiting behind a report in the worker's queue."""
-    if not pngs:
-        return _draw(a, pngs, side)
-    return pdf_pool.run(_draw_job, a.id, dict(a.inputs), dict(a.results),
-                        a.model_version, pngs, side)
-
-
-def _draw_job(analysis_id: int | None, inputs: dict[str, Any], results: dict[str, Any],
-              model_version: str, pngs: bool, side: str | None
-              ) -> tuple[dict[str, Any], bool]:
-    """:func:`_draw` from plain data (run by a report worker)."""
-    a = Analysis(id=analysis_id, inputs=inputs, results=results, model_version=model_version)
-    return _draw(a, pngs, side)
-
-
-def _draw(a: Analysis, pngs: bool, side: str | None) -> tuple[dict[str, Any], bool]:
-    """The pictures, and whether all of them could be drawn (only then are they kept)."""
-    out: dict[str, Any] = {"svg": None, "svg_necrosis": None, "map_top": None,
-                           "map_frontal": None}
-    figs = _figures_module()
-    if figs is None:
-        return out, False
-    nec = a.results.get("necrosis_stress") or {}
-    with_nec = bool(nec.get("valid"))
-    try:
-        out["svg"] = figs.frontal_section_svg(a.inputs, a.results, with_necrosis=False,
-                                              side=side)
-        if with_nec:
-            out["svg_necrosis"] = figs.frontal_section_svg(a.inputs, a.results,
-                                                           with_necrosis=True, side=side)
-        if pngs:
-            for view in ("top", "frontal"):
-                svg = figs.stress_map_svg(a.inputs, a.results, view=view,
-                                          with_necrosis=with_nec, side=side)
-                out[f"map_{view}"] = figs.svg_data_uri(svg)
-    except Exception:  # a broken figure must not hide the numbers
-        _log.exception("figure rendering failed", extra={"analysis_id": a.id})
-        return out, False
-    return out, True
-
-
-_prefetcher = ThreadPoolExecutor(max_workers=1, thread_name_prefix="figure-prefetch")
-_pending: set[int] = set()
-_pending_lock = threading.Lock()
-
-
-def prefetch_figures(a: Analysis) -> bool:
-    """Render the stress-map pictures of ``a`` in the background, so that its report and
-    PDF, likely asked for next, come quickly. At most two analyses wait; beyond that the
-    call does nothing (returns False), so a burst of views cannot pile up work."""
-    side = side_of(object_session(a), a)
-    if a.id is None or _figure_cache.get(_figure_key(a, True, side)) is not None:
+    Only with report workers (made in the server, a PDF would hold its GIL), only while
+    they have nothing else to do, checked again just before the job starts, and one at a
+    time: a prefetch delays a report somebody asked for by one job at most, and under
+    load there are none. Returns whether one was queued. ``new_session`` opens the
+    database session of the background job (the request's is closed by then)."""
+    session = object_session(a)
+    if a.id is None or session is None or not pdf_pool.active() or not pdf_pool.idle():
+        return False
+    if _pdf_cache.get(_pdf_key(session, a, user)) is not None:
         return False
     with _pending_lock:
-        if a.id in _pending or len(_pending) >= 2:
+        if _pdf_pending:
             return False
-        _pending.add(a.id)
-    # A detached copy: the request's session may be closed while the picture is drawn.
-    copy = Analysis(id=a.id, inputs=dict(a.inputs), results=dict(a.results),
-                    model_version=a.model_version)
+        _pdf_pending.add(a.id)
+    analysis_id, user_id = a.id, user.id
 
     def run() -> None:
         try:
-            figures_for(copy, pngs=True, side=side)
+            if not pdf_pool.idle():  # somebody's report came first
+                return
+            with new_session() as s:
+                record, reader = s.get(Analysis, analysis_id), s.get(User, user_id)
+                if record is not None and reader is not None:
+                    report_pdf(env, s, record, reader, base_dir=base_dir)
+        except Exception:  # the click will write it (and report what goes wrong)
+            _log.exception("report prefetch failed", extra={"analysis_id": analysis_id})
         finally:
             with _pending_lock:
-                _pending.discard(copy.id)
+                _pdf_pending.discard(analysis_id)
 
     _prefetcher.submit(run)
     return True
@@ -402,6 +288,15 @@ def restricted_url_fetcher(static_dir: Path) -> Any:
     return StaticOnlyFetcher()
 
 
+def _pdf_key(session: Session, a: Analysis, user: User) -> tuple[Any, ...]:
+    # Per database and record (tests run several databases in one process), per
+    # successor (a correction must show on the old report at once) and per version of
+    # the patient record (a FHIR import may fill in a missing field).
+    patient = session.get(Patient, a.patient_id) if a.patient_id is not None else None
+    return (str(session.get_bind().engine.url), a.id, user.may_see_patients,
+            a.superseded_by, patient.updated_at if patient is not None else None)
+
+
 def report_pdf(env: Environment, session: Session, a: Analysis, user: User, *,
                base_dir: Path) -> bytes:
     """The report as a PDF (WeasyPrint), cached per analysis.
@@ -409,20 +304,19 @@ def report_pdf(env: Environment, session: Session, a: Analysis, user: User, *,
     ``base_dir`` is the directory holding ``static/``: WeasyPrint reads the stylesheet
     from disk instead of requesting it from this server.
     """
-    # Per database and record (tests run several databases in one process), per
-    # successor (a correction must show on the old report at once) and per version of
-    # the patient record (a FHIR import may fill in a missing field).
-    bind = session.get_bind()
-    patient = session.get(Patient, a.patient_id) if a.patient_id is not None else None
-    key = (str(bind.engine.url), a.id, user.may_see_patients, a.superseded_by,
-           patient.updated_at if patient is not None else None)
-    cached = _pdf_cache.get(key)
-    if cached is not None:
-        return bytes(cached)
-    html = report_html(env, report_context(session, a, user), for_pdf=True)
-    pdf = pdf_pool.run(_pdf_job, html, str(base_dir), False)
-    _pdf_cache.put(key, pdf)
-    return bytes(pdf)
+    key = _pdf_key(session, a, user)
+
+    def lookup() -> bytes | None:
+        cached = _pdf_cache.get(key)
+        return bytes(cached) if cached is not None else None
+
+    def make() -> bytes:
+        html = report_html(env, report_context(session, a, user), for_pdf=True)
+        pdf = pdf_pool.run(_pdf_job, html, str(base_dir), False)
+        _pdf_cache.put(key, pdf)
+        return bytes(pdf)
+
+    return _writing.get(key, lookup, make)
 
 
 # WeasyPrint's font configuration (fontconfig and Pango state, with the fonts it has

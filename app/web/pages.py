@@ -23,6 +23,7 @@ from app.api.deps import (
     PageUser,
     SessionDep,
 )
+from app.core.db import get_database
 from app.core.numbers import whole_number
 from app.models import Analysis, Patient
 from app.schemas.inputs import HipInputs
@@ -454,7 +455,11 @@ def analysis_page(request: Request, analysis_id: Id, user: PageUser,
                   session: SessionDep) -> Response:
     a = analyses_service.get_analysis_for_user(session, analysis_id, user)
     _audit_read(session, user, a, "analysis.read")
-    reports.prefetch_figures(a)  # the report and PDF are the likely next clicks
+    # the report and its PDF are the likely next clicks
+    reports.prefetch_figures(a)
+    reports.prefetch_report(a, user, new_session=get_database(request).session,
+                            env=request.app.state.templates.env,
+                            base_dir=request.app.state.settings.static_dir.parent)
     ctx = reports.report_context(session, a, user, pngs=False)
     ctx["history"] = analyses_service.history(session, a, user)
     return render(request, "analysis.html", ctx)

@@ -18,7 +18,7 @@ import pytest
 from pypdf import PdfReader
 
 from app.schemas.inputs import HipInputs
-from app.services import pdf_pool, reports
+from app.services import pdf_pool, report_figures, reports
 from app.services.compute import compute
 from tests.conftest import HIP_A_NECROSIS, ROOT
 
@@ -58,8 +58,8 @@ def test_a_worker_draws_the_maps_and_writes_the_pdf(pool: None) -> None:
     # the pictures of a report: the same as drawn here, all four of a necrosis
     inputs = HipInputs(**HIP_A_NECROSIS).model_dump(mode="json")
     results = compute(HipInputs(**HIP_A_NECROSIS))
-    there = pdf_pool.run(reports._draw_job, 7, inputs, results, "x", True, "left")
-    here = reports._draw_job(7, inputs, results, "x", True, "left")
+    there = pdf_pool.run(report_figures._draw_job, 7, inputs, results, "x", True, "left")
+    here = report_figures._draw_job(7, inputs, results, "x", True, "left")
     assert there == here and there[1] is True
     assert all(v and len(v) > 1000 for v in there[0].values())
     assert pdf_pool.run(os.getpid) == worker  # one worker, kept

@@ -20,7 +20,7 @@ from pypdf import PdfReader
 from app.core.db import Database
 from app.models import Analysis, User
 from app.schemas.inputs import HipInputs
-from app.services import analyses, figure_cache, patients, reports, users
+from app.services import analyses, figure_cache, patients, report_figures, reports, users
 from app.web.render import make_templates
 from tests.conftest import HIP_A, HIP_A_NECROSIS, ROOT, LiveServer
 
@@ -52,7 +52,7 @@ def disk(tmp_path: Path) -> Iterator[Path]:
 
 
 def _forget_memory() -> None:
-    reports._figure_cache.data.clear()
+    report_figures._figure_cache.data.clear()
     reports._pdf_cache.data.clear()
 
 
@@ -105,7 +105,7 @@ def test_cached_pictures_are_the_bytes_of_a_fresh_drawing(db: Database, disk: Pa
         assert drawn[name] == value, name
     assert json.loads(files[0].read_bytes()) == fresh
     # the side is in the key: the right-hip convention is another picture, not this one
-    assert reports._figure_key(a, True, "left") != reports._figure_key(a, True, None)
+    assert report_figures._figure_key(a, True, "left") != report_figures._figure_key(a, True, None)
     assert (files[0].stat().st_mode & 0o777) == 0o600
 
 
@@ -244,4 +244,4 @@ def test_warm_up_prints_a_whole_report_and_keeps_no_picture(
     made = [r.getMessage() for r in caplog.records if r.name == "weasyprint.progress"
             and r.getMessage().startswith("Step 5 - Creating layout - Page")]
     assert len(made) == 2  # the two pages of a report, not a line of text
-    assert not list(disk.glob("*.json")) and not reports._figure_cache.data
+    assert not list(disk.glob("*.json")) and not report_figures._figure_cache.data

@@ -15,7 +15,7 @@ from app.core.config import Settings
 from app.core.db import Database
 from app.models import Analysis, AuditEvent
 from app.schemas.inputs import HipInputs
-from app.services import analyses, audit, patients, reports, users
+from app.services import analyses, audit, patients, report_figures, reports, users
 from app.services.errors import Conflict, Forbidden, InvalidInput, NotFound
 from tests.conftest import HIP_A, HIP_A_NECROSIS, PASSWORD, make_database_url
 
@@ -233,13 +233,13 @@ def test_figure_prefetch_fills_the_cache(db: Database) -> None:
         # inputs of their own, so that no other test has drawn these pictures already
         a = analyses.create_analysis(s, HipInputs(**{**HIP_A_NECROSIS, "x_mm": 17.3}),
                                      user=u["clinician"])
-    reports._figure_cache.data.clear()
-    if reports._figures_module() is None:
+    report_figures._figure_cache.data.clear()
+    if report_figures._figures_module() is None:
         pytest.skip("app.figures not available")
     assert reports.prefetch_figures(a) is True
     assert reports.prefetch_figures(a) is False  # already queued
     for _ in range(600):  # wait for the background thread (not a timing assertion)
-        if reports._figure_cache.get(reports._figure_key(a, True, None)) is not None:
+        if report_figures._figure_cache.get(report_figures._figure_key(a, True, None)) is not None:
             break
         time.sleep(0.05)
     figs = reports.figures_for(a, pngs=True)
