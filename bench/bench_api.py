@@ -45,6 +45,7 @@ import argparse
 import asyncio
 import json
 import os
+import re
 import secrets
 import shutil
 import signal
@@ -534,7 +535,8 @@ def _print(out: dict[str, Any], args: argparse.Namespace) -> None:
               f"{f['per_s']:.1f} req/s, server CPU "
               f"{f.get('server_cpu_ms_per_request', float('nan')):.2f} ms/request")
         print(f"  report PDF: first request {e['pdf_first_median_ms']} ms (median of 5), "
-              f"cached {e['pdf_cached_median_ms']} ms")
+              f"cached {e['pdf_cached_median_ms']} ms; after the result page and "
+              f"{e['reading_s']:g} s of reading {e['pdf_after_page_median_ms']} ms")
 
 
 def _extras(args: argparse.Namespace) -> dict[str, Any]:
@@ -575,13 +577,57 @@ def _extras(args: argparse.Namespace) -> dict[str, Any]:
                 t0 = time.perf_counter()
                 c.get(f"/api/v1/analyses/{a['id']}/report.pdf").raise_for_status()
                 cached.append(time.perf_counter() - t0)
+        after_page = _pdf_after_page(base, url)
     finally:
         server.terminate()
         server.wait(15)
         shutil.rmtree(tmp, ignore_errors=True)
     return {"compute": compute, "floor": floor,
             "pdf_first_median_ms": round(statistics.median(first) * 1e3),
-            "pdf_cached_median_ms": round(statistics.median(cached) * 1e3, 1)}
+            "pdf_cached_median_ms": round(statistics.median(cached) * 1e3, 1),
+            "pdf_after_page_median_ms": round(statistics.median(after_page) * 1e3, 1),
+            "reading_s": READING_S}
+
+
+#: How long the clinician of :func:`_pdf_after_page` reads the result page [s].
+READING_S = 2.0
+
+
+def _pdf_after_page(base: str, url: str, n: int = 5) -> list[float]:
+    """A clinician's path to a PDF: the result page of a new analysis (which has the
+    report worker draw its pictures and write its PDF ahead), ``READING_S`` seconds of
+    reading, then the PDF button; the seconds the PDF took, per analysis."""
+    from app.core.db import Database
+    from app.schemas.inputs import HipInputs
+    from app.services import analyses, patients, users
+
+    db = Database(url)
+    with db.session() as s:
+        clin, _ = users.create_user(s, username="bench-clin", role="clinician",
+                                    password="bench-kestrel-hips-78")
+        p = patients.create_patient(
+            s, patients.PatientData.model_validate({"identifier": "BENCH-PAGE"}), user=clin)
+        ids = [analyses.create_analysis(s, HipInputs.model_validate({
+            **HIP_A, "ce_deg": 40.0 + i,
+            "necrosis": {"theta_deg": 4, "phi_deg": 180, "size_deg": 28}}),
+            user=clin, patient_id=p.id).id for i in range(n)]
+    db.dispose()
+    out = []
+    with httpx.Client(base_url=base, timeout=60) as c:
+        token = re.search(r'name="csrf_token" value="([^"]+)"', c.get("/login").text)
+        assert token is not None
+        r = c.post("/login", data={"username": "bench-clin", "password":
+                                   "bench-kestrel-hips-78", "csrf_token": token.group(1),
+                                   "next": "/"})
+        assert r.status_code == 303, r.text
+        for aid in ids:
+            c.get(f"/analyses/{aid}").raise_for_status()
+            time.sleep(READING_S)
+            t0 = time.perf_counter()
+            r = c.get(f"/analyses/{aid}/report.pdf")
+            out.append(time.perf_counter() - t0)
+            assert r.status_code == 200 and r.content.startswith(b"%PDF")
+    return out
 
 
 if __name__ == "__main__":
