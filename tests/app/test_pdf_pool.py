@@ -11,7 +11,6 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -29,15 +28,6 @@ HTML = "<h1>HIPSTRESS</h1><p>p<sub>max</sub>/W<sub>B</sub> = 3582 m⁻²</p>"
 
 def _text(pdf: bytes) -> str:
     return "".join(p.extract_text() for p in PdfReader(io.BytesIO(pdf)).pages)
-
-
-@pytest.fixture
-def pool() -> Iterator[None]:
-    pdf_pool.start(1)
-    try:
-        yield
-    finally:
-        pdf_pool.stop()
 
 
 def test_without_workers_jobs_run_in_the_calling_process() -> None:

@@ -29,16 +29,6 @@ pytest.importorskip("weasyprint")
 A4_PT = (595.28, 841.89)
 
 
-@pytest.fixture(scope="module")
-def db(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Database]:
-    database = Database(f"sqlite:///{tmp_path_factory.mktemp('pdfcache') / 'hipstress.db'}")
-    database.migrate()
-    try:
-        yield database
-    finally:
-        database.dispose()
-
-
 @pytest.fixture()
 def disk(tmp_path: Path) -> Iterator[Path]:
     """A picture cache in a fresh data directory, memory caches empty (a new process)."""
@@ -75,10 +65,10 @@ def _sizes(pdf: bytes) -> list[tuple[float, float]]:
             for p in PdfReader(io.BytesIO(pdf)).pages]
 
 
-def test_cached_pictures_are_the_bytes_of_a_fresh_drawing(db: Database, disk: Path) -> None:
+def test_cached_pictures_are_the_bytes_of_a_fresh_drawing(sqlite_db: Database, disk: Path) -> None:
     import app.figures as figs
 
-    with db.session() as s:
+    with sqlite_db.session() as s:
         user = _clinician(s, "cache-bytes")
         p = patients.create_patient(s, patients.PatientData(identifier="CACHE-1",
                                                             side="left"), user=user)
@@ -109,9 +99,9 @@ def test_cached_pictures_are_the_bytes_of_a_fresh_drawing(db: Database, disk: Pa
     assert (files[0].stat().st_mode & 0o777) == 0o600
 
 
-def test_pdf_from_cached_pictures_is_the_same_two_a4_pages(db: Database, disk: Path) -> None:
+def test_pdf_from_cached_pictures_is_the_same_two_a4_pages(sqlite_db: Database, disk: Path) -> None:
     env = _env()
-    with db.session() as s:
+    with sqlite_db.session() as s:
         user = _clinician(s, "cache-pages")
         p = patients.create_patient(s, patients.PatientData(identifier="CACHE-2",
                                                             side="right"), user=user)
@@ -133,9 +123,9 @@ def test_pdf_from_cached_pictures_is_the_same_two_a4_pages(db: Database, disk: P
 
 
 def test_correction_shows_on_every_page_although_pictures_are_cached(
-        db: Database, disk: Path) -> None:
+        sqlite_db: Database, disk: Path) -> None:
     env = _env()
-    with db.session() as s:
+    with sqlite_db.session() as s:
         user = _clinician(s, "cache-correct")
         p = patients.create_patient(s, patients.PatientData(identifier="CACHE-3"),
                                     user=user)
@@ -146,7 +136,7 @@ def test_correction_shows_on_every_page_although_pictures_are_cached(
                                        previous_id=old.id)
         old_id, new_id, uid = old.id, new.id, user.id
     _forget_memory()  # as in another process: only the disk cache remains
-    with db.session() as s:
+    with sqlite_db.session() as s:
         fresh = s.get(Analysis, old_id)  # superseded_by read fresh from the database
         corrected = s.get(Analysis, new_id)
         reader = s.get(User, uid)
@@ -165,11 +155,11 @@ def test_correction_shows_on_every_page_although_pictures_are_cached(
     assert "32.0 → 30.0" in " ".join(_pages(new_pdf))
 
 
-def test_weasyprint_lays_the_report_out_in_one_pass(db: Database,
+def test_weasyprint_lays_the_report_out_in_one_pass(sqlite_db: Database,
                                                     caplog: pytest.LogCaptureFixture) -> None:
     env = _env()
     _forget_memory()
-    with db.session() as s:
+    with sqlite_db.session() as s:
         user = _clinician(s, "cache-layout")
         a = analyses.create_analysis(s, HipInputs(**HIP_A_NECROSIS), user=user)
         with caplog.at_level(logging.INFO, logger="weasyprint.progress"):
@@ -194,9 +184,9 @@ def test_concurrent_writers_leave_one_whole_entry(tmp_path: Path) -> None:
     assert caches[0].get("7-abc") == value
 
 
-def test_damaged_entry_is_drawn_again_and_the_cache_is_bounded(db: Database,
+def test_damaged_entry_is_drawn_again_and_the_cache_is_bounded(sqlite_db: Database,
                                                                 disk: Path) -> None:
-    with db.session() as s:
+    with sqlite_db.session() as s:
         user = _clinician(s, "cache-damage")
         a = analyses.create_analysis(s, HipInputs(**HIP_A), user=user)
         good = reports.figures_for(a, pngs=True)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import io
 import threading
-from collections.abc import Iterator
 from typing import Any
 
 import pytest
@@ -23,25 +22,6 @@ from app.web.render import make_templates
 from tests.conftest import HIP_A, ROOT
 
 pytest.importorskip("weasyprint")
-
-
-@pytest.fixture(scope="module")
-def db(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Database]:
-    database = Database(f"sqlite:///{tmp_path_factory.mktemp('prefetch') / 'hipstress.db'}")
-    database.migrate()
-    try:
-        yield database
-    finally:
-        database.dispose()
-
-
-@pytest.fixture()
-def pool() -> Iterator[None]:
-    pdf_pool.start(1)
-    try:
-        yield
-    finally:
-        pdf_pool.stop()
 
 
 @pytest.fixture()
@@ -74,14 +54,14 @@ def _no_render(*_args: Any, **_kwargs: Any) -> Any:
     raise AssertionError("the PDF was rendered again")
 
 
-def test_the_click_gets_the_pdf_written_ahead(db: Database, pool: None, env: Any,
+def test_the_click_gets_the_pdf_written_ahead(sqlite_db: Database, pool: None, env: Any,
                                               monkeypatch: pytest.MonkeyPatch) -> None:
-    with db.session() as s:
+    with sqlite_db.session() as s:
         user, a = _patient_analysis(s, "prefetch-one", 31.1)
-        assert reports.prefetch_report(a, user, new_session=db.session, env=env,
+        assert reports.prefetch_report(a, user, new_session=sqlite_db.session, env=env,
                                        base_dir=ROOT) is True
         # one at a time: a second view while it is under way queues nothing
-        assert reports.prefetch_report(a, user, new_session=db.session, env=env,
+        assert reports.prefetch_report(a, user, new_session=sqlite_db.session, env=env,
                                        base_dir=ROOT) is False
         _drain()
         key = reports._pdf_key(s, a, user)
@@ -91,7 +71,7 @@ def test_the_click_gets_the_pdf_written_ahead(db: Database, pool: None, env: Any
             m.setattr(pdf_pool, "run", _no_render)
             clicked = reports.report_pdf(env, s, a, user, base_dir=ROOT)
         # and it is already there: nothing more to queue
-        assert reports.prefetch_report(a, user, new_session=db.session, env=env,
+        assert reports.prefetch_report(a, user, new_session=sqlite_db.session, env=env,
                                        base_dir=ROOT) is False
     assert clicked == bytes(ahead) and clicked.startswith(b"%PDF")
     text = _text(clicked)
@@ -99,25 +79,25 @@ def test_the_click_gets_the_pdf_written_ahead(db: Database, pool: None, env: Any
 
 
 def test_no_prefetch_without_workers_or_while_a_report_is_made(
-        db: Database, env: Any, monkeypatch: pytest.MonkeyPatch) -> None:
-    with db.session() as s:
+        sqlite_db: Database, env: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    with sqlite_db.session() as s:
         user, a = _patient_analysis(s, "prefetch-none", 31.2)
         assert not pdf_pool.active()
-        assert reports.prefetch_report(a, user, new_session=db.session, env=env,
+        assert reports.prefetch_report(a, user, new_session=sqlite_db.session, env=env,
                                        base_dir=ROOT) is False
         monkeypatch.setattr(pdf_pool, "active", lambda: True)
         monkeypatch.setattr(pdf_pool, "_busy", 1)  # somebody's report is under way
-        assert reports.prefetch_report(a, user, new_session=db.session, env=env,
+        assert reports.prefetch_report(a, user, new_session=sqlite_db.session, env=env,
                                        base_dir=ROOT) is False
         _drain()
         assert reports._pdf_cache.get(reports._pdf_key(s, a, user)) is None
 
 
-def test_a_correction_after_the_prefetch_shows_on_the_old_pdf(db: Database, pool: None,
+def test_a_correction_after_the_prefetch_shows_on_the_old_pdf(sqlite_db: Database, pool: None,
                                                               env: Any) -> None:
-    with db.session() as s:
+    with sqlite_db.session() as s:
         user, old = _patient_analysis(s, "prefetch-corr", 31.3)
-        assert reports.prefetch_report(old, user, new_session=db.session, env=env,
+        assert reports.prefetch_report(old, user, new_session=sqlite_db.session, env=env,
                                        base_dir=ROOT) is True
         _drain()
         ahead = reports._pdf_cache.get(reports._pdf_key(s, old, user))
@@ -125,16 +105,16 @@ def test_a_correction_after_the_prefetch_shows_on_the_old_pdf(db: Database, pool
         new = analyses.create_analysis(s, HipInputs(**{**HIP_A, "ce_deg": 30.0}),
                                        user=user, previous_id=old.id)
         old_id, new_id, uid = old.id, new.id, user.id
-    with db.session() as s:
+    with sqlite_db.session() as s:
         fresh, reader = s.get(Analysis, old_id), s.get(User, uid)
         assert fresh is not None and reader is not None and fresh.superseded_by == new_id
         after = reports.report_pdf(env, s, fresh, reader, base_dir=ROOT)
     assert f"SUPERSEDED by analysis #{new_id}" in _text(after)
 
 
-def test_two_requests_for_one_pdf_render_it_once(db: Database, env: Any,
+def test_two_requests_for_one_pdf_render_it_once(sqlite_db: Database, env: Any,
                                                  monkeypatch: pytest.MonkeyPatch) -> None:
-    with db.session() as s:
+    with sqlite_db.session() as s:
         user, a = _patient_analysis(s, "prefetch-twice", 31.4)
         aid, uid = a.id, user.id
     run = pdf_pool.run
@@ -151,7 +131,7 @@ def test_two_requests_for_one_pdf_render_it_once(db: Database, env: Any,
     out: list[bytes] = []
 
     def click() -> None:
-        with db.session() as s:
+        with sqlite_db.session() as s:
             record, reader = s.get(Analysis, aid), s.get(User, uid)
             assert record is not None and reader is not None
             out.append(reports.report_pdf(env, s, record, reader, base_dir=ROOT))

@@ -5,7 +5,6 @@ left hip say so. In-process on SQLite: the PDF a stored analysis gets from
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from typing import Any
 
 import pytest
@@ -20,16 +19,6 @@ from tests.conftest import HIP_A, HIP_A_NECROSIS, ROOT
 pytest.importorskip("weasyprint")
 
 MIN_PT = 7.0
-
-
-@pytest.fixture(scope="module")
-def db(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Database]:
-    database = Database(f"sqlite:///{tmp_path_factory.mktemp('print') / 'hipstress.db'}")
-    database.migrate()
-    try:
-        yield database
-    finally:
-        database.dispose()
 
 
 def _pdf(db: Database, values: dict[str, Any], side: str | None, mrn: str) -> list[Span]:
@@ -49,9 +38,10 @@ def _pdf(db: Database, values: dict[str, Any], side: str | None, mrn: str) -> li
     (HIP_A_NECROSIS, "left"),
     (HIP_A, None),
 ], ids=["necrosis-right", "necrosis-left", "intact-side-unknown"])
-def test_every_text_of_the_pdf_is_at_least_7_pt(db: Database, values: dict[str, Any],
+def test_every_text_of_the_pdf_is_at_least_7_pt(sqlite_db: Database, values: dict[str, Any],
                                                  side: str | None) -> None:
-    spans = _pdf(db, values, side, f"PRINT-{side}-{'nec' if 'necrosis' in values else 'int'}")
+    mrn = f"PRINT-{side}-{'nec' if 'necrosis' in values else 'int'}"
+    spans = _pdf(sqlite_db, values, side, mrn)
     texts = [s.text for s in spans]
     # the figures' texts are among them: the frontal section's and both maps'
     for label in ("lateral", "medial", "superior", "posterior", "inferior", "anterior"):
