@@ -187,6 +187,7 @@ def prefetch_report(a: Analysis, user: User, *, new_session: Callable[[], Sessio
                 record, reader = s.get(Analysis, analysis_id), s.get(User, user_id)
                 if record is not None and reader is not None:
                     report_pdf(env, s, record, reader, base_dir=base_dir)
+                    _log.info("report written ahead", extra={"analysis_id": analysis_id})
         except Exception:  # the click will write it (and report what goes wrong)
             _log.exception("report prefetch failed", extra={"analysis_id": analysis_id})
         finally:

@@ -8,6 +8,7 @@ import io
 import json
 import re
 import secrets
+import time
 
 import httpx
 import pytest
@@ -271,3 +272,39 @@ def test_necrosis_outside_model_is_explained(live_server: LiveServer) -> None:
         assert 'id="necrosis-invalid"' in page and "beyond the acetabular rim" in page
         assert "3582" in page  # the intact results are still given
         assert 'id="drawing-necrosis"' not in page
+
+
+def _written_ahead(server: LiveServer, analysis_id: int) -> bool:
+    assert server.log_path is not None
+    for line in server.log_path.read_text(errors="replace").splitlines():
+        if line.startswith("{"):
+            entry = json.loads(line)
+            if (entry.get("msg") == "report written ahead"
+                    and entry.get("analysis_id") == analysis_id):
+                return True
+    return False
+
+
+def test_the_result_page_has_its_pdf_written_ahead(live_server: LiveServer) -> None:
+    """The server's report worker writes the PDF of a result page that was opened (the
+    wiring: templates, static files, a session of its own); the button then gets it."""
+    with live_server.browser_client() as c:
+        r = _new_analysis(c, {**HIP_A, "ce_deg": 33.3})
+        assert r.status_code == 303
+        page = r.headers["location"]
+        aid = int(page.rsplit("/", 1)[1])
+        # a view while an earlier test's prefetch is still under way queues nothing (one
+        # at a time): look again, as a clinician who reloads (not a timing assertion)
+        for _ in range(24):
+            assert c.get(page).status_code == 200
+            for _ in range(50):
+                if _written_ahead(live_server, aid):
+                    break
+                time.sleep(0.1)
+            else:
+                continue
+            break
+        else:
+            pytest.fail("the report worker never wrote the PDF ahead")
+        pdf = c.get(f"{page}/report.pdf")
+    assert pdf.status_code == 200 and pdf.content.startswith(b"%PDF")
