@@ -17,7 +17,7 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 from jinja2 import Environment
 from sqlalchemy.orm import Session, object_session
@@ -58,7 +58,6 @@ __all__ = [
 ]
 
 _log = logging.getLogger("hipstress.reports")
-T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -152,8 +151,6 @@ def input_changes(old: dict[str, Any], new: dict[str, Any]) -> list[dict[str, st
 
 _pdf_cache = _LRU(64)
 _writing = _OneAtATime()
-
-
 _pdf_pending: set[int] = set()
 
 
@@ -163,13 +160,14 @@ def prefetch_report(a: Analysis, user: User, *, new_session: Callable[[], Sessio
     :func:`prefetch_figures`), so that the PDF a clinician asks for after reading the
     result page comes from the cache rather than from a ≈ 0.4 s render.
 
-    Only with report workers (made in the server, a PDF would hold its GIL), only while
-    they have nothing else to do, checked again just before the job starts, and one at a
-    time: a prefetch delays a report somebody asked for by one job at most, and under
-    load there are none. Returns whether one was queued. ``new_session`` opens the
-    database session of the background job (the request's is closed by then)."""
+    Only with report workers (made in the server, a PDF would hold its GIL), one at a
+    time, and only if the workers have nothing else to do when its turn comes (after the
+    pictures queued before it): a prefetch delays a report somebody asked for by one job
+    at most, and under load there are none. Returns whether one was queued.
+    ``new_session`` opens the database session of the background job (the request's is
+    closed by then)."""
     session = object_session(a)
-    if a.id is None or session is None or not pdf_pool.active() or not pdf_pool.idle():
+    if a.id is None or session is None or not pdf_pool.active():
         return False
     if _pdf_cache.get(_pdf_key(session, a, user)) is not None:
         return False

@@ -58,6 +58,8 @@ def test_the_click_gets_the_pdf_written_ahead(sqlite_db: Database, pool: None, e
                                               monkeypatch: pytest.MonkeyPatch) -> None:
     with sqlite_db.session() as s:
         user, a = _patient_analysis(s, "prefetch-one", 31.1)
+        # as the result page does: the pictures (in the worker), then the PDF after them
+        assert reports.prefetch_figures(a) is True
         assert reports.prefetch_report(a, user, new_session=sqlite_db.session, env=env,
                                        base_dir=ROOT) is True
         # one at a time: a second view while it is under way queues nothing
@@ -87,8 +89,9 @@ def test_no_prefetch_without_workers_or_while_a_report_is_made(
                                        base_dir=ROOT) is False
         monkeypatch.setattr(pdf_pool, "active", lambda: True)
         monkeypatch.setattr(pdf_pool, "_busy", 1)  # somebody's report is under way
+        # queued, but when its turn comes the workers are busy: it gives way
         assert reports.prefetch_report(a, user, new_session=sqlite_db.session, env=env,
-                                       base_dir=ROOT) is False
+                                       base_dir=ROOT) is True
         _drain()
         assert reports._pdf_cache.get(reports._pdf_key(s, a, user)) is None
 
