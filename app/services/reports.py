@@ -32,7 +32,6 @@ from app.services.report_figures import (
     _draw_job,
     _figures_module,
     _OneAtATime,
-    _pending_lock,
     _prefetcher,
     figures_for,
     prefetch_figures,
@@ -151,7 +150,8 @@ def input_changes(old: dict[str, Any], new: dict[str, Any]) -> list[dict[str, st
 
 _pdf_cache = _LRU(64)
 _writing = _OneAtATime()
-_pdf_pending: set[int] = set()
+#: Held while a written-ahead PDF is queued or under way (one at a time).
+_prefetching = threading.Lock()
 
 
 def prefetch_report(a: Analysis, user: User, *, new_session: Callable[[], Session],
@@ -171,10 +171,8 @@ def prefetch_report(a: Analysis, user: User, *, new_session: Callable[[], Sessio
         return False
     if _pdf_cache.get(_pdf_key(session, a, user)) is not None:
         return False
-    with _pending_lock:
-        if _pdf_pending:
-            return False
-        _pdf_pending.add(a.id)
+    if not _prefetching.acquire(blocking=False):
+        return False
     analysis_id, user_id = a.id, user.id
 
     def run() -> None:
@@ -189,10 +187,13 @@ def prefetch_report(a: Analysis, user: User, *, new_session: Callable[[], Sessio
         except Exception:  # the click will write it (and report what goes wrong)
             _log.exception("report prefetch failed", extra={"analysis_id": analysis_id})
         finally:
-            with _pending_lock:
-                _pdf_pending.discard(analysis_id)
+            _prefetching.release()
 
-    _prefetcher.submit(run)
+    try:
+        _prefetcher.submit(run)
+    except RuntimeError:  # the interpreter is shutting down
+        _prefetching.release()
+        return False
     return True
 
 

@@ -274,15 +274,20 @@ def test_necrosis_outside_model_is_explained(live_server: LiveServer) -> None:
         assert 'id="drawing-necrosis"' not in page
 
 
-def _written_ahead(server: LiveServer, analysis_id: int) -> bool:
+def _written_ahead(server: LiveServer, analysis_id: int, wait_s: float) -> bool:
+    """Whether the server logs within ``wait_s`` that it wrote the PDF ahead."""
     assert server.log_path is not None
-    for line in server.log_path.read_text(errors="replace").splitlines():
-        if line.startswith("{"):
-            entry = json.loads(line)
-            if (entry.get("msg") == "report written ahead"
-                    and entry.get("analysis_id") == analysis_id):
-                return True
-    return False
+    deadline = time.monotonic() + wait_s
+    while True:
+        for line in server.log_path.read_text(errors="replace").splitlines():
+            if line.startswith("{"):
+                entry = json.loads(line)
+                if (entry.get("msg") == "report written ahead"
+                        and entry.get("analysis_id") == analysis_id):
+                    return True
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.1)
 
 
 def test_the_result_page_has_its_pdf_written_ahead(live_server: LiveServer) -> None:
@@ -297,13 +302,8 @@ def test_the_result_page_has_its_pdf_written_ahead(live_server: LiveServer) -> N
         # at a time): look again, as a clinician who reloads (not a timing assertion)
         for _ in range(24):
             assert c.get(page).status_code == 200
-            for _ in range(50):
-                if _written_ahead(live_server, aid):
-                    break
-                time.sleep(0.1)
-            else:
-                continue
-            break
+            if _written_ahead(live_server, aid, wait_s=5.0):
+                break
         else:
             pytest.fail("the report worker never wrote the PDF ahead")
         pdf = c.get(f"{page}/report.pdf")
