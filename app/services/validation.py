@@ -1,10 +1,11 @@
-"""The reduction model (hip-models.md §2) against in-vivo hip forces.
+"""The hip-force models against in-vivo hip forces.
 
 For every subject of an OrthoLoad folder (:mod:`app.importers.orthoload`) the radiograph
 parameters come from its CT landmarks, the reduction model predicts |R|/W_B, and the
 prediction is compared with the force measured by the instrumented implant. The same is
 done for the unscaled reference pelvis (one prediction, R/W_B = 2.348, for everybody),
-the baseline any patient-specific geometry has to beat.
+the baseline any patient-specific geometry has to beat. Every other model of the product
+and the leave-one-out constant are scored alongside (:mod:`app.services.validation_models`).
 
 :func:`definition_study` recomputes the error with each landmark definition changed one
 at a time (the table of docs/validation.md).
@@ -12,8 +13,13 @@ at a time (the table of docs/validation.md).
 
 from __future__ import annotations
 
+import functools
 import math
-from dataclasses import dataclass
+import os
+import threading
+from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeout
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -27,16 +33,31 @@ from app.importers.orthoload import (
     Subject,
     subjects,
 )
+from app.services.validation_models import (
+    PEER_MAE_PBW,
+    ModelScore,
+    score_models,
+    scores_json,
+    verdict,
+)
 from hipmodel.force import resultant_force
 from hipmodel.muscles import REFERENCE_PELVIS_M
 
 __all__ = ["ANCHORS", "SubjectRow", "Summary", "ValidationReport", "definition_study",
-           "report_json", "validate"]
+           "report_json", "shipped_dir", "validate", "with_scores"]
 
 #: Published errors on the ten OrthoLoad subjects (Fischer et al. 2021, J Biomech
 #: 110526): mean absolute error of |R| [% body weight].
-ANCHORS = {"HipJointForceModel, best static model": 12.6,
-           "HipJointForceModel, Iglič model": 16.5}
+ANCHORS = PEER_MAE_PBW
+
+
+def shipped_dir() -> Path:
+    """The OrthoLoad folder shipped with the product (``HIPSTRESS_VALIDATION_DIR``
+    names another one)."""
+    env = os.environ.get("HIPSTRESS_VALIDATION_DIR")
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[2] / "tests" / "data" / "orthoload"
 
 
 @dataclass(frozen=True)
@@ -96,6 +117,8 @@ class ValidationReport:
     skipped : list of str
         Subjects without a measurement of the activity.
     definitions : Definitions
+    scores : list of ModelScore
+        Every model and baseline scored on the same subjects (empty unless asked for).
     """
 
     activity: str
@@ -105,6 +128,31 @@ class ValidationReport:
     reference_summary: Summary
     skipped: list[str]
     definitions: Definitions
+    scores: list[ModelScore] = field(default_factory=list)
+
+    @property
+    def excluded(self) -> list[dict[str, str]]:
+        """Subjects left out of the reduction model's score, with the reason."""
+        out = [{"name": s, "reason": f"no measurement of {self.activity}"}
+               for s in self.skipped]
+        out += [{"name": r.name, "reason": "outside the reduction model's domain (a "
+                 "negative muscle-group tension or a singular system)"}
+                for r in self.rows if not math.isfinite(r.predicted_bw)]
+        return out
+
+    @property
+    def n(self) -> int:
+        """Subjects that entered the reduction model's score."""
+        return sum(math.isfinite(r.predicted_bw) for r in self.rows)
+
+    @property
+    def verdict(self) -> dict[str, Any]:
+        """:func:`app.services.validation_models.verdict` of :attr:`scores`."""
+        return verdict(self.scores)
+
+    def score(self, key: str) -> ModelScore | None:
+        """The score of one model or baseline by key (``reduction``, ``so27:F1`` …)."""
+        return next((s for s in self.scores if s.key == key), None)
 
 
 def _predict(g: dict[str, float]) -> float:
@@ -123,8 +171,8 @@ def _rows(people: list[Subject], activity: str, definitions: Definitions,
     return out
 
 
-def validate(folder: Path, activity: str = "OLS",
-             definitions: Definitions = CHOSEN) -> ValidationReport:
+def validate(folder: Path, activity: str = "OLS", definitions: Definitions = CHOSEN, *,
+             all_models: bool = True, train: Path | None = None) -> ValidationReport:
     """Compare the reduction model with the measured forces of every subject.
 
     Parameters
@@ -135,6 +183,13 @@ def validate(folder: Path, activity: str = "OLS",
         Activity code, default ``OLS`` (one-legged stance, the posture of the model).
     definitions : Definitions, optional
         Landmark definitions, default those of :mod:`app.importers.orthoload`.
+    all_models : bool, optional
+        Also score every static-optimisation criterion on both muscle models and the
+        baselines (:attr:`ValidationReport.scores`; seconds, cached per folder).
+    train : Path, optional
+        Another OrthoLoad folder whose mean measured force becomes the baseline
+        "constant from the training subjects" (e.g. the shipped subjects when
+        ``folder`` holds held-back ones).
 
     Returns
     -------
@@ -151,8 +206,65 @@ def validate(folder: Path, activity: str = "OLS",
     rows = _rows(measured, activity, definitions)
     ref = _rows(measured, activity, definitions, reference=True)
     finite = [r.error_pbw for r in rows if math.isfinite(r.error_pbw)]
+    scores: list[ModelScore] = []
+    if all_models:
+        train_mean = None
+        if train is not None and Path(train).resolve() != Path(folder).resolve():
+            train_mean = _mean_measured(Path(train), activity)
+        scores = list(_cached_scores(_signature(Path(folder)), activity, definitions,
+                                     train_mean))
     return ValidationReport(activity, rows, ref, Summary.of(finite),
-                            Summary.of([r.error_pbw for r in ref]), skipped, definitions)
+                            Summary.of([r.error_pbw for r in ref]), skipped, definitions,
+                            scores)
+
+
+def _signature(folder: Path) -> tuple[str, tuple[tuple[str, int, int], ...]]:
+    """The folder and its files' sizes and modification times: a changed file is
+    scored afresh."""
+    folder = folder.resolve()
+    files = sorted(folder.glob("*_*.*"))
+    return str(folder), tuple((f.name, f.stat().st_size, f.stat().st_mtime_ns)
+                              for f in files)
+
+
+@functools.lru_cache(maxsize=8)
+def _cached_scores(signature: tuple[str, tuple[tuple[str, int, int], ...]], activity: str,
+                   definitions: Definitions, train_mean: float | None
+                   ) -> tuple[ModelScore, ...]:
+    # The 27-muscle criteria take seconds per subject: one scoring per folder state.
+    people = subjects(Path(signature[0]))
+    return tuple(score_models(people, activity, definitions, train_mean_bw=train_mean))
+
+
+_scoring = ThreadPoolExecutor(max_workers=1, thread_name_prefix="validation-scores")
+_scoring_lock = threading.Lock()
+_scoring_jobs: dict[tuple[object, ...], Future[tuple[ModelScore, ...]]] = {}
+
+
+def with_scores(report: ValidationReport, folder: Path, wait_s: float) -> ValidationReport:
+    """``report`` with every model scored, waiting at most ``wait_s`` [s] for it.
+
+    For a page: the scoring runs once per folder state in a worker thread, so a slow first
+    scoring (the 27-muscle criteria, seconds per subject) does not hold the request; until
+    it is done the report comes back without :attr:`ValidationReport.scores`.
+    """
+    key = (_signature(Path(folder)), report.activity, report.definitions, None)
+    with _scoring_lock:
+        job = _scoring_jobs.get(key)
+        if job is None:
+            if len(_scoring_jobs) > 16:  # folder states seen: a few at most
+                _scoring_jobs.clear()
+            job = _scoring_jobs[key] = _scoring.submit(_cached_scores, *key)
+    try:
+        return replace(report, scores=list(job.result(timeout=wait_s)))
+    except FutureTimeout:
+        return report
+
+
+def _mean_measured(folder: Path, activity: str) -> float | None:
+    forces = [float(np.linalg.norm(p.forces_bw[activity])) for p in subjects(folder)
+              if activity in p.forces_bw]
+    return float(np.mean(forces)) if forces else None
 
 
 #: Rows of the definition table: label, definitions.
@@ -211,15 +323,27 @@ def report_json(report: ValidationReport) -> dict[str, Any]:
 
     Keys: ``activity``, ``subjects`` (``name, side, l_mm, c_mm, h_mm, z_mm, x_mm,
     R_bw_predicted, R_bw_measured, error_pbw``; a prediction outside the model's domain is
-    null), ``mae_pbw``, ``rmse_pbw``, ``bias_pbw``, ``reference`` (the same for the
-    unscaled reference pelvis), ``skipped``, ``anchors_mae_pbw``, ``definitions``,
-    ``attribution``. Errors are predicted − measured in % body weight.
+    null), ``n`` (subjects in the reduction model's score), ``excluded`` (``name,
+    reason``), ``mae_pbw``, ``rmse_pbw``, ``bias_pbw``, ``correlation`` (``r``, ``p``),
+    ``reference`` (the same for the unscaled reference pelvis), ``baselines`` (key →
+    score), ``models`` (every model and baseline,
+    :func:`app.services.validation_models.scores_json`), ``verdict``, ``skipped``,
+    ``anchors_mae_pbw``, ``definitions``, ``attribution``. Errors are predicted − measured
+    in % body weight.
     """
     s, rs = report.summary, report.reference_summary
+    models = scores_json(report.scores)
+    reduction = next((m for m in models if m["key"] == "reduction"), None)
     return {
         "activity": report.activity,
         "subjects": [_row_json(r) for r in report.rows],
+        "n": report.n,
+        "excluded": report.excluded,
         "mae_pbw": _num(s.mae_pbw), "rmse_pbw": _num(s.rmse_pbw), "bias_pbw": _num(s.bias_pbw),
+        "correlation": reduction["correlation"] if reduction else None,
+        "baselines": {m["key"].split(":", 1)[1]: m for m in models if m["kind"] == "baseline"},
+        "models": models,
+        "verdict": report.verdict if report.scores else None,
         "reference": {"subjects": [_row_json(r) for r in report.reference_rows],
                       "mae_pbw": _num(rs.mae_pbw), "rmse_pbw": _num(rs.rmse_pbw),
                       "bias_pbw": _num(rs.bias_pbw)},

@@ -4,13 +4,13 @@
 the HipJointForceModel project, EUPL-1.2; another folder with the environment variable
 ``HIPSTRESS_VALIDATION_DIR``), predicts |R|/W_B of every subject from its CT landmarks and
 shows it against the measured force (SVG with the identity line), the errors, the same
-for the unscaled reference pelvis, and what each landmark definition changes
-(docs/validation.md).
+for the unscaled reference pelvis, every model of the product scored beside a constant
+prediction (n, MAE, RMSE, bias, Pearson's r), the verdict in plain words, and what each
+landmark definition changes (docs/validation.md).
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -30,10 +30,9 @@ Activity = Annotated[str, Query(pattern="^(OLS|LW|SU)$")]
 
 def data_dir() -> Path:
     """The OrthoLoad folder of the page."""
-    env = os.environ.get("HIPSTRESS_VALIDATION_DIR")
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[2] / "tests" / "data" / "orthoload"
+    from app.services.validation import shipped_dir
+
+    return shipped_dir()
 
 
 @router.get("/validation")
@@ -41,11 +40,11 @@ def validation_page(request: Request, user: PageUser, activity: Activity = "OLS"
     """Predicted against measured hip force of every subject."""
     from app.figures.validation import scatter_svg
     from app.importers.orthoload import ATTRIBUTION, OrthoLoadError
-    from app.services.validation import ANCHORS, definition_study, validate
+    from app.services.validation import ANCHORS, definition_study, validate, with_scores
 
     folder = data_dir()
     try:
-        report = validate(folder, activity)
+        report = with_scores(validate(folder, activity, all_models=False), folder, 3.0)
         study = definition_study(folder, activity)
     except OrthoLoadError as exc:
         return error_page(request, 503, f"validation data unavailable: {exc}")
@@ -55,5 +54,7 @@ def validation_page(request: Request, user: PageUser, activity: Activity = "OLS"
                       title=f"|R|: reduction model against in-vivo ({activity})")
     ctx: dict[str, Any] = {"report": report, "study": study, "anchors": ANCHORS,
                            "chart": Markup(svg), "attribution": ATTRIBUTION,
-                           "activity": activity}
+                           "activity": activity,
+                           "scores": sorted(report.scores,
+                                            key=lambda s: (s.kind != "baseline", s.mae_pbw))}
     return render(request, "validation.html", ctx)

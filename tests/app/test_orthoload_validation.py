@@ -18,6 +18,7 @@ import re
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -173,7 +174,14 @@ def test_scatter_has_identity_line_and_axes_with_units():
 
 def test_page_over_a_live_server(live_server: LiveServer, report_json) -> None:
     with live_server.browser_client("res") as c:
-        r = c.get("/validation")
+        # The muscle models are scored once in a worker; until then the page says so and
+        # reloads itself.
+        for _ in range(600):
+            r = c.get("/validation")
+            if 'id="validation-verdict"' in r.text:
+                break
+            assert 'id="validation-scoring"' in r.text and 'http-equiv="refresh"' in r.text
+            time.sleep(1)
         bad = c.get("/validation", params={"activity": "nonsense"})
     assert r.status_code == 200, r.text
     assert bad.status_code == 422
@@ -194,3 +202,69 @@ def test_page_over_a_live_server(live_server: LiveServer, report_json) -> None:
     summary = re.search(r'<tr data-row="landmarks">(.*?)</tr>', html, re.S)
     assert summary and f'{report_json["mae_pbw"]:.1f}' in summary.group(1)
     assert 'id="definition-table"' in html
+    # every model beside the constant prediction, and the verdict in words
+    for m in report_json["models"]:
+        row = re.search(rf'<tr data-model="{re.escape(m["key"])}"[^>]*>(.*?)</tr>', html, re.S)
+        assert row and f'{m["mae_pbw"]:.1f}' in row.group(1), m["key"]
+    verdict = re.search(r'<p id="validation-verdict"><strong>(.*?)</strong>', html, re.S)
+    assert verdict and "constant prediction" in verdict.group(1)
+
+
+def test_every_model_and_the_baselines_recomputed(report_json):
+    """n, MAE, bias and Pearson's r of every score follow from its own predictions; the
+    leave-one-out constant is the mean of the other subjects."""
+    out = report_json
+    measured = {r["name"]: r["R_bw_measured"] for r in out["subjects"]}
+    assert out["n"] == 5 and out["excluded"] == []
+    models = {m["key"]: m for m in out["models"]}
+    # the reduction model, both muscle models with every criterion, the baselines
+    assert "reduction" in models and "baseline:constant_loo" in models
+    assert sum(k.startswith("so9:") for k in models) == sum(
+        k.startswith("so27:") for k in models) >= 20
+    for m in out["models"]:
+        names = list(m["predicted_bw"])
+        assert m["n"] == len(names) == 5 - len(m["excluded"])
+        y = np.array([measured[s] for s in names])
+        yhat = np.array([m["predicted_bw"][s] for s in names])
+        e = 100 * (yhat - y)
+        assert m["mae_pbw"] == pytest.approx(float(np.mean(np.abs(e))))
+        assert m["bias_pbw"] == pytest.approx(float(np.mean(e)), abs=1e-9)
+        if m["correlation"]["r"] is not None:
+            assert m["correlation"]["r"] == pytest.approx(float(np.corrcoef(yhat, y)[0, 1]))
+    loo = models["baseline:constant_loo"]["predicted_bw"]
+    for s in measured:
+        others = [v for k, v in measured.items() if k != s]
+        assert loo[s] == pytest.approx(sum(others) / 4)
+    red = models["reduction"]
+    assert red["mae_pbw"] == pytest.approx(out["mae_pbw"])
+    assert out["correlation"] == red["correlation"]
+    assert red["predicted_bw"] == {r["name"]: r["R_bw_predicted"] for r in out["subjects"]}
+    assert out["baselines"]["constant_loo"] == models["baseline:constant_loo"]
+    v = out["verdict"]
+    assert v["reduction_mae_pbw"] == pytest.approx(red["mae_pbw"])
+    assert v["best_mae_pbw"] == pytest.approx(min(m["mae_pbw"] for m in out["models"]
+                                                  if m["kind"] == "model"))
+    assert v["reduction_beats_constant"] == (red["mae_pbw"] < v["constant_mae_pbw"])
+    assert f'{red["mae_pbw"]:.1f} %BW on 5 subjects' in v["text"]
+
+
+def test_held_back_folder_scores_against_the_training_constant(tmp_path):
+    """A folder the product has not seen: a subject without the activity is left out with
+    its reason, n counts the rest, the shipped subjects' mean is the constant baseline."""
+    held = tmp_path / "held"
+    held.mkdir()
+    for f in DATA.glob("H[245]*"):
+        shutil.copy(f, held / f.name)
+    (held / "H4L_OLS.xml").unlink()  # no one-legged stance for H4L
+    proc = run("--landmarks", str(held), "--train", str(DATA), "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["n"] == 2 and [s["name"] for s in out["subjects"]] == ["H2R", "H5L"]
+    assert out["excluded"] == [{"name": "H4L", "reason": "no measurement of OLS"}]
+    train = np.mean([np.linalg.norm(p.forces_bw["OLS"]) for p in subjects(DATA)])
+    const = out["baselines"]["constant_train"]
+    assert const["n"] == 2
+    assert list(const["predicted_bw"].values()) == pytest.approx([float(train)] * 2)
+    assert out["correlation"] == {"r": None, "p": None}  # undefined for n < 3
+    assert out["verdict"]["constant_mae_pbw"] == pytest.approx(min(
+        const["mae_pbw"], out["baselines"]["constant_loo"]["mae_pbw"]))
