@@ -8,9 +8,11 @@ reduction model (§2) and the cosine contact-stress model (§3.2):
 * J.7–J.9 — p_max r²/W_B against ϑR + ϑCE, one curve per R/W_B.
 
 The vertical trochanter coordinate x is not on any chart: every curve is drawn at
-:data:`CHART_X`. :func:`read_nomograms` reads the charts as a reader with a ruler would
-(§5.2.3.1 of Daniel 2004): the value of each drawn curve at the abscissa, then linear
-interpolation between the two neighbouring curves (z, R/W_B), panels (H) and charts (C).
+:data:`CHART_X`. :func:`read_nomograms` reads the charts by one of two rules: ``"nearest"``,
+the rule of the dissertation (§5.2.3.1 of Daniel 2004: the nearest chart (C), panel (H)
+and curve (z, R/W_B), read at the abscissa), or ``"interpolated"``, ours: the value of
+each drawn curve at the abscissa, then linear interpolation between the two neighbouring
+curves, panels and charts.
 Everything is SI inside (m, rad, N, Pa).
 
 References
@@ -32,7 +34,7 @@ from hipmodel.stress import contact_stress_frontal
 
 __all__ = [
     "CHART_X", "HALF_L", "J1_Z", "J2_C", "J2_H", "J2_Z", "J7_RANGES_DEG", "J7_R_BW",
-    "Reading", "j1_values", "j2_values", "j7_values", "read_nomograms",
+    "RULES", "Reading", "j1_values", "j2_values", "j7_values", "read_nomograms",
     "synthetic_cohort", "reading_errors",
 ]
 
@@ -55,6 +57,9 @@ J2_H = (0.12, 0.135, 0.15)
 J7_RANGES_DEG = ((15.0, 20.0), (20.0, 30.0), (30.0, 60.0))
 #: Curves of J.7–J.9: R/W_B.
 J7_R_BW = (1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0)
+#: Reading rules: the dissertation's nearest chart/panel/curve (§5.2.3.1), and linear
+#: interpolation between them.
+RULES = ("nearest", "interpolated")
 
 
 def j1_values(half_l: ArrayLike, z: ArrayLike, x: float = CHART_X) -> FloatArray:
@@ -102,14 +107,20 @@ def j7_values(angle: ArrayLike, R_bw: ArrayLike) -> FloatArray:
     return np.asarray(s.p_max, float) * r * r
 
 
-def _bracket(grid: tuple[float, ...], v: float) -> tuple[int, int, float, bool]:
+def _bracket(grid: tuple[float, ...], v: float,
+             rule: str = "interpolated") -> tuple[int, int, float, bool]:
     """Neighbouring drawn curves i, j of ``v`` and the weight of j; whether v is on the
-    chart (else the two outermost curves are extrapolated, as a reader would)."""
+    chart (else the two outermost curves are extrapolated, as a reader would). By the
+    nearest rule the weight is 0 or 1: the nearer curve alone (off the chart, the
+    outermost one)."""
     g = np.asarray(grid)
     inside = bool(g[0] - 1e-12 <= v <= g[-1] + 1e-12)
     j = int(np.clip(np.searchsorted(g, v), 1, len(g) - 1))
     i = j - 1
-    return i, j, float((v - g[i]) / (g[j] - g[i])), inside
+    w = float((v - g[i]) / (g[j] - g[i]))
+    if rule == "nearest":
+        w = float(w > 0.5)  # a tie goes to the lower curve, as chart_c does
+    return i, j, w, inside
 
 
 @dataclass(frozen=True)
@@ -132,6 +143,8 @@ class Reading:
         ``(p_max − direct p_max) / direct p_max`` [1].
     off_chart : list of str
         Inputs beyond the drawn curves (read by extrapolation).
+    rule : str
+        Reading rule, one of :data:`RULES`.
     """
 
     inputs: dict[str, float]
@@ -143,10 +156,11 @@ class Reading:
     direct: dict[str, float]
     relative_difference: float
     off_chart: list[str] = field(default_factory=list)
+    rule: str = "interpolated"
 
 
 def read_nomograms(l: float, C: float, H: float, z: float, theta_ce: float, r: float,
-                   W_B: float, x: float = CHART_X) -> Reading:
+                   W_B: float, x: float = CHART_X, rule: str = "interpolated") -> Reading:
     """Estimate p_max from the nomograms, reading them as drawn (§7, §5.2.3.1).
 
     Parameters
@@ -162,31 +176,42 @@ def read_nomograms(l: float, C: float, H: float, z: float, theta_ce: float, r: f
     x : float, optional
         The patient's vertical trochanter coordinate [m]: used by the direct
         computation only (the charts are drawn at :data:`CHART_X`).
+    rule : {"interpolated", "nearest"}, optional
+        ``"nearest"``: the dissertation's rule, the nearest chart, panel and curve;
+        ``"interpolated"`` (default): linear interpolation between the neighbours.
 
     Returns
     -------
     Reading
 
+    Raises
+    ------
+    ValueError
+        For an unknown rule.
+
     Notes
     -----
     Step 1: R/W_B from J.1 at l/2 on the curves z_i, z_j next to z, interpolated
-    linearly in z. Step 2: ϑR from J.2–J.6 the same way, interpolated trilinearly in
-    (C, H, z) between charts, panels and curves. Step 3: p_max r²/W_B from J.7–J.9 at
-    ϑR + ϑCE on the curves next to R/W_B, interpolated linearly.
+    linearly in z (or the nearer curve). Step 2: ϑR from J.2–J.6 the same way,
+    interpolated trilinearly in (C, H, z) between charts, panels and curves (or the
+    nearest of each). Step 3: p_max r²/W_B from J.7–J.9 at ϑR + ϑCE on the curves next to
+    R/W_B, interpolated linearly (or the nearer curve).
     """
+    if rule not in RULES:
+        raise ValueError(f"rule must be one of {', '.join(RULES)}, not {rule!r}")
     h = l / 2
     off: list[str] = []
     if not HALF_L[0] - 1e-12 <= h <= HALF_L[-1] + 1e-12:
         off.append("l")
-    iz, jz, wz, ok = _bracket(J1_Z, z)
+    iz, jz, wz, ok = _bracket(J1_Z, z, rule)
     if not ok:
         off.append("z")
     r1 = j1_values(h, np.array([J1_Z[iz], J1_Z[jz]]))
     R_bw = float((1 - wz) * r1[0] + wz * r1[1])
-    ic, jc, wc, ok = _bracket(J2_C, C)
+    ic, jc, wc, ok = _bracket(J2_C, C, rule)
     if not ok:
         off.append("C")
-    ih, jh, wh, ok = _bracket(J2_H, H)
+    ih, jh, wh, ok = _bracket(J2_H, H, rule)
     if not ok:
         off.append("H")
     cc = np.array([J2_C[ic], J2_C[jc]])[:, None, None]
@@ -200,7 +225,7 @@ def read_nomograms(l: float, C: float, H: float, z: float, theta_ce: float, r: f
     lo, hi = np.radians(J7_RANGES_DEG[0][0]), np.radians(J7_RANGES_DEG[-1][1])
     if not lo - 1e-12 <= angle <= hi + 1e-12:
         off.append("theta_R + theta_ce")
-    ir, jr, wr, ok = _bracket(J7_R_BW, R_bw)
+    ir, jr, wr, ok = _bracket(J7_R_BW, R_bw, rule)
     if not ok:
         off.append("R_bw")
     p = j7_values(angle, np.array([J7_R_BW[ir], J7_R_BW[jr]]))
@@ -213,7 +238,8 @@ def read_nomograms(l: float, C: float, H: float, z: float, theta_ce: float, r: f
     rel = (p_max - direct["p_max"]) / direct["p_max"]
     nearest = int(np.argmin(np.abs(np.asarray(J2_C) - C)))
     return Reading({"l": l, "C": C, "H": H, "z": z, "x": x, "theta_ce": theta_ce, "r": r,
-                    "W_B": W_B}, R_bw, theta_R, pr2, p_max, nearest, direct, float(rel), off)
+                    "W_B": W_B}, R_bw, theta_R, pr2, p_max, nearest, direct, float(rel), off,
+                   rule)
 
 
 def synthetic_cohort(n: int = 200, seed: int = 20040) -> dict[str, FloatArray]:
@@ -239,16 +265,16 @@ def synthetic_cohort(n: int = 200, seed: int = 20040) -> dict[str, FloatArray]:
 
 
 def reading_errors(cohort: dict[str, FloatArray], *, use_chart_x: bool = False,
-                   W_B: float = 750.0) -> FloatArray:
+                   W_B: float = 750.0, rule: str = "interpolated") -> FloatArray:
     """|relative difference| of the nomogram p_max from the direct one, per hip [1].
 
     With ``use_chart_x`` the direct computation uses :data:`CHART_X` too, which leaves
-    the pure interpolation error between drawn curves.
+    the pure reading error between drawn curves; ``rule`` as in :func:`read_nomograms`.
     """
     out = []
     for i in range(len(cohort["l"])):
         x = CHART_X if use_chart_x else float(cohort["x"][i])
         v = [float(cohort[k][i]) for k in ("l", "C", "H", "z", "theta_ce", "r")]
-        rd = read_nomograms(v[0], v[1], v[2], v[3], v[4], v[5], W_B, x)
+        rd = read_nomograms(v[0], v[1], v[2], v[3], v[4], v[5], W_B, x, rule)
         out.append(abs(rd.relative_difference))
     return np.asarray(out)

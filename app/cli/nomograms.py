@@ -5,6 +5,9 @@ Writes ``J1.svg`` … ``J9.svg`` and ``nomograms.pdf`` (hip-models.md §7). With
 is drawn on the charts and the reading (nomogram estimate beside the direct computation,
 the JSON of :func:`app.services.nomograms.reading_json`) is printed; ``--x-mm`` is the
 hip's own trochanter x for the direct computation (the charts are drawn at 5 mm).
+``--rule nearest`` reads by the dissertation's rule (§5.2.3.1: the nearest chart, panel
+and curve), ``--rule interpolated`` (default) by linear interpolation between them;
+``--errors`` prints the reading error of both rules over the synthetic cohort as JSON.
 """
 
 from __future__ import annotations
@@ -29,12 +32,18 @@ def register(sub: Any) -> None:
                    help="folder to write J1.svg ... J9.svg and nomograms.pdf into")
     for name in _INPUTS + ("x_mm",):
         p.add_argument("--" + name.replace("_", "-"), type=float, default=None)
+    p.add_argument("--rule", choices=("interpolated", "nearest"), default="interpolated",
+                   help="reading rule: nearest chart, panel and curve (Daniel 2004 "
+                        "§5.2.3.1) or linear interpolation between them (default)")
+    p.add_argument("--errors", action="store_true",
+                   help="print the reading error of both rules over the synthetic cohort "
+                        "(JSON)")
     p.set_defaults(handler=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     from app.figures.nomograms import CHART_IDS, chart_svg, nomograms_pdf
-    from app.services.nomograms import reading_from_values, reading_json
+    from app.services.nomograms import error_table, reading_from_values, reading_json
     from hipmodel.validation import InputRangeError
 
     given = {k: getattr(args, k) for k in _INPUTS if getattr(args, k) is not None}
@@ -46,7 +55,7 @@ def _run(args: argparse.Namespace) -> int:
                   file=sys.stderr)
             return 2
         try:
-            reading = reading_from_values(given, args.x_mm)
+            reading = reading_from_values(given, args.x_mm, args.rule)
         except (InputRangeError, ValueError) as exc:
             print(f"hipstress nomograms: {exc}", file=sys.stderr)
             return 2
@@ -57,5 +66,7 @@ def _run(args: argparse.Namespace) -> int:
     (out / "nomograms.pdf").write_bytes(nomograms_pdf(reading))
     if reading is not None:
         print(json.dumps(reading_json(reading), indent=2, ensure_ascii=False))
+    if args.errors:
+        print(json.dumps({"reading_errors": list(error_table())}, indent=2))
     print(f"wrote {len(CHART_IDS)} SVG charts and nomograms.pdf to {out}", file=sys.stderr)
     return 0

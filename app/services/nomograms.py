@@ -9,16 +9,30 @@ relative difference.
 
 from __future__ import annotations
 
+import functools
 import math
+import threading
 from collections.abc import Mapping
+from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeout
 from typing import Any
 
+import numpy as np
+
 from hipmodel.indices import GRAVITY
-from hipmodel.nomograms import CHART_X, Reading, read_nomograms
+from hipmodel.nomograms import (
+    CHART_X,
+    RULES,
+    Reading,
+    read_nomograms,
+    reading_errors,
+    synthetic_cohort,
+)
 from hipmodel.validation import check_range
 
-__all__ = ["DEFAULTS", "SLIDERS", "reading_from_values", "reading_from_analysis",
-           "reading_json"]
+__all__ = ["DEFAULTS", "RULES", "SLIDERS", "both_rules_json", "error_table",
+           "error_table_if_ready", "reading_from_values",
+           "reading_from_analysis", "reading_json"]
 
 #: Default inputs: the worked example of §7 [mm, deg, N].
 DEFAULTS: dict[str, float] = {"l_mm": 170.0, "c_mm": 45.0, "h_mm": 130.0, "z_mm": 40.0,
@@ -35,8 +49,10 @@ SLIDERS: list[tuple[str, str, str, float, float, float]] = [
 ]
 
 
-def reading_from_values(values: Mapping[str, float], x_mm: float | None = None) -> Reading:
-    """Read the nomograms for inputs in mm, degrees and N.
+def reading_from_values(values: Mapping[str, float], x_mm: float | None = None,
+                        rule: str = "interpolated") -> Reading:
+    """Read the nomograms for inputs in mm, degrees and N, by ``rule`` (``"nearest"``:
+    the dissertation's nearest chart, panel and curve; ``"interpolated"``: ours).
 
     Raises
     ------
@@ -57,16 +73,33 @@ def reading_from_values(values: Mapping[str, float], x_mm: float | None = None) 
     check_range("ce_deg", ce)
     x = CHART_X if x_mm is None else x_mm / 1000
     return read_nomograms(m["l_mm"], m["c_mm"], m["h_mm"], m["z_mm"], ce, m["r_mm"],
-                          v["weight_n"], x)
+                          v["weight_n"], x, rule)
 
 
-def reading_from_analysis(inputs: Mapping[str, Any]) -> Reading:
+def reading_from_analysis(inputs: Mapping[str, Any], rule: str = "interpolated") -> Reading:
     """Read the nomograms for a stored analysis (its own x in the direct computation;
     without a body mass, W_B of the worked example)."""
     vals = {k: float(inputs[k]) for k in ("l_mm", "c_mm", "h_mm", "z_mm", "ce_deg", "r_mm")}
     kg = inputs.get("weight_kg")
     vals["weight_n"] = float(kg) * GRAVITY if kg else DEFAULTS["weight_n"]
-    return reading_from_values(vals, float(inputs["x_mm"]))
+    return reading_from_values(vals, float(inputs["x_mm"]), rule)
+
+
+@functools.cache
+def error_table() -> tuple[dict[str, Any], ...]:
+    """The reading error of p_max by each rule over :func:`hipmodel.nomograms.
+    synthetic_cohort` (200 hips), against the direct computation with the hip's own x
+    and with the chart's x: ``rule``, ``direct_x`` (``"own"``/``"chart"``), ``n``,
+    ``mean_pct``, ``p95_pct``, ``max_pct`` [%]. Fixed cohort: computed once."""
+    cohort = synthetic_cohort()
+    rows = []
+    for rule in RULES:
+        for direct_x in ("own", "chart"):
+            e = 100 * reading_errors(cohort, use_chart_x=direct_x == "chart", rule=rule)
+            rows.append({"rule": rule, "direct_x": direct_x, "n": int(e.size),
+                         "mean_pct": float(e.mean()), "p95_pct": float(np.percentile(e, 95)),
+                         "max_pct": float(e.max())})
+    return tuple(rows)
 
 
 def reading_json(rd: Reading) -> dict[str, Any]:
@@ -95,7 +128,36 @@ def reading_json(rd: Reading) -> dict[str, Any]:
                    "pmax_mpa": rd.direct["p_max"] * mpa},
         "relative_difference": rd.relative_difference,
         "off_chart": rd.off_chart,
+        "rule": rd.rule,
     }
+
+
+_error_job: Future[tuple[dict[str, Any], ...]] | None = None
+_error_lock = threading.Lock()
+
+
+def error_table_if_ready(wait_s: float) -> tuple[dict[str, Any], ...] | None:
+    """:func:`error_table` for a page: computed once in a worker thread (800 readings),
+    waiting at most ``wait_s`` [s]; ``None`` while it is still being computed."""
+    global _error_job
+    with _error_lock:
+        if _error_job is None:
+            _error_job = ThreadPoolExecutor(1, "nomogram-errors").submit(error_table)
+        job = _error_job
+    try:
+        return job.result(timeout=wait_s)
+    except FutureTimeout:
+        return None
+
+
+def both_rules_json(interpolated: Reading, nearest: Reading) -> dict[str, Any]:
+    """:func:`reading_json` of the interpolated reading with the estimate by the
+    dissertation's nearest rule beside it (``nearest``: ``R_bw``, ``theta_R_deg``,
+    ``pmax_mpa``, ``relative_difference``)."""
+    out = reading_json(interpolated)
+    near = reading_json(nearest)
+    out["nearest"] = {**near["nomogram"], "relative_difference": near["relative_difference"]}
+    return out
 
 
 def _j7_chart(angle_deg: float) -> str:

@@ -29,12 +29,22 @@ Num = Annotated[float | None, Query(ge=-1e6, le=1e6)]
 
 
 def _reading(session: Any, user: Any, analysis: int | None,
-             values: dict[str, float | None]) -> Any:
+             values: dict[str, float | None], rule: str = "interpolated") -> Any:
     if analysis is not None:
         a = analyses_service.get_analysis_for_user(session, analysis, user)
-        return nomo.reading_from_analysis(a.inputs)
+        return nomo.reading_from_analysis(a.inputs, rule)
     given = {k: v for k, v in values.items() if v is not None}
-    return nomo.reading_from_values(given) if given else None
+    return nomo.reading_from_values(given, None, rule) if given else None
+
+
+def _both(session: Any, user: Any, analysis: int | None,
+          values: dict[str, float | None]) -> dict[str, Any] | None:
+    """The reading by our interpolation with the dissertation's nearest rule beside it."""
+    rd = _reading(session, user, analysis, values)
+    if rd is None:
+        return None
+    near = _reading(session, user, analysis, values, "nearest")
+    return nomo.both_rules_json(rd, near)
 
 
 @router.get("/research")
@@ -54,17 +64,18 @@ def nomograms_page(request: Request, user: PageUser, session: SessionDep,
                    analysis: AnalysisId = None) -> Response:
     """The nine charts, and the reading of an analysis when one is open."""
     try:
-        rd = _reading(session, user, analysis, {})
+        reading = _both(session, user, analysis, {})
     except NotFound:
         return error_page(request, 404, "analysis not found")
     except ValueError as exc:
         return error_page(request, 422, str(exc))
-    reading = nomo.reading_json(rd) if rd is not None else None
     start = dict(nomo.DEFAULTS)
     if reading is not None:
         start.update({k: reading["inputs"][k] for k in start})
+    errors = nomo.error_table_if_ready(1.0)
     return render(request, "nomograms.html", {"reading": reading, "analysis": analysis,
-                                              "sliders": nomo.SLIDERS, "start": start})
+                                              "sliders": nomo.SLIDERS, "start": start,
+                                              "errors": errors})
 
 
 @router.get("/research/nomograms/reading.json")
@@ -74,14 +85,16 @@ def nomograms_reading(user: PageUser, session: SessionDep, analysis: AnalysisId 
                       weight_n: Num = None) -> Response:
     """The reading path as JSON (:func:`app.services.nomograms.reading_json`)."""
     values = _values(l_mm, c_mm, h_mm, z_mm, ce_deg, r_mm, weight_n)
+    if analysis is None and all(v is None for v in values.values()):
+        values = dict(nomo.DEFAULTS)
     try:
-        rd = _reading(session, user, analysis, values) or nomo.reading_from_values({})
+        reading = _both(session, user, analysis, values)
     except NotFound:
         return JSONResponse({"error": {"kind": "not_found", "message": "analysis not found"}},
                             404)
     except ValueError as exc:
         return JSONResponse({"error": {"kind": "invalid_input", "message": str(exc)}}, 422)
-    return JSONResponse(nomo.reading_json(rd))
+    return JSONResponse(reading)
 
 
 @router.get("/research/nomograms/nomograms.pdf")

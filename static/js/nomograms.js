@@ -27,6 +27,7 @@
         var digits = {R_bw: 2, theta_R_deg: 1, pmax_mpa: 2};
         fill("nomogram", d.nomogram, digits);
         fill("direct", d.direct, digits);
+        fill("nearest", d.nearest, digits);
         document.getElementById("nomogram-difference").textContent =
           "Relative difference of the nomogram p_max: " + (100 * d.relative_difference).toFixed(1) + " %";
         document.querySelectorAll("figure.nomogram img").forEach(function (img) {

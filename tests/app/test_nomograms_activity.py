@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -69,6 +70,33 @@ def test_nomograms_cli(tmp_path: Path) -> None:
     assert b"R/W" in (tmp_path / "J1.svg").read_bytes()
 
 
+def test_nomograms_cli_rules_and_errors(tmp_path: Path) -> None:
+    hip = ["--l-mm", "170", "--c-mm", "45", "--h-mm", "130", "--z-mm", "40", "--ce-deg",
+           "25", "--r-mm", "25", "--weight-n", "750"]
+    readings = {}
+    for rule in ("nearest", "interpolated"):
+        out = subprocess.run([sys.executable, "-m", "app.cli", "nomograms", "-o",
+                              str(tmp_path / rule), "--rule", rule, *hip],
+                             capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr
+        readings[rule] = json.loads(out.stdout)
+        assert readings[rule]["rule"] == rule
+    direct = readings["nearest"]["direct"]
+    assert direct == readings["interpolated"]["direct"]  # the rule changes only the reading
+    assert readings["nearest"]["nomogram"]["theta_R_deg"] == pytest.approx(6.21, abs=0.01)
+    assert readings["interpolated"]["nomogram"]["theta_R_deg"] == pytest.approx(5.92, abs=0.01)
+    out = subprocess.run([sys.executable, "-m", "app.cli", "nomograms", "-o",
+                          str(tmp_path / "e"), "--errors"],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    rows = json.loads(out.stdout)["reading_errors"]
+    assert {(r["rule"], r["direct_x"]) for r in rows} == {
+        ("nearest", "own"), ("nearest", "chart"), ("interpolated", "own"),
+        ("interpolated", "chart")}
+    by = {(r["rule"], r["direct_x"]): r for r in rows}
+    assert by["nearest", "own"]["mean_pct"] > by["interpolated", "own"]["mean_pct"]
+
+
 def _activity(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "app.cli", "activity", *args],
                           capture_output=True, text=True, timeout=120)
@@ -122,6 +150,15 @@ def test_pages_over_a_live_server(live_server: LiveServer) -> None:
         j = c.get("/research/nomograms/reading.json", params={"analysis": aid}).json()
         assert j["inputs"]["x_mm"] == pytest.approx(HIP_A["x_mm"])
         assert j["direct"]["R_bw"] == pytest.approx(2.78, rel=0.01)  # hip A, spec §9
+        assert j["rule"] == "interpolated" and set(j["nearest"]) == {
+            "R_bw", "theta_R_deg", "pmax_mpa", "relative_difference"}
+        assert 'data-row="nearest"' in page.text
+        for _ in range(600):  # the error table is computed once, in a worker
+            if 'id="nomogram-errors-pending"' not in page.text:
+                break
+            time.sleep(1)
+            page = c.get("/research/nomograms", params={"analysis": aid})
+        assert page.text.count('<tr data-rule="') == 4  # both rules, own and chart x
         svg = c.get("/research/nomograms/J1.svg", params={"analysis": aid})
         assert svg.headers["content-type"].startswith("image/svg+xml")
         assert _ids(svg.text, "reading-path")

@@ -51,6 +51,36 @@ def test_cohort_reading_error_as_documented() -> None:
     assert reading_errors(cohort, use_chart_x=True).mean() < err.mean()
 
 
+def test_nearest_rule_reads_one_drawn_curve() -> None:
+    """§5.2.3.1: the nearest chart (C), panel (H) and curve (z, R/W_B), no interpolation."""
+    from hipmodel.nomograms import J7_R_BW, j1_values, j2_values, j7_values
+
+    l, C, H, z, ce = 0.17, 0.045, 0.13, 0.043, np.radians(25)
+    rd = read_nomograms(l, C, H, z, ce, 0.025, 750.0, rule="nearest")
+    assert rd.rule == "nearest"
+    # nearest curve z = 4 cm; C 4.5 cm is a tie, taken by the lower chart (as chart_c);
+    # H 13 cm is nearer the 13.5 cm panel than the 12 cm one
+    assert rd.R_bw == pytest.approx(float(j1_values(l / 2, 0.04)), abs=1e-12)
+    assert rd.theta_R == pytest.approx(float(j2_values(l / 2, 0.04, 0.135, 0.04)), abs=1e-12)
+    near_r = min(J7_R_BW, key=lambda v: abs(v - rd.R_bw))
+    assert rd.pr2_bw == pytest.approx(float(j7_values(rd.theta_R + ce, near_r)), abs=1e-12)
+    interp = read_nomograms(l, C, H, z, ce, 0.025, 750.0)
+    assert interp.rule == "interpolated" and interp.theta_R != rd.theta_R
+    with pytest.raises(ValueError, match="rule"):
+        read_nomograms(l, C, H, z, ce, 0.025, 750.0, rule="closest")
+
+
+def test_reading_error_by_each_rule() -> None:
+    """The dissertation's rule has the larger reading error on the same cohort (docs)."""
+    cohort = synthetic_cohort()
+    near = reading_errors(cohort, rule="nearest")
+    interp = reading_errors(cohort)
+    assert len(near) == len(interp) == 200
+    assert near.mean() == pytest.approx(0.0663, abs=0.001)
+    assert near.max() == pytest.approx(0.244, abs=0.002)
+    assert interp.mean() < near.mean()
+
+
 def test_rotation_hand_computed() -> None:
     from hipmodel.stress import pelvic_to_acetabular
 
