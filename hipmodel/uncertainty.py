@@ -26,7 +26,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
 
 from hipmodel.analysis import analyse_batch
 from hipmodel.indices import (
@@ -61,9 +60,6 @@ DEFAULT_SIGMA: dict[str, float] = {
 SEED = 20040
 #: Plausible measurements drawn per propagation.
 N_SAMPLES = 4000
-
-FloatArray = NDArray[np.float64]
-
 
 @dataclass(frozen=True)
 class Uncertainty:
@@ -102,21 +98,22 @@ class Uncertainty:
     not_evaluable: float = 0.0
 
 
-def _draw(nominal: dict[str, float], sigma: dict[str, float], which: tuple[str, ...],
-          n: int, rng: np.random.Generator) -> dict[str, FloatArray]:
+def _draw(nominal: dict[str, float | None], sigma: dict[str, float], which: tuple[str, ...],
+          n: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
     """``n`` plausible measurements: normal errors on the inputs in ``which`` (the others
     at their nominal value), rows outside the physiological ranges drawn again."""
-    out: dict[str, list[FloatArray]] = {k: [] for k in _KEYS}
+    out: dict[str, list[np.ndarray]] = {k: [] for k in _KEYS}
     have = 0
     for _ in range(50):  # truncation keeps at least half the rows but for extreme inputs
         m = max(2 * (n - have), 64)
         scale = 1.0 + (rng.standard_normal(m) * sigma["magnification"]
                        if "magnification" in which else 0.0)
-        rows = {}
+        rows: dict[str, np.ndarray] = {}
         for k in _KEYS:
-            if k == "body_mass" and nominal.get(k) is None:
+            value = nominal.get(k)
+            if value is None:
                 continue
-            v = np.full(m, nominal[k], dtype=float)
+            v = np.full(m, value, dtype=float)
             if k in which and sigma[k] > 0:
                 v = v + rng.standard_normal(m) * sigma[k]
             if k not in ("theta_ce", "body_mass"):
@@ -139,7 +136,7 @@ def _draw(nominal: dict[str, float], sigma: dict[str, float], which: tuple[str, 
     return {k: np.concatenate(v) for k, v in out.items() if v}
 
 
-def _compute(s: dict[str, FloatArray]) -> dict[str, FloatArray]:
+def _compute(s: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     res = analyse_batch(s["l"], s["C"], s["H"], s["z"], s["x"], s["r"], s["theta_ce"],
                         engine="numpy")
     f, st = res.force, res.stress
@@ -153,11 +150,11 @@ def _compute(s: dict[str, FloatArray]) -> dict[str, FloatArray]:
     return out
 
 
-def _fractions(labels: NDArray[np.str_], categories: tuple[str, ...]) -> dict[str, float]:
+def _fractions(labels: np.ndarray, categories: tuple[str, ...]) -> dict[str, float]:
     return {c: float(np.mean(labels == c)) for c in categories}
 
 
-def _categories(s: dict[str, FloatArray], r: dict[str, FloatArray],
+def _categories(s: dict[str, np.ndarray], r: dict[str, np.ndarray],
                 with_mass: bool) -> tuple[dict[str, dict[str, float]], dict[str, float]]:
     ce = np.degrees(s["theta_ce"])
     ce_cat = np.where(ce < CE_DYSPLASTIC_DEG, "dysplastic",
@@ -224,11 +221,12 @@ def propagate(l: float, C: float, H: float, z: float, x: float, r: float, theta_
     >>> bool(lo < 2.46e6 < hi), round(sum(u.shares.values()), 12)
     (True, 1.0)
     """
-    nominal = {"l": l, "C": C, "H": H, "z": z, "x": x, "r": r, "theta_ce": theta_ce,
-               "body_mass": body_mass}
+    nominal: dict[str, float | None] = {"l": l, "C": C, "H": H, "z": z, "x": x, "r": r,
+                                        "theta_ce": theta_ce, "body_mass": body_mass}
     for k, key in _KEYS.items():
-        if nominal[k] is not None:
-            check_range(key, nominal[k])
+        value = nominal[k]
+        if value is not None:
+            check_range(key, value)
     sig = dict(DEFAULT_SIGMA)
     for k, v in (sigma or {}).items():
         if k not in sig:
@@ -243,25 +241,25 @@ def propagate(l: float, C: float, H: float, z: float, x: float, r: float, theta_
     active = tuple(k for k in INPUTS if sig[k] > 0 and (with_mass or k != "body_mass"))
     samples = _draw(nominal, sig, active, n, np.random.default_rng(seed))
     res = _compute(samples)
-    intervals = {}
+    intervals: dict[str, tuple[float, float]] = {}
     for name in ("R_bw", "theta_R", "pmax_bw", "pmax_pa", "gradient_index_bw",
                  "functional_angle"):
         if name not in res:
             continue
-        v = res[name][res["force_valid" if name in ("R_bw", "theta_R") else "valid"]]
-        if v.size:
-            lo, hi = np.percentile(v, [2.5, 97.5])
+        got = res[name][res["force_valid" if name in ("R_bw", "theta_R") else "valid"]]
+        if got.size:
+            lo, hi = np.percentile(got, [2.5, 97.5])
             intervals[name] = (float(lo), float(hi))
     probs, overall = _categories(samples, res, with_mass)
     peak = "pmax_pa" if with_mass else "pmax_bw"
-    var = {}
+    var: dict[str, float] = {}
     for i, k in enumerate(INPUTS):
         if k not in active:
             var[k] = 0.0
             continue
         one = _compute(_draw(nominal, sig, (k,), n, np.random.default_rng(seed + 1 + i)))
-        v = one[peak][one["valid"]]
-        var[k] = float(np.var(v)) if v.size > 1 else 0.0
+        vals = one[peak][one["valid"]]
+        var[k] = float(np.var(vals)) if vals.size > 1 else 0.0
     total = sum(var.values())
     shares = {k: (v / total if total > 0 else 0.0) for k, v in var.items()}
     return Uncertainty(sig, n, seed, intervals, probs, overall, shares,
