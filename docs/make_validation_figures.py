@@ -24,7 +24,7 @@ from app.figures.validation import landmarks_svg, scatter_svg  # noqa: E402
 from app.importers.orthoload import frontal_points, read_subject  # noqa: E402
 from app.services.validation import validate  # noqa: E402
 
-DATA = ROOT / "tests" / "data" / "orthoload"
+DATA = ROOT / "app" / "reference" / "orthoload"
 
 
 def main() -> None:

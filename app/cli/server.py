@@ -1,7 +1,8 @@
 """``hipstress serve``, ``hipstress users ...`` and ``hipstress api-keys ...``.
 
 ``serve`` migrates the database, creates the first administrator when there is no account
-(printing a one-time password unless ``HIPSTRESS_ADMIN_PASSWORD`` is set) and runs
+(a one-time password written to ``HIPSTRESS_DATA_DIR/admin-password``, mode 0600, unless
+``HIPSTRESS_ADMIN_PASSWORD`` is set: the log says where, never the password) and runs
 uvicorn on 127.0.0.1:8000.
 """
 
@@ -9,10 +10,15 @@ from __future__ import annotations
 
 import argparse
 import getpass
+import os
 import sys
+from pathlib import Path
 from typing import Any
 
-__all__ = ["register"]
+__all__ = ["register", "PASSWORD_FILE"]
+
+#: The file in the data directory holding the first administrator's one-time password.
+PASSWORD_FILE = "admin-password"
 
 
 def register(sub: Any) -> None:
@@ -92,16 +98,26 @@ def _serve(args: argparse.Namespace) -> int:
     except ValueError as exc:  # production without a proper HIPSTRESS_SECRET_KEY
         return _fail(exc)
     configure_logging(settings.log_level, json_lines=settings.log_json)
+    _writable_cache_home(settings.data_dir)
     db = _database()
     try:
         with db.session() as session:
-            first_start = not any(not u.is_service for u in list_users(session))
+            users = [u for u in list_users(session) if not u.is_service]
+            first_start = not users
             pw = ensure_admin(session, settings.admin_password)
+            pending = first_start or any(u.username == "admin" and u.must_change_password
+                                         for u in users)
     except InvalidInput as exc:  # HIPSTRESS_ADMIN_PASSWORD breaks the password policy
         return _fail(ValueError(f"HIPSTRESS_ADMIN_PASSWORD: {exc}"))
     finally:
         db.dispose()
-    print(_login_banner(args.host, args.port, pw, first_start), flush=True)
+    path = (settings.data_dir / PASSWORD_FILE).absolute()
+    if pw is not None:
+        _write_private(path, pw + "\n")
+    elif not pending:
+        path.unlink(missing_ok=True)  # replaced at the first login: no longer of use
+    print(_login_banner(args.host, args.port, path if path.exists() else None, first_start),
+          flush=True)
     # The client address (per-address login limit, logs) comes from X-Forwarded-For only
     # when the connection comes from a proxy named in HIPSTRESS_FORWARDED_ALLOW_IPS.
     proxies = settings.forwarded_allow_ips
@@ -111,15 +127,46 @@ def _serve(args: argparse.Namespace) -> int:
     return 0
 
 
-def _login_banner(host: str, port: int, password: str | None, first_start: bool) -> str:
+def _write_private(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` readable by this account only (0600 from the start:
+    written to a private temporary file, then renamed over any older one)."""
+    from app.core.db import private_dir
+
+    private_dir(path.parent)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def _writable_cache_home(data_dir: Path) -> None:
+    """Give Fontconfig (WeasyPrint's fonts) a writable cache when the home directory is
+    not writable (a container under an arbitrary UID): ``XDG_CACHE_HOME`` defaults to
+    ``data_dir/cache`` then, else every start logs cache errors and rescans the fonts."""
+    if os.environ.get("XDG_CACHE_HOME"):
+        return
+    home = Path(os.path.expanduser("~"))
+    cache = home / ".cache"
+    if os.access(cache if cache.exists() else home, os.W_OK):
+        return
+    from app.core.db import private_dir
+
+    target = (data_dir / "cache").absolute()
+    private_dir(target)
+    os.environ["XDG_CACHE_HOME"] = str(target)  # inherited by the PDF worker processes
+
+
+def _login_banner(host: str, port: int, password_file: Path | None, first_start: bool) -> str:
     """The first thing ``serve`` prints: where to open the application, as whom to log
-    in and where that account's password is."""
+    in and where that account's password is (the file's path, never the password)."""
     shown = "127.0.0.1" if host in ("0.0.0.0", "::", "") else host
     url = f"http://{shown}:{port}/"
     head = f"HIPSTRESS serving on {url} - open it in a browser and log in"
-    if password is not None:
-        return (f"{head} as user 'admin' with this one-time password:\n    {password}\n"
-                "You will be asked to replace it at the first login "
+    if password_file is not None:
+        return (f"{head} as user 'admin' with the one-time password in {password_file} "
+                "(readable by this account only). You will be asked to replace it at the "
+                "first login, and the file is deleted at the next start after that "
                 "(lost it? hipstress users reset admin).")
     if first_start:
         return (f"{head} as user 'admin' with the password set in "

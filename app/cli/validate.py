@@ -36,9 +36,10 @@ def register(sub: Any) -> None:
         description="Predict |R|/W_B of every subject of an OrthoLoad folder from its CT "
                     "landmarks and compare it with the force measured in vivo.",
     )
-    p.add_argument("--landmarks", required=True, type=Path, metavar="DIR",
+    p.add_argument("--landmarks", type=Path, metavar="DIR",
                    help="folder with <S>_PelvisLandmarks.fcsv, <S>_FemurLandmarks.fcsv, "
-                        "<S>_<ACTIVITY>.xml")
+                        "<S>_<ACTIVITY>.xml (default: the five subjects shipped in the "
+                        "package)")
     p.add_argument("--activity", default="OLS",
                    help="activity of the measured force: OLS (one-legged stance, default), "
                         "LW, SU")
@@ -57,6 +58,8 @@ def _run(args: argparse.Namespace) -> int:
     from app.services.validation import report_json, shipped_dir, validate
 
     train = args.train if args.train is not None else shipped_dir()
+    if args.landmarks is None:
+        args.landmarks = shipped_dir()
     try:
         report = validate(args.landmarks, args.activity, all_models=not args.reduction_only,
                           train=train)

@@ -17,10 +17,13 @@ from typing import Any, Literal
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from app.core.resources import asset_dir
+
 __all__ = ["Settings", "get_settings", "BASE_DIR"]
 
-#: Repository / installation root holding ``templates/`` and ``static/``.
-BASE_DIR = Path(__file__).resolve().parents[2]
+#: The folder holding ``templates/`` and ``static/`` (the installed package's
+#: ``app/_assets`` or the source checkout, :mod:`app.core.resources`).
+BASE_DIR = asset_dir("static").parent
 
 
 class Settings(BaseSettings):
@@ -71,8 +74,8 @@ class Settings(BaseSettings):
         default="urn:hipstress:patient-identifier", min_length=1,
         description="FHIR Identifier.system of the patient identifier (the hospital's MRN "
                     "namespace, e.g. urn:oid:... or https://hospital.example/mrn)")
-    templates_dir: Path = BASE_DIR / "templates"
-    static_dir: Path = BASE_DIR / "static"
+    templates_dir: Path = Field(default_factory=lambda: asset_dir("templates"))
+    static_dir: Path = Field(default_factory=lambda: asset_dir("static"))
 
     @field_validator("database_url")
     @classmethod

@@ -16,11 +16,11 @@ import csv
 import io
 import math
 import re
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from app.core.resources import asset_dir
 from hipmodel.activity import ActivityResult, OrientationSeries, synthetic_walking
 
 __all__ = ["ActivityFormatError", "MAX_SAMPLES", "MAX_UPLOAD_BYTES", "parse_csv", "result_json",
@@ -32,7 +32,7 @@ MAX_SAMPLES = 20000
 #: lets their request bodies through up to this plus the form envelope).
 MAX_UPLOAD_BYTES = 2 * 1024 * 1024
 #: The shipped synthetic example (made by :func:`synthetic_csv`).
-EXAMPLE_PATH = Path(__file__).resolve().parents[2] / "docs" / "data" / "synthetic_walking.csv"
+EXAMPLE_PATH = asset_dir("docs") / "data" / "synthetic_walking.csv"
 _TIME = re.compile(r"^(t|time|cycle|percent|%|gait|sample)", re.I)
 _UNIT = re.compile(r"[\s\[(_].*$")
 

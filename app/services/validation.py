@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from app.core.resources import reference_dir
 from app.importers.orthoload import (
     ATTRIBUTION,
     BASELINE,
@@ -57,7 +58,7 @@ def shipped_dir() -> Path:
     env = os.environ.get("HIPSTRESS_VALIDATION_DIR")
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[2] / "tests" / "data" / "orthoload"
+    return reference_dir("orthoload")  # package data, found without a source checkout
 
 
 @dataclass(frozen=True)

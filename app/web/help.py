@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import re
 from functools import lru_cache
-from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Request
@@ -21,6 +20,7 @@ from fastapi.responses import FileResponse, Response
 from markupsafe import Markup
 
 from app.api.deps import PageUser
+from app.core.resources import asset_dir
 from app.services.errors import NotFound
 from app.web.pages import HIP_FIELDS, OPTIONAL_FIELDS, form_fields
 from app.web.render import render
@@ -45,8 +45,8 @@ __all__ = ["router", "INPUT_HELP", "PATIENT_HELP", "DOMAIN_ERRORS", "REFERENCES"
 
 router = APIRouter(include_in_schema=False)
 
-#: The model documentation the help cites (ships with the product, see the Dockerfile).
-MODELS_DOC = Path(__file__).resolve().parents[2] / "docs" / "models.md"
+#: The model documentation the help cites (package data of the wheel).
+MODELS_DOC = asset_dir("docs") / "models.md"
 _FIGURES = MODELS_DOC.parent / "figures"
 
 #: How each input is obtained; measured in the frontal plane whose horizontal is the

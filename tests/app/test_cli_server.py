@@ -11,13 +11,15 @@ from pathlib import Path
 
 import httpx
 
-from tests.conftest import HIP_A, HIPSTRESS, csrf_from, free_port
+from tests.conftest import HIP_A, HIPSTRESS, ROOT, csrf_from, free_port
 
 
 def _env(tmp: Path) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if not k.startswith("HIPSTRESS_")}
     env["HIPSTRESS_DATABASE_URL"] = f"sqlite:///{tmp / 'cli.db'}"
     env["HIPSTRESS_DATA_DIR"] = str(tmp)
+    # this checkout's code even when the venv's editable install points at another one
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
     return env
 
 
@@ -87,21 +89,26 @@ def _wait(url: str) -> None:
     raise AssertionError("server not ready")
 
 
-def test_first_start_prints_one_time_admin_password(tmp_path: Path) -> None:
+def test_first_start_writes_one_time_admin_password_to_a_private_file(tmp_path: Path) -> None:
     port = free_port()
     proc = subprocess.Popen([HIPSTRESS, "serve", "--port", str(port)], env=_env(tmp_path),
-                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     try:
         assert proc.stdout is not None
-        banner = "".join(proc.stdout.readline() for _ in range(3))
-        m = re.search(r"one-time password:\s+(\S+)", banner)
+        banner = proc.stdout.readline()
+        m = re.search(r"one-time password in (\S+) ", banner)
         assert m, banner
+        path = Path(m.group(1))
+        assert path == tmp_path / "admin-password"
+        assert path.stat().st_mode & 0o777 == 0o600
+        password = path.read_text().strip()
+        assert len(password) >= 10
         url = f"http://127.0.0.1:{port}"
         _wait(url)
         with httpx.Client(base_url=url) as c:
             token = csrf_from(c.get("/login").text)
-            r = c.post("/login", data={"username": "admin", "password": m.group(1),
+            r = c.post("/login", data={"username": "admin", "password": password,
                                        "csrf_token": token})
             assert r.status_code == 303
             # a one-time password must be replaced before anything else
@@ -110,10 +117,23 @@ def test_first_start_prints_one_time_admin_password(tmp_path: Path) -> None:
             form = c.get("/account/password").text
             assert "one-time password" in form
             r = c.post("/account/password", data={
-                "current_password": m.group(1), "new_password": "my-own-password",
+                "current_password": password, "new_password": "my-own-password",
                 "new_password_again": "my-own-password", "csrf_token": csrf_from(form)})
             assert r.status_code == 200 and "password was changed" in r.text
             assert c.get("/admin/audit").status_code == 200
+    finally:
+        proc.terminate()
+        log, _ = proc.communicate(timeout=15)
+    assert password not in banner + log  # never in the log
+    # the next start, after the password was replaced, deletes the file
+    port = free_port()
+    proc = subprocess.Popen([HIPSTRESS, "serve", "--port", str(port)], env=_env(tmp_path),
+                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    try:
+        assert proc.stdout is not None
+        assert "with your account" in proc.stdout.readline()
+        assert not path.exists()
     finally:
         proc.terminate()
         proc.wait(15)

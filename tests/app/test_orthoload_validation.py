@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 
 from app.cli import main
+from app.core.resources import reference_dir
 from app.figures.validation import scatter_svg
 from app.importers.orthoload import (
     BASELINE,
@@ -39,7 +40,7 @@ from hipmodel.force import resultant_force
 from hipmodel.muscles import REFERENCE_PELVIS_M
 from tests.conftest import LiveServer
 
-DATA = Path(__file__).parents[1] / "data" / "orthoload"
+DATA = reference_dir("orthoload")  # package data, as the /validation page reads it
 ROW_KEYS = {"name", "side", "l_mm", "c_mm", "h_mm", "z_mm", "x_mm", "R_bw_predicted",
             "R_bw_measured", "error_pbw"}
 

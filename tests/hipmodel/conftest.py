@@ -3,6 +3,8 @@ from pathlib import Path
 
 import pytest
 
+from app.core.resources import reference_dir
+
 PUBLISHED = json.loads((Path(__file__).parents[1] / "data" / "published_cases.json").read_text())
 
 
@@ -10,7 +12,8 @@ def cases(kind: str) -> list:
     return [pytest.param(c, id=c["name"]) for c in PUBLISHED[kind]]
 
 
-ORTHOLOAD = Path(__file__).parents[1] / "data" / "orthoload"
+# the in-vivo data ship with the package (app/reference/orthoload)
+ORTHOLOAD = reference_dir("orthoload")
 
 
 @pytest.fixture(scope="session")

@@ -43,8 +43,8 @@ from sqlalchemy.orm import Session
 from starlette.websockets import WebSocketDisconnect
 
 from app.api.deps import PageUser, SessionDep, user_from_connection
-from app.core.config import BASE_DIR
 from app.core.db import get_database
+from app.core.resources import asset_dir
 from app.models import Analysis, Patient, User
 from app.services import audit
 from app.services.analyses import get_analysis_for_user
@@ -83,7 +83,7 @@ def client_html() -> bytes:
     # it does nothing outside a frame). Inline: as a file it would hold the page's
     # DOMContentLoaded, hence viser's start, until fetched (the page's own policy is
     # frame-ancestors only, as viser's loader is an inline script too).
-    ready = (BASE_DIR / "static" / "js" / "viewer-ready.js").read_bytes()
+    ready = (asset_dir("static") / "js" / "viewer-ready.js").read_bytes()
     return page.replace(b"<head>", b"<head>\n<script>" + ready + b"</script>", 1)
 
 
