@@ -86,6 +86,7 @@ def _fail(exc: Exception) -> int:
 
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
+    from sqlalchemy.exc import IntegrityError
 
     from app.core.config import get_settings
     from app.core.logging import configure_logging
@@ -101,12 +102,21 @@ def _serve(args: argparse.Namespace) -> int:
     _writable_cache_home(settings.data_dir)
     db = _database()
     try:
-        with db.session() as session:
-            users = [u for u in list_users(session) if not u.is_service]
-            first_start = not users
-            pw = ensure_admin(session, settings.admin_password)
-            pending = first_start or any(u.username == "admin" and u.must_change_password
-                                         for u in users)
+        for attempt in (1, 2):
+            try:
+                with db.session() as session:
+                    users = [u for u in list_users(session) if not u.is_service]
+                    first_start = not users
+                    pw = ensure_admin(session, settings.admin_password)
+                    pending = first_start or any(
+                        u.username == "admin" and u.must_change_password for u in users)
+                break
+            except IntegrityError:
+                # another instance, starting at the same moment on the same empty
+                # database, created the administrator first: this one found no account
+                # and lost the insert; looking again finds it
+                if attempt == 2:
+                    raise
     except InvalidInput as exc:  # HIPSTRESS_ADMIN_PASSWORD breaks the password policy
         return _fail(ValueError(f"HIPSTRESS_ADMIN_PASSWORD: {exc}"))
     finally:

@@ -1,10 +1,15 @@
 """Alembic environment: uses the caller's connection when given (start-up), else the URL
-of ``alembic.ini`` / ``HIPSTRESS_DATABASE_URL`` (the ``alembic`` command line)."""
+of ``alembic.ini`` / ``HIPSTRESS_DATABASE_URL`` (the ``alembic`` command line).
+
+On PostgreSQL the migrations run under a transaction-scoped advisory lock of the schema,
+so that instances starting together on one database migrate one after the other: the
+first upgrades, the others wait and then find the schema at the head revision.
+"""
 
 from __future__ import annotations
 
 from alembic import context
-from sqlalchemy import Connection, create_engine
+from sqlalchemy import Connection, create_engine, text
 
 from app.models import Base
 
@@ -19,7 +24,15 @@ def _url() -> str:
     return url if url and "driver://" not in url else get_settings().database_url
 
 
+#: Advisory lock key space of the migrations (with the schema's name hashed in, so that
+#: databases of other schemas, e.g. parallel tests, do not wait for each other).
+_LOCK = "SELECT pg_advisory_xact_lock(hashtext('hipstress-migrations:' || current_schema()))"
+
+
 def _run(connection: Connection) -> None:
+    if connection.dialect.name == "postgresql":
+        # held until the transaction of the upgrade commits (or rolls back)
+        connection.execute(text(_LOCK))
     context.configure(
         connection=connection,
         target_metadata=target_metadata,
