@@ -152,7 +152,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         session_cookie="hipstress_session",
         max_age=settings.session_max_age_s,
         same_site="lax",
-        https_only=settings.cookie_secure,
+        https_only=settings.secure_cookies,
     )
     app.add_middleware(SecurityHeadersMiddleware, hsts=settings.send_hsts)
     app.add_middleware(RequestLogMiddleware)

@@ -39,10 +39,12 @@ class Settings(BaseSettings):
     admin_password: str | None = Field(
         default=None, description="password of the first administrator (else a one-time one)")
     session_max_age_s: int = Field(default=8 * 3600, ge=60, description="browser session [s]")
-    cookie_secure: bool = False
+    cookie_secure: bool | None = Field(
+        default=None, description="mark the session cookie Secure (sent over HTTPS "
+        "only); default: on when environment is production, else off")
     hsts: bool | None = Field(
-        default=None, description="send Strict-Transport-Security (default: when "
-        "cookie_secure is on, i.e. the site is served over HTTPS)")
+        default=None, description="send Strict-Transport-Security (default: when the "
+        "session cookie is Secure, i.e. the site is served over HTTPS)")
     login_max_failures: int = Field(default=5, ge=1, description="failed logins per "
                                     "account within login_window_s before a lock-out")
     login_window_s: int = Field(default=15 * 60, ge=1)
@@ -99,9 +101,18 @@ class Settings(BaseSettings):
                       address_lockout=timedelta(seconds=self.login_address_lockout_s))
 
     @property
+    def secure_cookies(self) -> bool:
+        """Whether the session cookie is Secure: ``cookie_secure``, by default on in
+        production (served over HTTPS) and off otherwise."""
+        if self.cookie_secure is None:
+            return self.environment == "production"
+        return self.cookie_secure
+
+    @property
     def send_hsts(self) -> bool:
-        """Whether responses carry Strict-Transport-Security."""
-        return self.cookie_secure if self.hsts is None else self.hsts
+        """Whether responses carry Strict-Transport-Security: ``hsts``, by default
+        whenever the session cookie is Secure."""
+        return self.secure_cookies if self.hsts is None else self.hsts
 
     @property
     def is_sqlite(self) -> bool:

@@ -21,7 +21,8 @@ CONTENT_SECURITY_POLICY = (
     b"img-src 'self' data: blob:; font-src 'self' data:; connect-src 'self'; "
     b"frame-src 'self'; worker-src 'self' blob:; object-src 'none'; base-uri 'none'; "
     b"form-action 'self'; frame-ancestors 'self'")
-#: Sent only when the site is served over HTTPS (setting ``hsts`` / ``cookie_secure``).
+#: Sent only when the site is served over HTTPS (setting ``hsts``; by default with Secure
+#: cookies, i.e. ``cookie_secure`` or ``environment=production``).
 HSTS = b"max-age=31536000; includeSubDomains"
 
 _FIXED = [
