@@ -87,11 +87,22 @@ def _search_path_schema(url: str) -> str | None:
     return None
 
 
+def _private_file(file: Path) -> None:
+    """Create ``file`` readable by this account only (0600) before anything is written
+    to it, tightening an existing one: a backup holds the patients' records and the
+    password hashes. SQLite, pg_dump and the JSON writer then write into it as it is."""
+    fd = os.open(file, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    os.close(fd)
+    os.chmod(file, 0o600)
+
+
 def backup(url: str, file: Path, *, force_json: bool = False) -> str:
-    """Write a consistent copy of the database at ``url`` to ``file``; the kind made."""
+    """Write a consistent copy of the database at ``url`` to ``file`` (mode 0600); the
+    kind made."""
     from sqlalchemy.engine import make_url
 
     u = make_url(url)
+    _private_file(file)
     if u.get_backend_name() == "sqlite" and not force_json:
         src = sqlite3.connect(str(u.database))
         dst = sqlite3.connect(str(file))

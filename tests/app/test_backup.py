@@ -97,6 +97,7 @@ def test_backup_while_running_and_restore(server: LiveServer, tmp_path: Path,
     file = tmp_path / f"backup.{fmt}"
     r = _cli(server, "backup", str(file), "--format", fmt)
     assert r.returncode == 0, r.stderr
+    assert file.stat().st_mode & 0o777 == 0o600  # patients' records and password hashes
     with server.api() as c:  # the server kept running and still answers
         assert c.get("/api/v1/patients").json()["total"] == 1
     target, drop = _fresh_target(server, tmp_path / "restore", fmt)
