@@ -94,6 +94,9 @@ def _serve(args: argparse.Namespace) -> int:
     from app.services.users import ensure_admin, list_users
 
     settings = get_settings()
+    reason = _unwritable(settings.data_dir)
+    if reason:
+        return _fail(ValueError(reason))
     try:
         settings.resolved_secret_key()
     except ValueError as exc:  # production without a proper HIPSTRESS_SECRET_KEY
@@ -151,20 +154,39 @@ def _write_private(path: Path, text: str) -> None:
 
 
 def _writable_cache_home(data_dir: Path) -> None:
-    """Give Fontconfig (WeasyPrint's fonts) a writable cache when the home directory is
-    not writable (a container under an arbitrary UID): ``XDG_CACHE_HOME`` defaults to
-    ``data_dir/cache`` then, else every start logs cache errors and rescans the fonts."""
-    if os.environ.get("XDG_CACHE_HOME"):
-        return
+    """Give Fontconfig (WeasyPrint's fonts) and matplotlib writable cache and config
+    folders when the home directory is not writable (a container under an arbitrary
+    UID): ``XDG_CACHE_HOME`` and ``XDG_CONFIG_HOME`` default to ``data_dir/cache`` and
+    ``data_dir/config`` then; otherwise every start logs cache errors and rescans the
+    fonts. Variables already set are kept."""
     home = Path(os.path.expanduser("~"))
-    cache = home / ".cache"
-    if os.access(cache if cache.exists() else home, os.W_OK):
-        return
-    from app.core.db import private_dir
+    for var, sub, name in (("XDG_CACHE_HOME", ".cache", "cache"),
+                           ("XDG_CONFIG_HOME", ".config", "config")):
+        if os.environ.get(var):
+            continue
+        default = home / sub
+        if os.access(default if default.exists() else home, os.W_OK):
+            continue
+        from app.core.db import private_dir
 
-    target = (data_dir / "cache").absolute()
-    private_dir(target)
-    os.environ["XDG_CACHE_HOME"] = str(target)  # inherited by the PDF worker processes
+        target = (data_dir / name).absolute()
+        private_dir(target)
+        os.environ[var] = str(target)  # inherited by the PDF worker processes
+
+
+def _unwritable(data_dir: Path) -> str | None:
+    """Why ``data_dir`` cannot hold the database and keys, or None when it can."""
+    probe = data_dir
+    while not probe.exists() and probe.parent != probe:
+        probe = probe.parent
+    if os.access(probe, os.W_OK | os.X_OK):
+        return None
+    st = probe.stat()
+    return (f"the data directory {data_dir.absolute()} is not writable: {probe} belongs to "
+            f"uid {st.st_uid} gid {st.st_gid} (mode {st.st_mode & 0o7777:o}) and this "
+            f"process runs as uid {os.getuid()} gid {os.getgid()}; give it to this user "
+            "or to its group (e.g. chgrp 0 and chmod g+rwx, the OpenShift convention), "
+            "or set HIPSTRESS_DATA_DIR")
 
 
 def _login_banner(host: str, port: int, password_file: Path | None, first_start: bool) -> str:
