@@ -67,7 +67,9 @@ def test_system_deps_installs_chromium_only_for_tests(tmp_path: Path) -> None:
 def _first_line(tmp: Path, extra: dict[str, str]) -> str:
     env = {k: v for k, v in os.environ.items() if not k.startswith("HIPSTRESS_")}
     env |= {"HIPSTRESS_DATABASE_URL": f"sqlite:///{tmp / 'first.db'}",
-            "HIPSTRESS_DATA_DIR": str(tmp), **extra}
+            "HIPSTRESS_DATA_DIR": str(tmp), **extra,
+            "PYTHONPATH": os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH"))
+                                          if p)}
     port = free_port()
     proc = subprocess.Popen([HIPSTRESS, "serve", "--port", str(port)], env=env, cwd=tmp,
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
@@ -89,4 +91,7 @@ def test_first_message_says_how_to_log_in(tmp_path: Path) -> None:
     fresh = tmp_path / "fresh"
     fresh.mkdir()
     generated = _first_line(fresh, {})
-    assert "as user 'admin' with this one-time password:" in generated
+    # the password is in a private file the line names, never in the line itself
+    assert f"as user 'admin' with the one-time password in {fresh / 'admin-password'} " \
+        in generated
+    assert (fresh / "admin-password").read_text().strip() not in generated
