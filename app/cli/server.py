@@ -241,6 +241,10 @@ def _users_reset(args: argparse.Namespace) -> int:
     pw, code = _call(reset_password, username=args.username, password=_password(args))
     if code:
         return code
+    if args.username == "admin":  # the first start's password file no longer holds it
+        from app.core.config import get_settings
+
+        (get_settings().data_dir / PASSWORD_FILE).unlink(missing_ok=True)
     print(f"password of {args.username!r} reset")
     if not args.password_stdin:
         print(f"password: {pw}")

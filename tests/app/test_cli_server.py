@@ -137,6 +137,10 @@ def test_first_start_writes_one_time_admin_password_to_a_private_file(tmp_path: 
     finally:
         proc.terminate()
         proc.wait(15)
+    # a reset prints the new password; a left-over file would hold a wrong one
+    path.write_text("stale\n")
+    r = _run(tmp_path, "users", "reset", "admin")
+    assert r.returncode == 0 and "password: " in r.stdout and not path.exists()
     # a second start creates no second administrator and prints no password
     out = _run(tmp_path, "users", "list").stdout
     assert out.count("\tadmin\t") == 1
