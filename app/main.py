@@ -33,6 +33,7 @@ from app.web.activity import router as activity_router
 from app.web.admin import router as admin_router
 from app.web.archive import router as archive_pages_router
 from app.web.batch import router as batch_router
+from app.web.compare import router as compare_router
 from app.web.cup import router as cup_router
 from app.web.help import router as help_router
 from app.web.nomograms import router as nomograms_router
@@ -180,6 +181,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(viewer_activity_router)
     # ----------------------------------------------------------------------------------
     app.include_router(admin_router)
+    app.include_router(compare_router)  # before /analyses/{analysis_id}
     app.include_router(pages_router)
     app.include_router(research_router)
     app.include_router(archive_pages_router)

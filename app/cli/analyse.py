@@ -41,6 +41,8 @@ def register(sub: Any) -> None:
     a.add_argument("--h-mm", type=float, required=True, help="pelvic height H [mm]")
     a.add_argument("--z-mm", type=float, required=True, help="trochanter position z [mm]")
     a.add_argument("--x-mm", type=float, required=True, help="trochanter position x [mm]")
+    a.add_argument("--side", choices=("left", "right"),
+                   help="analysed hip (the numbers are the same; recorded in the output)")
     _add_common(a)
     a.set_defaults(handler=_run, kind="analyse")
     s = sub.add_parser("stress", help="stress and reading from a known force (R/W_B, ϑR)")
@@ -56,6 +58,8 @@ def _inputs(args: argparse.Namespace) -> dict[str, Any]:
     keys += (["l_mm", "c_mm", "h_mm", "z_mm", "x_mm"] if args.kind == "analyse"
              else ["force_bw", "theta_r_deg"])
     data: dict[str, Any] = {k: getattr(args, k) for k in keys}
+    if getattr(args, "side", None) is not None:
+        data["side"] = args.side
     nec = (args.necrosis_theta_deg, args.necrosis_phi_deg, args.necrosis_size_deg)
     if any(v is not None for v in nec):
         if any(v is None for v in nec):
@@ -106,7 +110,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result, indent=2, ensure_ascii=False))
     else:
-        print(summary(result))
+        side = data.get("side")
+        print((f"{side} hip\n" if side else "") + summary(result))
     return 0
 
 

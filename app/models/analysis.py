@@ -39,6 +39,11 @@ class Analysis(Base):
     previous_id: Mapped[int | None] = mapped_column(
         ForeignKey("analyses.id"), index=True, default=None)
     provenance: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
+    #: The analysed hip, ``"left"`` or ``"right"``; None: not recorded (an analysis
+    #: without a patient, or of a patient without a recorded side, stored before
+    #: migration 0010 or without a side given). Pictures are then drawn in the model's
+    #: right-hip convention and say so.
+    side: Mapped[str | None] = mapped_column(String(8), default=None)
 
     author: Mapped[User] = relationship(foreign_keys=[created_by], lazy="joined")
     if TYPE_CHECKING:

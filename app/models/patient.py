@@ -14,7 +14,9 @@ from app.models.base import Base, UTCDateTime, utcnow
 __all__ = ["Patient", "SEXES", "SIDES", "identifier_key"]
 
 SEXES = ("female", "male", "other", "unknown")
-SIDES = ("left", "right")
+#: A patient's hip(s) of interest; each analysis stores the hip it analyses
+#: (:attr:`app.models.analysis.Analysis.side`), this is only its default.
+SIDES = ("left", "right", "both")
 
 
 def identifier_key(identifier: str) -> str:

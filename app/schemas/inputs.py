@@ -8,13 +8,21 @@ the field, its unit and the allowed range.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field
 
 from hipmodel.validation import PARAMETERS
 
-__all__ = ["NecrosisInput", "HipInputs", "ForceInputs", "clinical_field"]
+__all__ = ["NecrosisInput", "HipInputs", "ForceInputs", "clinical_field", "Side",
+           "SIDE_FIELD_DESCRIPTION"]
+
+#: The analysed hip. The models compute in the right-hip convention; a left hip is the
+#: mirror image (the numbers are the same, the pictures are mirrored).
+Side = Literal["left", "right"]
+SIDE_FIELD_DESCRIPTION = (
+    "analysed hip, left or right; omitted: the patient's recorded side when it names "
+    "one hip, else not recorded (pictures in the right-hip convention)")
 
 
 def _number(name: str):
@@ -96,6 +104,7 @@ class HipInputs(BaseModel):
                     "r_mm": 22.5,
                     "ce_deg": 32.0,
                     "weight_kg": 70.0,
+                    "side": "right",
                     "necrosis": {"theta_deg": 4.0, "phi_deg": 180.0, "size_deg": 28.0},
                 }
             ]
@@ -111,6 +120,13 @@ class HipInputs(BaseModel):
     ce_deg: _f("ce_deg")  # type: ignore[valid-type]
     weight_kg: _opt("weight_kg") = None  # type: ignore[valid-type]
     necrosis: NecrosisInput | None = None
+    #: Not a model input (the numbers are those of the right-hip convention either way);
+    #: stored in ``analyses.side``, not in ``analyses.inputs``.
+    side: Side | None = Field(None, description=SIDE_FIELD_DESCRIPTION)
+
+    def model_inputs(self) -> dict[str, Any]:
+        """The model's inputs as stored in ``analyses.inputs`` (JSON, without ``side``)."""
+        return self.model_dump(mode="json", exclude={"side"})
 
 
 class ForceInputs(BaseModel):

@@ -38,6 +38,7 @@ __all__ = [
     "READING_RANK",
     "analysis_public",
     "history",
+    "resolve_side",
 ]
 
 
@@ -72,6 +73,33 @@ def get_analysis_for_user(session: Session, analysis_id: int, user: User) -> Ana
     return a
 
 
+def resolve_side(given: str | None, *, patient: Patient | None = None,
+                 previous: Analysis | None = None) -> str | None:
+    """The side an analysis is stored with.
+
+    The side given wins (both hips of one patient can be analysed, whatever the patient
+    record says). Without one, a correction keeps its predecessor's side, and otherwise
+    the patient's recorded side is taken where it names one hip (``left``/``right``);
+    ``both`` is ambiguous and refused, no recorded side leaves it not recorded (None).
+
+    Raises
+    ------
+    InvalidInput
+        When no side is given and the patient's record names both hips.
+    """
+    if given is not None:
+        return given
+    if previous is not None and previous.side is not None:
+        return previous.side
+    recorded = patient.side if patient is not None else None
+    if recorded in ("left", "right"):
+        return recorded
+    if recorded == "both":
+        raise InvalidInput("side is required (left or right): the patient's record names "
+                           "both hips", field="side")
+    return None
+
+
 def _already_corrected(previous_id: int, current: int | None) -> Conflict:
     return Conflict(f"analysis {previous_id} is already corrected by analysis {current}; "
                     f"correct analysis {current} instead (a history never forks)")
@@ -104,10 +132,12 @@ def create_analysis(session: Session, inputs: HipInputs, *, user: User,
         a previous analysis of another patient, a deleted patient (administrators), or a
         previous analysis that is already corrected (the message names the current one).
     """
-    if previous_id is None and commit:
+    if previous_id is None and commit and (inputs.side is not None or patient_id is None):
+        # the side is known without reading the patient: the one-statement path
         stored = _insert_new(session, inputs, user, patient_id, channel)
         if stored is not None:
             return stored
+    prev = None
     if previous_id is not None:
         prev = get_analysis_for_user(session, previous_id, user)
         if patient_id is None:
@@ -117,15 +147,18 @@ def create_analysis(session: Session, inputs: HipInputs, *, user: User,
                                field="previous_id")
         if prev.superseded_by is not None:
             raise _already_corrected(previous_id, prev.superseded_by)
+    patient = None
     if patient_id is not None:
         if not user.may_see_patients:
             raise Forbidden("your role does not give access to patient records")
-        _check_patient(session, patient_id, user)
+        patient = _check_patient(session, patient_id, user)
+    side = resolve_side(inputs.side, patient=patient, previous=prev)
     results = compute(inputs)
     a = Analysis(
         patient_id=patient_id,
         kind="hip",
-        inputs=inputs.model_dump(mode="json"),
+        side=side,
+        inputs=inputs.model_inputs(),
         results=results,
         model_version=str(results["model_version"]),
         created_by=user.id,
@@ -155,8 +188,8 @@ def create_analysis(session: Session, inputs: HipInputs, *, user: User,
 _ANALYSES = cast(Table, Analysis.__table__)
 _AUDIT = cast(Table, AuditEvent.__table__)
 #: Columns written by :func:`_insert_new`, each from the bound parameter of its name.
-_COLUMNS = ("patient_id", "kind", "inputs", "results", "model_version", "created_at",
-            "created_by")
+_COLUMNS = ("patient_id", "kind", "side", "inputs", "results", "model_version",
+            "created_at", "created_by")
 _AUDIT_COLUMNS = ("at", "user_id", "actor", "action", "entity", "entity_id", "channel")
 
 
@@ -203,7 +236,8 @@ def _insert_new(session: Session, inputs: HipInputs, user: User, patient_id: int
             _check_patient(session, patient_id, user)
         raise
     params: dict[str, Any] = {
-        "patient_id": patient_id, "kind": "hip", "inputs": inputs.model_dump(mode="json"),
+        "patient_id": patient_id, "kind": "hip", "side": inputs.side,
+        "inputs": inputs.model_inputs(),
         "results": results, "model_version": str(results["model_version"]),
         "created_at": utcnow(), "created_by": user.id,
     }
@@ -231,9 +265,11 @@ def _insert_new(session: Session, inputs: HipInputs, user: User, patient_id: int
     return a
 
 
-def _check_patient(session: Session, patient_id: int, user: User) -> None:
-    if get_patient_for_user(session, patient_id, user).is_deleted:
+def _check_patient(session: Session, patient_id: int, user: User) -> Patient:
+    patient = get_patient_for_user(session, patient_id, user)
+    if patient.is_deleted:
         raise Conflict("the patient record is deleted; restore it before adding analyses")
+    return patient
 
 
 def _page(session: Session, stmt: Select[Analysis], limit: int, offset: int,
@@ -355,7 +391,8 @@ def history(session: Session, a: Analysis, user: User) -> list[Analysis]:
 
 def analysis_public(a: Analysis) -> dict[str, Any]:
     """The stored analysis as the API returns it and ``export.json`` saves it: the record,
-    ``superseded_by`` (id of the analysis that corrects it, or None), the results with
+    ``superseded_by`` (id of the analysis that corrects it, or None), the inputs with
+    the analysed ``side`` (None: not recorded), the results with
     the current reading, the ``summary`` of the patient's state and the ``provenance`` of
     an imported analysis (None otherwise)."""
     results = current_results(a.inputs, a.results)
@@ -367,7 +404,8 @@ def analysis_public(a: Analysis) -> dict[str, Any]:
         "created_at": a.created_at.isoformat(),
         "created_by": a.author.username if a.author is not None else None,
         "model_version": a.model_version,
-        "inputs": a.inputs,
+        # the side is stored beside the model's inputs and given back among them
+        "inputs": {**a.inputs, "side": a.side},
         "results": results,
         "summary": summary(results),
         "provenance": a.provenance,

@@ -1,7 +1,7 @@
 """The pictures of stored analyses, drawn once and kept on disk in the data directory.
 
 A picture is a pure function of the analysis' inputs and results (immutable), the hip's
-side (from the patient record, read fresh on every request), the model version and the
+side (stored on the analysis), the model version and the
 drawing code; the cache key is a SHA-256 over all of them plus the analysis id, so a
 cached picture is never a stale one: anything that changes a drawing changes the key.
 Nothing that can change after an analysis is stored (its supersession, the patient's name)

@@ -43,7 +43,9 @@ class PatientData(BaseModel):
     name: SafeText | None = Field(None, max_length=200)
     sex: Literal["female", "male", "other", "unknown"] | None = None
     birth_date: date | None = Field(None, description="ISO date, YYYY-MM-DD")
-    side: Literal["left", "right"] | None = Field(None, description="hip examined")
+    side: Literal["left", "right", "both"] | None = Field(
+        None, description="hip(s) of interest: the default side of a new analysis when "
+                          "it names one hip (each analysis stores its own side)")
     notes: MultilineText | None = Field(None, max_length=5000)
 
     @field_validator("name", "notes", mode="before")

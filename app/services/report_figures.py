@@ -17,7 +17,7 @@ from typing import Any, TypeVar
 
 from sqlalchemy.orm import Session, object_session
 
-from app.models import Analysis, Patient
+from app.models import Analysis
 from app.services import figure_cache, pdf_pool
 
 __all__ = ["figures_for", "side_of", "prefetch_figures"]
@@ -67,11 +67,10 @@ def _figure_key(a: Analysis, pngs: bool, side: str | None) -> str:
 
 
 def side_of(session: Session | None, a: Analysis) -> str | None:
-    """The examined hip (``"left"``, ``"right"``) of the analysis' patient, else None."""
-    if session is None or a.patient_id is None:
-        return None
-    patient = session.get(Patient, a.patient_id)
-    side = patient.side if patient is not None else None
+    """The analysed hip (``"left"``, ``"right"``) of the analysis, else None (not
+    recorded). Stored on the analysis since migration 0010, so that both hips of one
+    patient can be analysed; ``session`` is kept for the callers and unused."""
+    side = a.side
     return side if side in ("left", "right") else None
 
 
@@ -210,7 +209,7 @@ def prefetch_figures(a: Analysis) -> bool:
         _pending.add(a.id)
     # A detached copy: the request's session may be closed while the picture is drawn.
     copy = Analysis(id=a.id, inputs=dict(a.inputs), results=dict(a.results),
-                    model_version=a.model_version)
+                    model_version=a.model_version, side=a.side)
 
     def run() -> None:
         try:

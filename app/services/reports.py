@@ -43,6 +43,7 @@ __all__ = [
     "result_rows",
     "input_rows",
     "input_changes",
+    "inputs_of",
     "figures_for",
     "side_of",
     "report_context",
@@ -115,9 +116,13 @@ _INPUT_LABELS = [
 
 
 def input_rows(inputs: dict[str, Any]) -> list[ResultRow]:
-    """The inputs as table rows (necrosis included when given)."""
+    """The inputs as table rows (necrosis included when given; the analysed hip first
+    when ``inputs`` has a ``side`` key, as :func:`inputs_of` gives)."""
     rows = [ResultRow(k, sym, lab, fmt_quantity(k, inputs.get(k)), unit)
             for k, sym, lab, unit in _INPUT_LABELS if inputs.get(k) is not None]
+    if "side" in inputs:
+        rows.insert(0, ResultRow("side", "", "analysed hip",
+                                 inputs["side"] or "not recorded", ""))
     n = inputs.get("necrosis")
     if n:
         rows += [
@@ -129,6 +134,11 @@ def input_rows(inputs: dict[str, Any]) -> list[ResultRow]:
                       fmt_quantity("size_deg", n["size_deg"]), "°"),
         ]
     return rows
+
+
+def inputs_of(a: Analysis) -> dict[str, Any]:
+    """The stored inputs with the analysed ``side`` (stored beside them) among them."""
+    return {**a.inputs, "side": a.side}
 
 
 def input_changes(old: dict[str, Any], new: dict[str, Any]) -> list[dict[str, str]]:
@@ -213,7 +223,7 @@ def report_context(session: Session, a: Analysis, user: User, *,
         prev = session.get(Analysis, a.previous_id)
         corrects = {"id": a.previous_id,
                     "created_at": prev.created_at if prev is not None else None,
-                    "changes": input_changes(prev.inputs, a.inputs) if prev else []}
+                    "changes": input_changes(inputs_of(prev), inputs_of(a)) if prev else []}
     return _context(a, patient=patient if user.may_see_patients else None,
                     superseded=superseded, corrects=corrects,
                     figures=figures_for(a, pngs=pngs, side=side_of(session, a)),
@@ -228,7 +238,8 @@ def _context(a: Analysis, *, patient: Patient | None, superseded: dict[str, Any]
     return {
         "analysis": a,
         "patient": patient,
-        "inputs": input_rows(a.inputs),
+        "inputs": input_rows(inputs_of(a)),
+        "side": side_of(None, a),
         "rows": result_rows(results),
         "rows_necrosis": (result_rows(results, "necrosis_stress")
                           if nec and nec.get("valid") else None),
@@ -400,7 +411,7 @@ def warm_up(base_dir: Path, env: Environment | None = None) -> None:
         inputs = HipInputs(**_WARM_UP_HIP)
         results = compute(inputs)
         now = datetime.now(UTC)
-        a = Analysis(id=0, kind="hip", inputs=inputs.model_dump(mode="json"),
+        a = Analysis(id=0, kind="hip", inputs=inputs.model_inputs(), side="right",
                      results=results, model_version=str(results["model_version"]),
                      created_at=now)
         patient = Patient(identifier="WARM-UP", name="Warm Up", side="right")

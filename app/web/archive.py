@@ -20,6 +20,7 @@ from app.core.uploads import declared_length
 from app.models import Patient, User
 from app.services import analyses as analyses_service
 from app.services import archive
+from app.services import hips as hips_service
 from app.services import patients as patients_service
 from app.services.errors import DomainError
 from app.web.render import attachment, check_csrf, render
@@ -40,6 +41,7 @@ def _patient_page(request: Request, session: Session, user: User, p: Patient,
     current = [a for a in items if a.superseded_by is None]
     return render(request, "patient.html", {
         "patient": p, "analyses": current, "show_all": False,
+        "hips": hips_service.patient_hips(current),
         "n_superseded": len(items) - len(current), "import_error": error}, status_code)
 
 

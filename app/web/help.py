@@ -105,11 +105,15 @@ PATIENT_HELP: dict[str, tuple[str, str]] = {
     "birth_date": ("Birth date",
                    "Optional; shown on the record and the report, exported as "
                    "FHIR Patient.birthDate. It does not enter any computation."),
-    "side": ("Hip examined",
-             "The side of the analysed hip. The models are formulated for a right hip; a "
-             "left hip is analysed the same way and its figures and 3D view are drawn "
-             "mirrored, labelled L/R. Unset, pictures say \"right-hip convention (side "
-             "not recorded)\". Exported as the SNOMED CT laterality of the results."),
+    "side": ("Hip(s) of interest",
+             "Left, right or both. Each analysis records the hip it analyses (the side "
+             "chosen on the analysis form, the API's side, the CLI's --side); this field "
+             "is only the default when an analysis names no side and the record names one "
+             "hip. With \"both\" an analysis must name its side. The models are formulated "
+             "for a right hip; a left hip is analysed the same way and its figures and 3D "
+             "view are drawn mirrored, labelled L/R. An analysis without a side says "
+             "\"right-hip convention (side not recorded)\". Exported as the SNOMED CT "
+             "laterality of the results."),
     "notes": ("Notes",
               "Free text for the clinical team (API and archive files)."),
 }

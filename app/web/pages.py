@@ -30,6 +30,7 @@ from app.schemas.inputs import HipInputs
 from app.schemas.text import SafeText
 from app.services import analyses as analyses_service
 from app.services import archive, audit, reports
+from app.services import hips as hips_service
 from app.services import patients as patients_service
 from app.services.errors import DomainError, Forbidden, InvalidInput
 from app.services.patients import PatientData
@@ -268,9 +269,10 @@ def patient_page(request: Request, patient_id: Id, user: PageUser, session: Sess
     audit.record_list(session, user=user, action="analysis.list", count=len(items),
                       entity="patient", entity_id=p.id)
     current = [a for a in items if a.superseded_by is None]
+    shown = items if show_all else current
     return render(request, "patient.html", {
-        "patient": p, "analyses": items if show_all else current, "show_all": show_all,
-        "n_superseded": len(items) - len(current)})
+        "patient": p, "analyses": shown, "show_all": show_all,
+        "hips": hips_service.patient_hips(shown), "n_superseded": len(items) - len(current)})
 
 
 @router.post("/patients/{patient_id}/delete")
@@ -295,6 +297,8 @@ def parse_analysis_form(form: dict[str, str]) -> tuple[HipInputs | None, dict[st
     """Form strings → validated inputs, or per-field messages (field, unit, range).
 
     Accepts a decimal comma (``60,9``). Necrosis needs all three of its fields or none.
+    ``analysis_side`` (``left``/``right``; empty: not given) is the analysed hip (the
+    form's ``side`` is the new patient's hip(s) of interest).
     """
     errors: dict[str, str] = {}
     data: dict[str, Any] = {}
@@ -317,6 +321,9 @@ def parse_analysis_form(form: dict[str, str]) -> tuple[HipInputs | None, dict[st
     if errors:
         return None, errors
     payload: dict[str, Any] = {k: v for k, v in data.items() if k not in _NECROSIS}
+    side = form.get("analysis_side", "").strip()
+    if side:
+        payload["side"] = side
     if given:
         payload["necrosis"] = {"theta_deg": data["necrosis_theta_deg"],
                                "phi_deg": data["necrosis_phi_deg"],
@@ -328,7 +335,10 @@ def parse_analysis_form(form: dict[str, str]) -> tuple[HipInputs | None, dict[st
             loc = [str(x) for x in e["loc"]]
             field = f"necrosis_{loc[1]}" if loc[:1] == ["necrosis"] and len(loc) > 1 \
                 else (loc[0] if loc else "form")
-            errors.setdefault(field, str(e["msg"]).removeprefix("Value error, "))
+            msg = str(e["msg"]).removeprefix("Value error, ")
+            if field == "side":
+                field, msg = "analysis_side", "analysed hip must be left or right"
+            errors.setdefault(field, msg)
         return None, errors
 
 
@@ -346,6 +356,8 @@ def _form_context(user: Any, patient: Patient | None, previous: Analysis | None,
     return {
         "patient": patient, "previous": previous, "values": values, "errors": errors,
         "model_error": model_error,
+        # a record naming both hips has no default: the form asks for one
+        "side_required": patient is not None and patient.side == "both",
         "hip_fields": form_fields(HIP_FIELDS),
         "optional_fields": form_fields(OPTIONAL_FIELDS),
         "show_patient_part": user.may_see_patients and patient is None,
@@ -384,6 +396,7 @@ def analysis_new(
     request: Request, user: PageUser, session: SessionDep,
     patient_id: Annotated[int | None, Query(ge=1, le=2**31 - 1)] = None,
     previous_id: Annotated[int | None, Query(ge=1, le=2**31 - 1)] = None,
+    side: Annotated[Literal["left", "right"] | None, Query()] = None,
 ) -> Response:
     previous = (analyses_service.get_analysis_for_user(session, previous_id, user)
                 if previous_id else None)
@@ -392,6 +405,13 @@ def analysis_new(
     patient = (patients_service.get_patient_for_user(session, patient_id, user)
                if patient_id else None)
     values = _inputs_to_form(previous.inputs) if previous is not None else {}
+    # the side preselected: asked for (the patient page's "analyse the left hip"), else
+    # the default an empty choice would get (the predecessor's, the patient's one hip)
+    try:
+        values["analysis_side"] = side or analyses_service.resolve_side(
+            None, patient=patient, previous=previous) or ""
+    except InvalidInput:
+        values["analysis_side"] = ""
     return render(request, "analysis_form.html",
                   _form_context(user, patient, previous, values, {}))
 
@@ -412,6 +432,7 @@ def analysis_create(request: Request, user: PageUser, session: SessionDep,
                if patient_id else None)
     values = {k: form.get(k, "") for k, _, _ in HIP_FIELDS + OPTIONAL_FIELDS}
     values.update(_patient_form_values(form))
+    values["analysis_side"] = form.get("analysis_side", "").strip()[:16]
 
     def again(errors: dict[str, str], model_error: str | None = None) -> Response:
         return render(request, "analysis_form.html",
@@ -431,6 +452,12 @@ def analysis_create(request: Request, user: PageUser, session: SessionDep,
                 errors.update(_patient_errors(exc))
     if inputs is None or errors:
         return again(errors)
+    try:  # a side is needed where the patient's record names both hips
+        analyses_service.resolve_side(
+            inputs.side, previous=previous,
+            patient=patient if new_patient is None else Patient(side=new_patient.side))
+    except InvalidInput as exc:
+        return again({"analysis_side": exc.message})
     try:
         analyses_service.compute_only(inputs)  # check validity before storing a patient
     except ModelDomainError as exc:

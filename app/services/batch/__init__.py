@@ -12,8 +12,8 @@ model marks invalid (to get the model's own message), go through the one-hip pat
 :func:`app.services.compute.compute`. Every good row therefore equals
 ``hipstress analyse --json`` for the same hip.
 
-Input columns (header row first, names case-insensitive): ``identifier`` and ``group``
-(optional text), ``l_mm, c_mm, h_mm, z_mm, x_mm, r_mm, ce_deg`` (required), ``weight_kg``
+Input columns (header row first, names case-insensitive): ``identifier``, ``group`` and
+``side`` (optional text; ``side`` is the analysed hip, left or right), ``l_mm, c_mm, h_mm, z_mm, x_mm, r_mm, ce_deg`` (required), ``weight_kg``
 and ``necrosis_theta_deg, necrosis_phi_deg, necrosis_size_deg`` (optional); any further
 column is carried through to the output unchanged. Blank rows are skipped.
 

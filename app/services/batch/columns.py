@@ -14,7 +14,9 @@ REQUIRED = ("l_mm", "c_mm", "h_mm", "z_mm", "x_mm", "r_mm", "ce_deg")
 #: Optional body mass [kg] and necrotic cap [deg].
 OPTIONAL = ("weight_kg", "necrosis_theta_deg", "necrosis_phi_deg", "necrosis_size_deg")
 _NECROSIS = OPTIONAL[1:]
-_TEXT = ("identifier", "group")
+#: Text columns; ``side`` (left/right, optional) is the analysed hip of the row, echoed
+#: with the input columns.
+_TEXT = ("identifier", "group", "side")
 _KNOWN = (*_TEXT, *REQUIRED, *OPTIONAL)
 #: Result columns of the output, in order (keys of the JSON contract; ``pmax_mpa`` empty
 #: without a body mass).

@@ -19,6 +19,8 @@ class BatchRow:
     row : int
         Row number in the input file (first line = 1: as Excel numbers the rows).
     identifier, group : str or None
+    side : str or None
+        The analysed hip, ``left`` or ``right`` (the file's ``side`` column), else None.
     status : str
         ``"ok"`` or ``"error"``.
     error : str or None
@@ -64,6 +66,7 @@ class BatchRow:
     note: str | None = None
     analysis_id: int | None = None
     patient_id: int | None = None
+    side: str | None = None
 
     @property
     def ok(self) -> bool:

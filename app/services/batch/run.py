@@ -25,9 +25,12 @@ _STRESS_KEYS = ("pole_theta_deg", "pmax_bw", "gradient_index_bw", "functional_an
                 "pmax_mpa")
 
 
-def hip_inputs(inputs: dict[str, float]) -> HipInputs:
-    """The :class:`HipInputs` of a row's parsed inputs (what the form would build)."""
+def hip_inputs(inputs: dict[str, float], side: str | None = None) -> HipInputs:
+    """The :class:`HipInputs` of a row's parsed inputs and side (what the form would
+    build)."""
     data: dict[str, Any] = {k: inputs[k] for k in (*REQUIRED, "weight_kg") if k in inputs}
+    if side is not None:
+        data["side"] = side
     if all(k in inputs for k in _NECROSIS):
         data["necrosis"] = {"theta_deg": inputs["necrosis_theta_deg"],
                             "phi_deg": inputs["necrosis_phi_deg"],
@@ -96,8 +99,9 @@ def _vectorised(rows: list[BatchRow], cols: dict[str, np.ndarray],
 
 
 def _inputs_of(table: Table) -> list[str]:
-    """The input columns the file has, in the order of :data:`REQUIRED` + :data:`OPTIONAL`."""
-    return [k for k in (*REQUIRED, *OPTIONAL) if k in table.columns]
+    """The input columns the file has, in the order of :data:`REQUIRED` + :data:`OPTIONAL`
+    (and ``side`` last)."""
+    return [k for k in (*REQUIRED, *OPTIONAL, "side") if k in table.columns]
 
 
 def _run_chunk(table: Table, chunk: list[tuple[int, list[Any]]]) -> list[BatchRow]:
@@ -115,6 +119,13 @@ def _run_chunk(table: Table, chunk: list[tuple[int, list[Any]]]) -> list[BatchRo
     rows = [BatchRow(number, ident, group) for (number, _), ident, group
             in zip(chunk, text("identifier"), text("group"), strict=True)]
     errors: list[list[tuple[str, str]]] = [[] for _ in range(n)]
+    for i, (r, side) in enumerate(zip(rows, text("side"), strict=True)):
+        if side is not None:
+            r.side = side.lower()
+            if r.side not in ("left", "right"):
+                r.side = None
+                errors[i].append(("side", "side (analysed hip) must be left or right, "
+                                          f"or empty; {side[:20]!r} was given"))
     values: dict[str, np.ndarray] = {}
     present: dict[str, np.ndarray] = {}
     for name in (*REQUIRED, *OPTIONAL):

@@ -66,7 +66,7 @@ def store_rows(session: Any, run: BatchRun, *, user: Any, channel: str = "web",
                     p = patients.create_patient(session, data, user=user, channel=channel)
                     out.patients_created += 1
                 patient_id = p.id
-            a = analyses.create_analysis(session, hip_inputs(r.inputs), user=user,
+            a = analyses.create_analysis(session, hip_inputs(r.inputs, r.side), user=user,
                                          patient_id=patient_id, channel=channel)
         except DomainError as exc:  # e.g. a deleted patient record: this row only
             session.rollback()

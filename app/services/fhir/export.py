@@ -133,7 +133,7 @@ def _observation(a: dict[str, Any], patient: Patient | None, patient_ref: str | 
         obs["subject"] = {"reference": patient_ref}
     site: dict[str, Any] = {"coding": [{"system": SNOMED, "code": SCT_HIP_JOINT[0],
                                         "display": SCT_HIP_JOINT[1]}], "text": "Hip joint"}
-    side = patient.side if patient is not None else None
+    side = inputs.get("side")  # the analysed hip, stored on the analysis
     if side in SCT_SIDE:
         code, display = SCT_SIDE[side]
         # Post-coordinated expression (hip joint : laterality = side) and, for systems

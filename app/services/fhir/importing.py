@@ -23,8 +23,10 @@ from app.services.patients import PatientData, create_patient, find_by_identifie
 def _apply_patient(session: Session, data: PatientData, side: str | None, *, user: User,
                    path: str) -> tuple[Patient, bool]:
     """Create the patient, or fill in what the record lacks (records are never changed
-    otherwise: a differing value is refused)."""
-    if side is not None:
+    otherwise: a differing value is refused). The observation's laterality ``side`` is
+    the analysis' side; it becomes the patient's recorded side only for a record that
+    has none (the other hip of a patient is a new analysis, not a conflict)."""
+    if side is not None and data.side is None:
         data = data.model_copy(update={"side": side})
     p = find_by_identifier(session, data.identifier, user)
     if p is None:
@@ -35,7 +37,7 @@ def _apply_patient(session: Session, data: PatientData, side: str | None, *, use
     names = {"name": "name[0]", "sex": "gender", "birth_date": "birthDate", "side": ""}
     for field, element in names.items():
         new, old = getattr(data, field), getattr(p, field)
-        if new is None or new == old:
+        if new is None or new == old or (field == "side" and old is not None):
             continue
         if old is not None:
             where = f"{path}.{element}" if element else "Observation.bodySite"
@@ -129,6 +131,7 @@ def _import_bundle(session: Session, body: dict[str, Any], *, user: User,
             raise FhirInvalid([(f"{opath}.subject", "must reference the bundle's Patient "
                                 "(its fullUrl)")])
         inputs, side = _observation_inputs(oentry["resource"], opath)
+        inputs = inputs.model_copy(update={"side": side})
     p, created = _apply_patient(session, data, side, user=user, path=ppath)
     entries = [_entry(f"Patient/patient-{p.id}", "201 Created" if created else "200 OK")]
     if inputs is not None:
