@@ -13,8 +13,9 @@ model marks invalid (to get the model's own message), go through the one-hip pat
 ``hipstress analyse --json`` for the same hip.
 
 Input columns (header row first, names case-insensitive): ``identifier``, ``group`` and
-``side`` (optional text; ``side`` is the analysed hip, left or right), ``l_mm, c_mm, h_mm, z_mm, x_mm, r_mm, ce_deg`` (required), ``weight_kg``
-and ``necrosis_theta_deg, necrosis_phi_deg, necrosis_size_deg`` (optional); any further
+``side`` (optional text; ``side`` is the analysed hip, left or right),
+``l_mm, c_mm, h_mm, z_mm, x_mm, r_mm, ce_deg`` (required), ``weight_kg`` and
+``necrosis_theta_deg, necrosis_phi_deg, necrosis_size_deg`` (optional); any further
 column is carried through to the output unchanged. Blank rows are skipped.
 
 Output columns: :data:`HEAD_COLUMNS`, :data:`RESULT_COLUMNS`, :data:`READING_COLUMNS`
