@@ -132,8 +132,7 @@ def create_analysis(session: Session, inputs: HipInputs, *, user: User,
         a previous analysis of another patient, a deleted patient (administrators), or a
         previous analysis that is already corrected (the message names the current one).
     """
-    if previous_id is None and commit and (inputs.side is not None or patient_id is None):
-        # the side is known without reading the patient: the one-statement path
+    if previous_id is None and commit:
         stored = _insert_new(session, inputs, user, patient_id, channel)
         if stored is not None:
             return stored
@@ -201,11 +200,25 @@ def _insert_statement(with_patient: bool, with_audit: bool) -> Executable:
 
     Built once per variant: its compiled form is cached by SQLAlchemy after the first use.
     """
-    values = select(*(bindparam(c, type_=_ANALYSES.c[c].type) for c in _COLUMNS))
+    def value(c: str) -> Any:
+        param = bindparam(c, type_=_ANALYSES.c[c].type)
+        if c == "side" and with_patient:
+            # no side given: the patient's recorded side where it names one hip
+            recorded = select(Patient.side).where(
+                Patient.id == bindparam("patient_id"),
+                Patient.side.in_(("left", "right"))).scalar_subquery()
+            return func.coalesce(param, recorded)
+        return param
+
+    values = select(*(value(c) for c in _COLUMNS))
     if with_patient:
-        values = values.where(exists().where(Patient.id == bindparam("patient_id"),
-                                             Patient.deleted_at.is_(None)))
-    ins = insert(_ANALYSES).from_select(list(_COLUMNS), values).returning(_ANALYSES.c.id)
+        # ... and none stored for a record naming both hips (the caller says why)
+        values = values.where(exists().where(
+            Patient.id == bindparam("patient_id"), Patient.deleted_at.is_(None),
+            func.coalesce(bindparam("side", type_=_ANALYSES.c.side.type), Patient.side,
+                          "") != "both"))
+    ins = insert(_ANALYSES).from_select(list(_COLUMNS), values).returning(
+        _ANALYSES.c.id, _ANALYSES.c.side)
     if not with_audit:
         return ins
     new = ins.cte("new_analysis")
@@ -214,14 +227,16 @@ def _insert_statement(with_patient: bool, with_audit: bool) -> Executable:
                     type_=_AUDIT.c[c].type) for c in _AUDIT_COLUMNS[:-2]),
         new.c.id, bindparam("channel", type_=_AUDIT.c.channel.type))
     trail = insert(_AUDIT).from_select(list(_AUDIT_COLUMNS), audit_values).cte("trail")
-    return select(new.c.id).add_cte(trail)
+    return select(new.c.id, new.c.side).add_cte(trail)
 
 
 def _insert_new(session: Session, inputs: HipInputs, user: User, patient_id: int | None,
                 channel: str) -> Analysis | None:
     """Store a new (not correcting) analysis with its audit row and commit; ``None``
-    when ``patient_id`` is not a live patient (nothing stored: the caller's checks then
-    give the reason, NotFound or Conflict).
+    when ``patient_id`` is not a live patient, or no side is given for a patient whose
+    record names both hips (nothing stored: the caller's checks then give the reason,
+    NotFound, Conflict or InvalidInput). The side defaults as :func:`resolve_side` says,
+    inside the INSERT.
 
     The patient's visibility is part of the INSERT (``WHERE EXISTS``), and the record is
     built from the values sent rather than read back, so the happy path is one
@@ -245,10 +260,11 @@ def _insert_new(session: Session, inputs: HipInputs, user: User, patient_id: int
     if pg:
         params.update(user_id=user.id, actor=user.username, action="analysis.create",
                       entity="analysis", channel=channel)
-    new_id = session.execute(_insert_statement(patient_id is not None, pg), params).scalar()
-    if new_id is None:
+    row = session.execute(_insert_statement(patient_id is not None, pg), params).first()
+    if row is None:
         session.rollback()
         return None
+    new_id, params["side"] = row
     if not pg:
         audit.record(session, user=user, action="analysis.create", entity="analysis",
                      entity_id=new_id, channel=channel, at=params["created_at"])

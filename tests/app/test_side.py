@@ -19,7 +19,7 @@ import pytest
 from pypdf import PdfReader
 
 from app.services.fhir import SNOMED
-from tests.conftest import HIP_A, ROOT, LiveServer, csrf_from
+from tests.conftest import HIP_A, PASSWORD, ROOT, LiveServer, csrf_from
 
 LEFT, RIGHT = "7771000", "24028007"  # SNOMED CT laterality qualifiers
 
@@ -246,3 +246,62 @@ def test_compare_page(live_server: LiveServer) -> None:
     with live_server.browser_client("res") as res:  # no access to patient records
         assert res.get("/analyses/compare",
                        params={"a": pre["id"], "b": post["id"]}).status_code == 404
+
+
+@pytest.mark.browser
+def test_phone_patient_and_compare_pages(live_server: LiveServer,
+                                         chromium_browser: Any) -> None:
+    """At 390 px: both hips, their trend charts and the comparison fit the screen; the
+    form mirrors the schematic when the left hip is chosen."""
+    from playwright.sync_api import expect
+
+    with live_server.api() as c:
+        pid = _patient(c, side="left")
+        first = _analyse(c, pid, {**HIP_A, "ce_deg": 14.0})
+        second = _analyse(c, pid, HIP_A)
+        _analyse(c, pid, {**HIP_A, "side": "right", "weight_kg": 80.0})
+    context = chromium_browser.new_context(viewport={"width": 390, "height": 844},
+                                           has_touch=True, is_mobile=True)
+    page = context.new_page()
+    page.set_default_timeout(20_000)
+
+    def fits(where: str) -> None:
+        width = page.evaluate("document.documentElement.scrollWidth")
+        assert width <= 390, f"{where}: {width} px wide in a 390 px viewport"
+
+    try:
+        page.goto(live_server.url + "/login")
+        page.fill("#username", "clin")
+        page.fill("#password", PASSWORD)
+        page.click("button[type=submit]")
+        page.goto(f"{live_server.url}/patients/{pid}")
+        expect(page.locator("#hip-right h3")).to_have_text("Right hip")
+        expect(page.locator("#hip-left h3")).to_have_text("Left hip")
+        chart = page.locator("#hip-left svg.trend-chart")
+        expect(chart).to_be_visible()
+        assert chart.locator("circle.pt-ce").count() == 2
+        box = chart.bounding_box()
+        assert box is not None and box["width"] <= 390
+        fits("patient page")
+        page.check(f"input[name=id][value='{first['id']}']")
+        page.check(f"input[name=id][value='{second['id']}']")
+        page.click("#compare-button")
+        expect(page.locator("h1")).to_contain_text("Compare analyses")
+        expect(page.locator("#compare-inputs tr[data-key=ce_deg] td.diff")).to_contain_text(
+            "+18.0")
+        fits("comparison page")
+        page.goto(f"{live_server.url}/analyses/new?patient_id={pid}")
+        box_el = page.locator("#schematic-box")
+        expect(box_el).to_have_attribute("data-side", "left")
+        page.check("input[name=analysis_side][value=right]")
+        expect(box_el).to_have_attribute("data-side", "right")
+        expect(page.locator("#side-caption")).to_contain_text("RIGHT hip")
+        # mirrored: the analysed hip's ϑCE label sits on the left half for a left hip
+        page.check("input[name=analysis_side][value=left]")
+        svg = page.locator("#schematic").bounding_box()
+        label = page.locator("#dim-ce_deg text").bounding_box()
+        assert svg is not None and label is not None
+        assert label["x"] + label["width"] / 2 < svg["x"] + svg["width"] / 2
+        fits("form")
+    finally:
+        context.close()
