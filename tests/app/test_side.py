@@ -19,7 +19,14 @@ import pytest
 from pypdf import PdfReader
 
 from app.services.fhir import SNOMED
-from tests.conftest import HIP_A, PASSWORD, ROOT, LiveServer, csrf_from
+from tests.conftest import (
+    ADMIN_PASSWORD,
+    HIP_A,
+    PASSWORD,
+    ROOT,
+    LiveServer,
+    csrf_from,
+)
 
 LEFT, RIGHT = "7771000", "24028007"  # SNOMED CT laterality qualifiers
 
@@ -246,13 +253,18 @@ def test_compare_page(live_server: LiveServer) -> None:
     with live_server.browser_client("res") as res:  # no access to patient records
         assert res.get("/analyses/compare",
                        params={"a": pre["id"], "b": post["id"]}).status_code == 404
+    with live_server.browser_client("admin", ADMIN_PASSWORD) as adm:
+        events = list(csv.DictReader(io.StringIO(adm.get("/admin/audit.csv").text)))
+    compared = {e["entity_id"] for e in events if e["action"] == "analysis.compare"
+                and e["channel"] == "web" and e["actor"] == "clin"}
+    assert {str(pre["id"]), str(post["id"])} <= compared
 
 
 @pytest.mark.browser
 def test_phone_patient_and_compare_pages(live_server: LiveServer,
                                          chromium_browser: Any) -> None:
-    """At 390 px: both hips, their trend charts and the comparison fit the screen; the
-    form mirrors the schematic when the left hip is chosen."""
+    """At 390 px (and 768 px): both hips, their trend charts and the comparison fit the
+    screen; the form mirrors the schematic when the left hip is chosen."""
     from playwright.sync_api import expect
 
     with live_server.api() as c:
@@ -267,7 +279,8 @@ def test_phone_patient_and_compare_pages(live_server: LiveServer,
 
     def fits(where: str) -> None:
         width = page.evaluate("document.documentElement.scrollWidth")
-        assert width <= 390, f"{where}: {width} px wide in a 390 px viewport"
+        viewport = page.evaluate("window.innerWidth")
+        assert width <= viewport, f"{where}: {width} px wide in a {viewport} px viewport"
 
     try:
         page.goto(live_server.url + "/login")
@@ -303,5 +316,10 @@ def test_phone_patient_and_compare_pages(live_server: LiveServer,
         assert svg is not None and label is not None
         assert label["x"] + label["width"] / 2 < svg["x"] + svg["width"] / 2
         fits("form")
+        page.set_viewport_size({"width": 768, "height": 1024})  # a tablet
+        for url in (f"/patients/{pid}",
+                    f"/analyses/compare?a={first['id']}&b={second['id']}"):
+            page.goto(live_server.url + url)
+            fits(url)
     finally:
         context.close()
