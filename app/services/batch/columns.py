@@ -6,6 +6,12 @@ from __future__ import annotations
 MAX_ROWS = 100_000
 #: Largest file [bytes] (20 MB).
 MAX_BYTES = 20 * 1024 * 1024
+#: Most columns of a file (the inputs are 13; the rest are carried through).
+MAX_COLUMNS = 256
+#: Most cells of a file (100,000 rows of 20 columns).
+MAX_CELLS = 2_000_000
+#: Longest cell [characters]: Excel's own limit.
+MAX_CELL_CHARS = 32_767
 #: Largest number of rows stored as analyses in one run (each is a database record).
 MAX_STORE_ROWS = 10_000
 

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from app.services.batch.reading import _blank
+from app.services.batch.reading import _blank, shorten
 from hipmodel.validation import PARAMETERS
 
 
@@ -23,7 +23,10 @@ def parse_number(cell: Any) -> float | None:
     if isinstance(cell, bool):
         return None
     if isinstance(cell, int | float):
-        return float(cell)
+        try:
+            return float(cell)
+        except OverflowError:  # an integer beyond 1.8e308: not a finite number anyway
+            return float("inf")
     if isinstance(cell, str):
         try:
             return float(cell.strip().replace(",", "."))
@@ -49,7 +52,7 @@ def _column(name: str, cells: list[Any]) -> tuple[np.ndarray, np.ndarray, dict[i
     if bool not in set(map(type, cells)):  # numpy would read True as 1
         try:  # numbers and number text in one C loop; None becomes NaN
             vals = np.array(cells, dtype=float)
-        except (ValueError, TypeError):  # a decimal comma, text, a date ...: cell by cell
+        except (ValueError, TypeError, OverflowError):  # text, a decimal comma: by cell
             vals = None
     if vals is None:
         vals = np.array([np.nan if v is None else v
@@ -62,7 +65,7 @@ def _column(name: str, cells: list[Any]) -> tuple[np.ndarray, np.ndarray, dict[i
             blank[i] = True
         elif parse_number(cell) is None:
             messages[i] = (f"{name} ({p.label}) must be a number in {p.unit} "
-                           f"({_hint(name)}); {str(cell).strip()!r} was given")
+                           f"({_hint(name)}); {shorten(str(cell).strip())!r} was given")
         else:
             messages[i] = f"{name} ({p.label}) must be a finite number ({_hint(name)})"
     with np.errstate(invalid="ignore"):

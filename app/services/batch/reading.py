@@ -1,18 +1,26 @@
 """Reading a batch file: CSV or XLSX bytes to a :class:`Table` (header checked, blank
-rows skipped, at most :data:`~app.services.batch.columns.MAX_ROWS` rows)."""
+rows skipped, at most :data:`~app.services.batch.columns.MAX_ROWS` rows,
+:data:`~app.services.batch.columns.MAX_COLUMNS` columns and
+:data:`~app.services.batch.columns.MAX_CELLS` cells of at most
+:data:`~app.services.batch.columns.MAX_CELL_CHARS` characters). Every step is linear in
+the size of the file; XLSX is read as a bounded stream (:mod:`~app.services.batch.xlsx`)."""
 
 from __future__ import annotations
 
 import csv
 import io
 import zipfile
-from collections.abc import Iterator, Sequence
+from collections import Counter
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from app.services.batch.columns import (
     _KNOWN,
     MAX_BYTES,
+    MAX_CELL_CHARS,
+    MAX_CELLS,
+    MAX_COLUMNS,
     MAX_ROWS,
     OPTIONAL,
     REQUIRED,
@@ -41,35 +49,76 @@ def _blank(cell: Any) -> bool:
     return cell is None or (isinstance(cell, str) and not cell.strip())
 
 
-def _table(raw_rows: Iterator[Sequence[Any]]) -> Table:
-    header: list[str] | None = None
-    rows: list[tuple[int, list[Any]]] = []
-    for number, cells in enumerate(raw_rows, start=1):
-        if all(_blank(c) for c in cells):
-            continue
-        if header is None:
-            header = ["" if c is None else str(c).strip() for c in cells]
-            continue
-        if len(rows) >= MAX_ROWS:
-            raise BatchFileError(f"the file has more than {MAX_ROWS:,} data rows; "
-                                 "split it into smaller files")
-        rows.append((number, list(cells)))
-    if header is None:
-        raise BatchFileError("the file is empty: a header row and one row per hip expected")
+def shorten(text: Any, limit: int = 40) -> str:
+    """``text`` for a message: at most ``limit`` characters (a cell may hold 32,767)."""
+    s = str(text)
+    return s if len(s) <= limit else s[:limit] + "…"
+
+
+def _names(names: list[str], most: int = 20) -> str:
+    shown = ", ".join(shorten(n) for n in names[:most])
+    return shown + (f" and {len(names) - most:,} more" if len(names) > most else "")
+
+
+def _header(cells: Sequence[Any]) -> list[str]:
+    header = ["" if c is None else str(c).strip() for c in cells]
     columns = [h.lower() if h.lower() in _KNOWN else h for h in header]
     named = [c for c in columns if c]
-    dup = sorted({c for c in named if named.count(c) > 1})
+    # Counted in one pass: a header of many columns must not cost their square.
+    dup = sorted(c for c, n in Counter(named).items() if n > 1)
     if dup:
-        raise BatchFileError(f"column {dup[0]!r} appears more than once in the header")
-    missing = [c for c in REQUIRED if c not in columns]
+        raise BatchFileError(f"column {shorten(dup[0])!r} appears more than once in the "
+                             "header")
+    missing = [c for c in REQUIRED if c not in set(columns)]
     if missing:
         raise BatchFileError(
             f"the header has no column {', '.join(missing)}; required: {', '.join(REQUIRED)}"
             f" (optional: identifier, group, {', '.join(OPTIONAL)}); found: "
-            f"{', '.join(named) or 'none'}")
+            f"{_names(named) or 'none'}")
+    return columns
+
+
+def _table(raw_rows: Iterable[tuple[int, Sequence[Any]]]) -> Table:
+    """The table of ``(row number, cells)`` pairs: the first non-blank row is the
+    header; at most :data:`MAX_ROWS` rows, :data:`MAX_COLUMNS` columns and
+    :data:`MAX_CELLS` cells."""
+    columns: list[str] | None = None
+    rows: list[tuple[int, list[Any]]] = []
+    cells_seen = 0
+    for number, cells in raw_rows:
+        if len(cells) > MAX_COLUMNS:
+            raise BatchFileError(f"row {number} has {len(cells):,} columns; at most "
+                                 f"{MAX_COLUMNS:,} are read")
+        if all(_blank(c) for c in cells):
+            continue
+        if columns is None:
+            columns = _header(cells)
+            continue
+        if len(rows) >= MAX_ROWS:
+            raise BatchFileError(f"the file has more than {MAX_ROWS:,} data rows; "
+                                 "split it into smaller files")
+        cells_seen += len(cells)
+        if cells_seen > MAX_CELLS:
+            raise BatchFileError(f"the file has more than {MAX_CELLS:,} cells; split it "
+                                 "into smaller files")
+        rows.append((number, list(cells)))
+    if columns is None:
+        raise BatchFileError("the file is empty: a header row and one row per hip expected")
     if not rows:
         raise BatchFileError("the file has a header but no data rows")
     return Table(columns, rows)
+
+
+def _csv_rows(reader: Iterator[list[str]]) -> Iterator[tuple[int, list[str]]]:
+    """Rows of a CSV reader, numbered by record, trailing empty cells dropped, each cell
+    checked against :data:`MAX_CELL_CHARS`."""
+    for number, cells in enumerate(reader, start=1):
+        while cells and cells[-1] == "":
+            cells.pop()
+        if cells and max(map(len, cells)) > MAX_CELL_CHARS:
+            raise BatchFileError(f"row {number} holds a cell longer than "
+                                 f"{MAX_CELL_CHARS:,} characters")
+        yield number, cells
 
 
 def _read_csv(data: bytes) -> Table:
@@ -87,22 +136,19 @@ def _read_csv(data: bytes) -> Table:
     # Excel writes ';' where the decimal separator is a comma; tabs from copy-paste.
     delimiter = max((",", ";", "\t"), key=first.count)
     try:
-        return _table(csv.reader(io.StringIO(text, newline=""), delimiter=delimiter))
+        return _table(_csv_rows(csv.reader(io.StringIO(text, newline=""),
+                                           delimiter=delimiter)))
     except csv.Error as exc:
-        raise BatchFileError(f"the CSV file cannot be read: {exc}") from exc
+        if "field limit" in str(exc):  # the csv module's own bound (131,072 characters)
+            raise BatchFileError(f"the CSV file holds a cell longer than "
+                                 f"{MAX_CELL_CHARS:,} characters") from None
+        raise BatchFileError(f"the CSV file cannot be read: {shorten(exc, 200)}") from None
 
 
 def _read_xlsx(data: bytes) -> Table:
-    from python_calamine import CalamineWorkbook
+    from app.services.batch.xlsx import iter_xlsx_rows
 
-    try:
-        wb = CalamineWorkbook.from_filelike(io.BytesIO(data))
-        # skip_empty_area=False: row numbers stay those of the sheet; empty cells are ""
-        rows = wb.get_sheet_by_index(0).to_python(skip_empty_area=False)
-    except Exception as exc:  # noqa: BLE001 - any failure: not a workbook we can read
-        raise BatchFileError(f"the XLSX workbook cannot be read ({type(exc).__name__})") \
-            from exc
-    return _table(iter(rows))
+    return _table(iter_xlsx_rows(data))
 
 
 def read_table(data: bytes, filename: str = "") -> Table:
