@@ -54,7 +54,8 @@ def _groups(labels: Sequence[str | None], mask: np.ndarray) -> list[tuple[str, n
     lab = np.array(["" if x is None else x for x in labels], dtype=object)
     names = list(dict.fromkeys(x for x, m in zip(labels, mask, strict=True)
                                if m and x is not None))
-    out = [(n, mask & (lab == n)) for n in names]
+    # a legend entry is a label, not a whole cell (which may hold 32,767 characters)
+    out = [(n if len(n) <= 40 else n[:40] + "…", mask & (lab == n)) for n in names]
     rest = mask & (lab == "")
     if rest.any():
         out.append(("no group", rest))

@@ -31,6 +31,8 @@ MAX_SAMPLES = 20000
 #: Largest activity CSV a page accepts (the activity and cup pages; app.core.limits
 #: lets their request bodies through up to this plus the form envelope).
 MAX_UPLOAD_BYTES = 2 * 1024 * 1024
+#: Longest value of one CSV field [characters] (a number needs a few dozen).
+MAX_FIELD_CHARS = 1000
 #: The shipped synthetic example (made by :func:`synthetic_csv`).
 EXAMPLE_PATH = asset_dir("docs") / "data" / "synthetic_walking.csv"
 _TIME = re.compile(r"^(t|time|cycle|percent|%|gait|sample)", re.I)
@@ -62,9 +64,16 @@ def parse_csv(text: str) -> tuple[np.ndarray, np.ndarray, str]:
     lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
         raise ActivityFormatError("the file is empty")
-    delim = _sniff("\n".join(lines))
-    rows = list(csv.reader(io.StringIO("\n".join(lines)), delimiter=delim,
-                           skipinitialspace=True))
+    delim = _sniff(lines[0])
+    try:
+        rows = list(csv.reader(io.StringIO("\n".join(lines)), delimiter=delim,
+                               skipinitialspace=True))
+    except csv.Error as exc:  # e.g. a field over the csv module's 131,072 characters
+        message = (f"a value is longer than {MAX_FIELD_CHARS:,} characters"
+                   if "field limit" in str(exc) else f"the CSV cannot be read: {exc}")
+        raise ActivityFormatError(message) from None
+    if any(len(c) > MAX_FIELD_CHARS for r in rows for c in r):
+        raise ActivityFormatError(f"a value is longer than {MAX_FIELD_CHARS:,} characters")
     rows = [[c.strip() for c in r if c.strip() != "" or delim != " "] for r in rows]
     header = [_UNIT.sub("", h.strip()).lower() for h in rows[0]]
     try:
@@ -72,7 +81,7 @@ def parse_csv(text: str) -> tuple[np.ndarray, np.ndarray, str]:
     except ValueError:
         raise ActivityFormatError(
             "the header must name the columns Fx, Fy and Fz (pelvic frame, % body weight); "
-            f"found {', '.join(rows[0]) or 'nothing'}") from None
+            f"found {_shown(rows[0]) or 'nothing'}") from None
     tcol = next((i for i, h in enumerate(rows[0]) if _TIME.match(h.strip())), None)
     if tcol is None:
         raise ActivityFormatError("the first columns must include a time or % cycle column "
@@ -91,6 +100,12 @@ def parse_csv(text: str) -> tuple[np.ndarray, np.ndarray, str]:
         t[k] = _num(r[tcol])
         F[k] = [_num(r[c]) for c in cols]
     return t, F, rows[0][tcol].strip()
+
+
+def _shown(names: list[str], most: int = 12) -> str:
+    """Header names for a message: a few, each short (never a whole 2 MiB line)."""
+    cut = [n if len(n) <= 40 else n[:40] + "…" for n in names[:most]]
+    return ", ".join(cut) + (f" and {len(names) - most:,} more" if len(names) > most else "")
 
 
 def _num(s: str) -> float:

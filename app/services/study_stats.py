@@ -30,7 +30,7 @@ from scipy import stats
 
 from app.services.batch import BatchRun, parse_number
 
-__all__ = ["QUANTITIES", "Grouping", "groupings", "numeric_extra_columns",
+__all__ = ["QUANTITIES", "MAX_GROUPS", "Grouping", "groupings", "numeric_extra_columns",
            "study_statistics", "study_figures", "fit_curve", "FIT_MODELS", "evaluate_fit"]
 
 #: Results summarised, with their symbol and unit.
@@ -61,6 +61,12 @@ _RULES = (
     ("peak_stress", "peak stress (2 MPa with a body mass, else p_max/W_B 2912.5 m⁻²)",
      {"at_risk": "p_max above threshold", "normal": "p_max at or below threshold"}),
 )
+
+
+#: Most groups of one grouping that get statistics (pairs of groups are tested).
+MAX_GROUPS = 24
+#: Most carried-through columns that get a histogram (each is a figure on the page).
+MAX_EXTRA_FIGURES = 12
 
 
 @dataclass(frozen=True)
@@ -191,10 +197,17 @@ def _statistics(run: BatchRun) -> dict[str, Any]:
                   "sd": "sample standard deviation (n − 1)"},
     }
     for g in groupings(run):
-        labels = np.array(["" if x is None else x for x in g.labels], dtype=object)
-        members = {name: labels == name for name in g.groups}
         entry: dict[str, Any] = {"name": g.name, "title": g.title, "groups": [],
                                  "t_tests": [], "ks_tests": []}
+        names = g.groups
+        if len(names) > MAX_GROUPS:
+            # Every pair of groups is tested: their number grows with its square.
+            entry["skipped"] = (f"{len(names):,} groups; statistics by group are computed "
+                                f"for at most {MAX_GROUPS}")
+            out["groupings"].append(entry)
+            continue
+        labels = np.array(["" if x is None else x for x in g.labels], dtype=object)
+        members = {name: labels == name for name in names}
         for name, m in members.items():
             grp: dict[str, Any] = {"label": name, "n": int(m.sum())}
             for k, v in {**values, **extra}.items():
@@ -245,12 +258,14 @@ def _statistics(run: BatchRun) -> dict[str, Any]:
 def study_figures(run: BatchRun, statistics: dict[str, Any]) -> dict[str, Any]:
     """The figures of the study (matplotlib Figures by file stem): each result against
     ϑCE with its fitted curve (Daniel 2004 Figs. 5.20–5.22, plus R/W_B), and a histogram
-    per group of each result and numeric extra column. Coloured by the ``group`` column,
-    else by the ϑCE criterion."""
+    per group of each result and of the first :data:`MAX_EXTRA_FIGURES` numeric extra
+    columns. Coloured by the ``group`` column (when it has at most :data:`MAX_GROUPS`
+    groups), else by the ϑCE criterion."""
     from app.figures import study as fig
 
     gs = groupings(run)
-    colour_by = gs[0]
+    # a legend of a few colours (a criterion's split has two or three groups)
+    colour_by = next(g for g in gs if len(g.groups) <= MAX_GROUPS)
     ce = np.array([r.inputs.get("ce_deg", np.nan) if r.ok else np.nan for r in run.rows],
                   dtype=float)
     fits = {c["quantity"]: c for c in statistics["correlations"]}
@@ -271,7 +286,7 @@ def study_figures(run: BatchRun, statistics: dict[str, Any]) -> dict[str, Any]:
         out[f"{k}_histogram"] = fig.histogram_figure(
             _values(run, k), colour_by.labels, symbol=symbol, unit=unit,
             group_title=colour_by.title)
-    for name, vals in extra.items():
+    for name, vals in list(extra.items())[:MAX_EXTRA_FIGURES]:
         arr = np.array([np.nan if v is None else v for v in vals], dtype=float)
         out[f"{_stem(name)}_histogram"] = fig.histogram_figure(
             arr, colour_by.labels, symbol=name, unit="", group_title=colour_by.title)

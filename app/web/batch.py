@@ -4,8 +4,10 @@ the clinical study and its figures (researchers and clinicians).
 ``GET /batch`` shows the form; ``POST /batch`` (multipart: ``file``, optional ``store``)
 runs :func:`app.services.batch.run_batch` and renders the result, or 422 with the reason
 for a file that cannot be read. The run is kept in this process for an hour (the last
-:data:`KEEP_RUNS` runs) so that its files can be saved: ``/batch/{token}/results.csv``,
-``results.xlsx``, ``stats.json`` and ``plots/{name}.svg|.pdf``, for its author only.
+:data:`KEEP_RUNS` runs, and no more than :data:`KEEP_BYTES` of them, by an estimate of
+their memory; a single larger run is kept alone) so that its files can be saved:
+``/batch/{token}/results.csv``, ``results.xlsx``, ``stats.json`` and
+``plots/{name}.svg|.pdf``, for its author only.
 """
 
 from __future__ import annotations
@@ -30,13 +32,17 @@ from app.services import batch as batch_service
 from app.services.study_stats import QUANTITIES, study_figures, study_statistics
 from app.web.render import attachment, check_csrf, error_page, render
 
-__all__ = ["router", "KEEP_RUNS", "SHOWN_ROWS"]
+__all__ = ["router", "KEEP_RUNS", "KEEP_BYTES", "SHOWN_ROWS"]
 
 router = APIRouter(include_in_schema=False)
 
 #: Runs kept for their downloads (per process), and for how long [s].
 KEEP_RUNS = 8
 KEEP_SECONDS = 3600
+#: Memory of the kept runs together [bytes, estimated by :func:`_run_bytes`].
+KEEP_BYTES = 256 * 1024 * 1024
+#: Measured memory of one output row without its text (tracemalloc, 20,000 rows).
+_ROW_BYTES = 1500
 #: Rows of the table shown on the page (all rows are in the files); error rows are
 #: always shown, up to this many too.
 SHOWN_ROWS = 200
@@ -52,6 +58,16 @@ class _Kept:
     run: batch_service.BatchRun
     statistics: dict[str, Any]
     figures: dict[str, Any]
+    size: int = 0
+
+
+def _run_bytes(run: batch_service.BatchRun) -> int:
+    """Estimated memory of ``run`` [bytes]: a fixed amount per row and its text."""
+    n = 0
+    for r in run.rows:
+        n += _ROW_BYTES + sum(len(c) for c in (r.identifier, r.group, r.error, r.note) if c)
+        n += sum(len(c) for c in (*r.given, *r.extra) if isinstance(c, str))
+    return n
 
 
 _RUNS: OrderedDict[str, _Kept] = OrderedDict()
@@ -65,7 +81,8 @@ def _keep(kept: _Kept) -> str:
         for t in [t for t, k in _RUNS.items() if now - k.at > KEEP_SECONDS]:
             del _RUNS[t]
         _RUNS[token] = kept
-        while len(_RUNS) > KEEP_RUNS:
+        while len(_RUNS) > KEEP_RUNS or (
+                len(_RUNS) > 1 and sum(k.size for k in _RUNS.values()) > KEEP_BYTES):
             _RUNS.popitem(last=False)
     return token
 
@@ -117,7 +134,8 @@ def _compute(user: Any, session: Any, data: bytes, name: str, store: bool) -> _K
     if store:
         batch_service.store_rows(session, run, user=user, channel="web")
     statistics = study_statistics(run)
-    return _Kept(user.id, time.monotonic(), name, run, statistics, study_figures(run, statistics))
+    return _Kept(user.id, time.monotonic(), name, run, statistics,
+                 study_figures(run, statistics), _run_bytes(run))
 
 
 @router.post("/batch")
@@ -131,11 +149,15 @@ async def batch_run(request: Request, user: PageUser, session: SessionDep) -> Re
     try:
         kept = await run_in_threadpool(_compute, user, session, data, name, store)
     except batch_service.BatchFileError as exc:
-        return render(request, "batch.html", _context(user, error=f"{name}: {exc.message}"),
-                      422)
+        return render(request, "batch.html",
+                      _context(user, error=f"{_short(name)}: {exc.message}"), 422)
     token = _keep(kept)
     svgs = await run_in_threadpool(_svgs, kept.figures)
     return render(request, "batch.html", _context(user, **_result_context(kept, token, svgs)))
+
+
+def _short(name: str, limit: int = 80) -> str:
+    return name if len(name) <= limit else name[:limit] + "…"
 
 
 def _svgs(figures: dict[str, Any]) -> dict[str, Markup]:
