@@ -61,8 +61,10 @@ def _safe_input(inp: Any) -> tuple[bool, Any]:
     """Whether the offending input may be echoed, and how: only finite numbers, booleans,
     null and short strings that encode as UTF-8 (no lone surrogates), so that an error
     body can always be serialised and never repeats a long or hostile value."""
-    if inp is None or isinstance(inp, bool | int):
+    if inp is None or isinstance(inp, bool):
         return True, inp
+    if isinstance(inp, int):  # not a number of 400 digits
+        return abs(inp) < 2**63, inp
     if isinstance(inp, float):
         return math.isfinite(inp), inp
     if isinstance(inp, str) and len(inp) <= 200:

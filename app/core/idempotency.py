@@ -17,6 +17,9 @@ authenticated caller:
 - keys expire :data:`TTL` (24 h) after the first request; a record left "processing" by
   a crashed process is taken over after :data:`STALE`.
 
+The body is read up to the route's limit (:func:`app.core.limits.body_limit`): a larger
+one is answered 413 and claims nothing, whichever of the two middlewares is outside.
+
 Requests without the header, or without valid credentials (the route answers 401), pass
 through untouched.
 """
@@ -34,6 +37,7 @@ from sqlalchemy.exc import IntegrityError
 from starlette.concurrency import run_in_threadpool
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from app.core.limits import body_limit, body_limit_message
 from app.models import IdempotencyKey, utcnow
 
 __all__ = ["IdempotencyMiddleware", "TTL", "STALE", "HEADER", "request_digest"]
@@ -74,8 +78,14 @@ class IdempotencyMiddleware:
             await _send(send, *_json(422, "Idempotency-Key must be 1 to 255 visible ASCII "
                                           "characters"))
             return
-        body, more = await _read_body(receive)
-        replay = _replaying(receive, body, more)
+        limit = body_limit(scope["path"])
+        body, complete = await _read_body(receive, limit)
+        if len(body) > limit:  # this middleware may sit outside the body limit's
+            await _send(send, *_json(413, body_limit_message(limit)))
+            return
+        if not complete:  # the client is gone, or the body limit refused the body:
+            return        # nothing to claim, run or answer
+        replay = _replaying(receive, body, complete)
         db = scope["app"].state.db
         user_id = await run_in_threadpool(_user_id, db, scope)
         if user_id is None:  # the route answers 401
@@ -121,13 +131,19 @@ def request_digest(method: str, path: str, query: bytes, body: bytes) -> str:
                           ).hexdigest()
 
 
-async def _read_body(receive: Receive) -> tuple[bytes, bool]:
+async def _read_body(receive: Receive, limit: int) -> tuple[bytes, bool]:
+    """The body and whether it arrived whole; reading stops once past ``limit``."""
     chunks: list[bytes] = []
+    size = 0
     while True:
         message = await receive()
         if message["type"] == "http.disconnect":
             return b"".join(chunks), False
-        chunks.append(message.get("body", b""))
+        chunk = message.get("body", b"")
+        chunks.append(chunk)
+        size += len(chunk)
+        if size > limit:
+            return b"".join(chunks), False
         if not message.get("more_body", False):
             return b"".join(chunks), True
 

@@ -7,7 +7,9 @@ archive imports (2 MiB file, JSON/CSV or a form), the activity and cup pages' CS
 (2 MiB) and the batch upload (20 MB CSV/XLSX).
 An announced ``Content-Length`` above the limit is answered 413 at once, without reading
 a byte; a chunked body is counted as it arrives and refused as soon as it passes the
-limit, so a 50 MB body is never read in full.
+limit, so a 50 MB body is never read in full. The 413 is sent by the middleware itself,
+whoever reads the body (a route, or a middleware inside this one), and the reader then
+sees a disconnected client: the answer does not depend on the order of the middleware.
 """
 
 from __future__ import annotations
@@ -19,12 +21,12 @@ import traceback
 from collections.abc import Callable
 from typing import Any
 
-from starlette.exceptions import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app.core.numbers import whole_number
 
-__all__ = ["BodyLimitMiddleware", "KeepAliveGuard", "body_limit", "install",
+__all__ = ["BodyLimitMiddleware", "KeepAliveGuard", "body_limit", "body_limit_message",
+           "install",
            "DEFAULT_LIMIT"]
 
 _log = logging.getLogger("hipstress.app")
@@ -68,7 +70,7 @@ def _human(n: int) -> str:
     return f"{n / MiB:.2g} MiB" if n >= MiB else f"{n // 1024} KiB"
 
 
-def _message(limit: int) -> str:
+def body_limit_message(limit: int) -> str:
     return f"the request body is larger than the limit of {_human(limit)} for this route"
 
 
@@ -92,23 +94,42 @@ class BodyLimitMiddleware:
             if length < 0:
                 await _send_json(send, 400, "invalid Content-Length header")
             else:
-                await _send_json(send, 413, _message(limit))
+                await _send_json(send, 413, body_limit_message(limit))
             return
 
-        received = 0
+        state = {"received": 0, "refused": False, "started": False}
 
         async def limited_receive() -> Message:
-            nonlocal received
+            if state["refused"]:
+                return {"type": "http.disconnect"}
             message = await receive()
             if message["type"] == "http.request":
-                received += len(message.get("body", b""))
-                if received > limit:
-                    # FastAPI re-raises an HTTPException met while reading the body, so
-                    # this reaches the app's handler as a documented 413.
-                    raise HTTPException(413, _message(limit), headers={"Connection": "close"})
+                state["received"] += len(message.get("body", b""))
+                if state["received"] > limit:
+                    # Answered here, not raised: a middleware that reads the body before
+                    # the routes (Idempotency-Key) sits outside the app's exception
+                    # handling, where a raised 413 became a 500. The reader sees the
+                    # client gone and stops; whatever it answers is dropped.
+                    state["refused"] = True
+                    if not state["started"]:
+                        state["started"] = True
+                        await _send_json(send, 413, body_limit_message(limit))
+                    return {"type": "http.disconnect"}
             return message
 
-        await self.app(scope, limited_receive, send)
+        async def guarded_send(message: Message) -> None:
+            if state["refused"]:
+                return
+            if message["type"] == "http.response.start":
+                state["started"] = True
+            await send(message)
+
+        try:
+            await self.app(scope, limited_receive, guarded_send)
+        except Exception:
+            if not state["refused"]:
+                raise
+            # the reader's complaint about the cut body (ClientDisconnect, ...): answered
 
 
 async def _send_json(send: Send, status: int, detail: str) -> None:

@@ -7,11 +7,11 @@ The hole and the orientation use the ranges of :data:`hipmodel.validation.PARAME
 
 from __future__ import annotations
 
-import math
 from typing import Annotated, Any
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 
+from app.core.numbers import finite_float
 from app.schemas.inputs import clinical_field
 from app.services.cup import DEFAULTS, MAX_CUP_SAMPLES, CupSettings
 from hipmodel.validation import PARAMETERS
@@ -36,16 +36,19 @@ def _component(v: Any) -> float:
     if isinstance(v, bool) or not isinstance(v, int | float):
         raise ValueError(f"a force component (pelvic frame, % body weight) must be a "
                          f"number {rng}")
-    if not math.isfinite(v) or not -MAX_FORCE_PBW <= v <= MAX_FORCE_PBW:
+    f = finite_float(v)
+    if f is None or not -MAX_FORCE_PBW <= f <= MAX_FORCE_PBW:
+        given = f"{f!r}" if f is not None else "a number beyond that"
         raise ValueError(f"a force component (pelvic frame, % body weight) must be {rng}; "
-                         f"{v!r} was given")
-    return float(v)
+                         f"{given} was given")
+    return f
 
 
 def _time(v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+    f = finite_float(v)
+    if f is None:
         raise ValueError("a time (s or % of the cycle) must be a finite number")
-    return float(v)
+    return f
 
 
 Component = Annotated[float, BeforeValidator(_component),

@@ -7,11 +7,11 @@ the field, its unit and the allowed range.
 
 from __future__ import annotations
 
-import math
 from typing import Annotated, Any
 
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field
 
+from app.core.numbers import finite_float
 from hipmodel.validation import PARAMETERS
 
 __all__ = ["NecrosisInput", "HipInputs", "ForceInputs", "clinical_field"]
@@ -28,9 +28,10 @@ def _number(name: str):
             given = "true/false" if isinstance(v, bool) else (
                 "text" if isinstance(v, str) else type(v).__name__)
             raise ValueError(f"{p.name} ({p.label}) must be a number {rng}; {given} was given")
-        if not math.isfinite(v):
+        f = finite_float(v)  # also an integer of 400 digits (no float holds it)
+        if f is None:
             raise ValueError(f"{p.name} ({p.label}) must be a finite number {rng}")
-        return float(v)
+        return f
 
     return check
 

@@ -37,6 +37,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.core.csvsafe import csv_uncell
+from app.core.jsonbody import JsonTooDeep, loads_bounded
 from app.models import Analysis, Patient, User, utcnow
 from app.schemas.inputs import HipInputs
 from app.services import audit
@@ -205,12 +206,12 @@ def _no_constant(name: str) -> Any:
 def _load_json(data: bytes) -> Any:
     text = _text(data)
     try:
-        return json.loads(text, parse_float=_finite, parse_constant=_no_constant)
+        return loads_bounded(text, parse_float=_finite, parse_constant=_no_constant)
     except json.JSONDecodeError as exc:
         raise _reject([], f"the file is not valid JSON (truncated or damaged?): {exc.msg} "
                           f"at line {exc.lineno}, column {exc.colno}", "json_invalid") from None
-    except RecursionError:
-        raise _reject([], "the file is nested too deeply", "json_invalid") from None
+    except JsonTooDeep as exc:
+        raise _reject([], f"the file is {exc}", "json_invalid") from None
     except ValueError as exc:  # NaN, Infinity, 1e999, an integer of 5000 digits
         raise _reject([], f"the file is not valid JSON: {exc}", "json_invalid") from None
 

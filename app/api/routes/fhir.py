@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import json
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Path, Request
@@ -12,6 +11,7 @@ from fastapi.responses import JSONResponse
 from app.api.deps import CurrentUser, SessionDep
 from app.api.errors import responses
 from app.core.db import get_database
+from app.core.jsonbody import JsonTooDeep, loads_bounded
 from app.services import analyses as analyses_service
 from app.services import audit, fhir, reports
 from app.services.errors import DomainError
@@ -78,7 +78,10 @@ async def import_fhir(request: Request, user: CurrentUser, session: SessionDep) 
     radiograph parameters, compute and store the analysis — all or nothing."""
     raw = await request.body()
     try:
-        body = json.loads(raw)
+        body = loads_bounded(raw)
+    except JsonTooDeep as exc:
+        return _fhir(fhir.operation_outcome([("", f"the body is refused: {exc}")],
+                                            code="structure"), 422)
     except (ValueError, UnicodeDecodeError) as exc:
         return _fhir(fhir.operation_outcome([("", f"the body is not JSON: {exc}")],
                                             code="structure"), 422)

@@ -5,12 +5,12 @@ DiagnosticReport with the reading and the PDF."""
 from __future__ import annotations
 
 import base64
-import math
 import uuid
 from typing import Any
 
 from sqlalchemy.orm import Session
 
+from app.core.numbers import finite_float
 from app.models import Analysis, Patient, User
 from app.services import analyses as analyses_service
 from app.services.fhir.codes import (
@@ -43,9 +43,7 @@ def _qty(value: float, unit: str) -> dict[str, Any]:
 
 
 def _num(v: Any) -> float | None:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        return None
-    return float(v)
+    return finite_float(v)
 
 
 def _uuid(kind: str, base_url: str, rid: int) -> str:
