@@ -241,6 +241,10 @@ def _bad(valid: dict[str, Any]) -> list[tuple[dict[str, Any], str, str]]:
     cases.append((b, f"Bundle.entry[1].resource.component[{i}].valueQuantity.value",
                   "femoral head radius"))
     b = copy.deepcopy(valid)
+    b["entry"][1]["resource"]["component"][i]["valueQuantity"]["value"] = 10**400
+    cases.append((b, f"Bundle.entry[1].resource.component[{i}].valueQuantity.value",
+                  "finite number"))  # no float holds 400 digits: a 422, not a 500
+    b = copy.deepcopy(valid)
     obs = b["entry"][1]["resource"]
     obs["component"][i]["valueQuantity"]["code"] = "cm"
     cases.append((b, f"Bundle.entry[1].resource.component[{i}].valueQuantity", "mm"))

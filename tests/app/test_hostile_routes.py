@@ -29,7 +29,7 @@ _RAW_1E309 = "__raw_1e309__"
 HOSTILE_VALUES: list[Any] = [
     float("nan"), float("inf"), float("-inf"), _RAW_1E309, f"{MARK}\x00mrn",
     f"{MARK}\ud800mrn", f"{MARK}\udfffname", 2**64, -(2**63) - 1, True, [MARK], {MARK: 1},
-    None, "",
+    None, "", 10**400, -(10**400),  # no float holds an integer of 400 digits
 ]
 #: Values of a path id (all must be 404 or 422).
 HOSTILE_IDS = ["2147483648", "9223372036854775808", "99999999999999999999999999", "0",
@@ -96,6 +96,7 @@ def _bodies(op: dict[str, Any], doc: dict[str, Any]) -> Iterator[tuple[str, byte
             yield "application/json", _json({**base, name: {**base[name], inner: "\x00"}})
     yield "application/json", b'{"identifier": "' + MARK.encode() + b'\xff\xfe"}'
     yield "application/json", b"{" * 5000
+    yield "application/json", b"[" * 5000 + b"]" * 5000  # valid JSON, nested 5,000 deep
 
 
 def _local_port(r: httpx.Response) -> int:
@@ -207,6 +208,51 @@ def test_chunked_large_body_is_413_after_the_limit(live_server: LiveServer) -> N
     data, sent = _raw_request(live_server.port, head, iter([chunk] * 800))
     assert data.startswith(b"HTTP/1.1 413"), data[:200]
     assert sent < 10 * 2**20
+
+
+@pytest.mark.parametrize("path", ["/api/v1/patients", "/api/v1/analyses/import",
+                                  "/api/v1/fhir"])
+def test_chunked_large_body_with_idempotency_key_is_413(live_server: LiveServer,
+                                                        path: str) -> None:
+    """The 413 holds when a middleware outside the routes (Idempotency-Key) reads the
+    body, and the key is not spent: the same key then runs a normal request."""
+    key = live_server.keys["clinician"]
+    idem = f"big-{path.strip('/').replace('/', '-')}"
+    head = (f"POST {path} HTTP/1.1\r\nHost: x\r\nX-API-Key: {key}\r\n"
+            f"Idempotency-Key: {idem}\r\n"
+            "Content-Type: application/json\r\nTransfer-Encoding: chunked\r\n\r\n")
+    piece = b" " * 65536
+    chunk = f"{len(piece):x}\r\n".encode() + piece + b"\r\n"
+    data, sent = _raw_request(live_server.port, head, iter([chunk] * 160))  # 10 MiB
+    assert data.startswith(b"HTTP/1.1 413"), data[:300]
+    assert sent < 8 * 2**20
+    with live_server.api() as c:
+        if path == "/api/v1/patients":
+            r = c.post(path, json={"identifier": f"{MARK}-idem"},
+                       headers={"Idempotency-Key": idem})
+            assert r.status_code == 201, r.text[:300]
+        assert c.get("/api/v1/analyses", params={"limit": 1}).status_code == 200
+    assert "HTTPException" not in live_server.log()
+
+
+def test_number_of_400_digits_is_422_naming_the_field(live_server: LiveServer) -> None:
+    body = json.dumps({**HIP_A, "r_mm": 0}).replace('"r_mm": 0', '"r_mm": ' + "9" * 400)
+    with live_server.api() as c:
+        for path in ("/api/v1/compute", "/api/v1/analyses"):
+            r = c.post(path, content=body, headers={"Content-Type": "application/json"})
+            assert r.status_code == 422, (path, r.text[:300])
+            err = r.json()["detail"][0]
+            assert err["loc"][-1] == "r_mm" and "finite number" in err["msg"]
+            assert "input" not in err  # 400 digits are not echoed
+
+
+def test_deeply_nested_fhir_body_is_4xx(live_server: LiveServer) -> None:
+    with live_server.api() as c:
+        for body in (b"[" * 5000 + b"]" * 5000, b'{"a":' * 5000 + b"1" + b"}" * 5000):
+            r = c.post("/api/v1/fhir", content=body,
+                       headers={"Content-Type": "application/fhir+json"})
+            assert r.status_code == 422, r.text[:300]
+            assert "nested deeper than 64 levels" in r.text
 
 
 def test_upload_routes_keep_their_larger_limits(live_server: LiveServer) -> None:
