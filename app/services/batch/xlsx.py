@@ -46,7 +46,6 @@ MAX_SHARED_STRINGS = 500_000
 #: ~164 kB of escaped UTF-8): bounds what expat must buffer for one token.
 _MAX_RUN = 1024 * 1024
 _CHUNK = 64 * 1024
-_CELL_REF = re.compile(r"^([A-Z]{1,3})\d*$")
 # Built-in number formats that show a date or a time (ECMA-376 §18.8.30).
 _DATE_FORMATS = frozenset({14, 15, 16, 17, 18, 19, 20, 21, 22, 45, 46, 47})
 _DATE_CODE = re.compile(r"[dmyhs]")
@@ -139,8 +138,8 @@ class _Text:
 
 
 def _parser(start: Callable[[str, dict[str, str]], None], end: Callable[[str], None],
-            text: Callable[[str], None]) -> Any:
-    p = expat.ParserCreate(namespace_separator=" ")
+            text: Callable[[str], None], *, namespaces: bool = True) -> Any:
+    p = expat.ParserCreate(namespace_separator=" ") if namespaces else expat.ParserCreate()
     p.StartElementHandler = start
     p.EndElementHandler = end
     p.CharacterDataHandler = text
@@ -245,18 +244,28 @@ def _first_sheet(zf: zipfile.ZipFile, names: set[str]) -> tuple[str, bool]:
     return sheets[0], date1904["on"]
 
 
+_COLUMNS: dict[str, int] = {}
+
+
 def _column_index(ref: str | None, fallback: int) -> int:
-    m = _CELL_REF.match(ref or "")
-    if not m:
+    """The 0-based column of a cell reference (``"AB12"`` → 27), else ``fallback``."""
+    letters = (ref or "").rstrip("0123456789")
+    n = _COLUMNS.get(letters)
+    if n is not None:
+        return n
+    if not letters or len(letters) > 3 or not letters.isascii() or not letters.isupper():
         return fallback
     n = 0
-    for ch in m.group(1):
+    for ch in letters:
         n = n * 26 + ord(ch) - 64
+    _COLUMNS[letters] = n - 1
     return n - 1
 
 
 class _Sheet:
-    """Expat handlers turning ``<row>``/``<c>`` elements into rows of cell values."""
+    """Expat handlers turning ``<row>``/``<c>`` elements into rows of cell values (a
+    parser without namespace processing: a prefix such as ``x:`` is cut off; the
+    handlers run once per element of up to 2,000,000 cells, hence kept lean)."""
 
     def __init__(self, shared: list[str], dates: list[bool], date1904: bool) -> None:
         self.shared, self.dates = shared, dates
@@ -265,43 +274,52 @@ class _Sheet:
         self.row: list[Any] | None = None
         self.row_number = 0
         self.cells = 0
-        self.cell: dict[str, Any] | None = None
-        self.text = _Text()
+        self.in_cell = False
+        self.col, self.kind = 0, "n"
+        self.style: str | None = None
+        self.parts: list[str] = []
+        self.size = 0
         self.collect = False
         self.inline = False
 
     def start(self, tag: str, attrs: dict[str, str]) -> None:
-        t = _local(tag)
-        if t == "row":
-            r = _attr(attrs, "r") or ""
-            self.row_number = int(r) if r.isdigit() and len(r) < 9 else self.row_number + 1
-            self.row = []
-        elif t == "c" and self.row is not None:
-            col = _column_index(_attr(attrs, "r"), len(self.row))
+        t = tag[tag.find(":") + 1:]
+        if t == "c":
+            if self.row is None:
+                return
+            col = _column_index(attrs.get("r"), len(self.row))
             if col >= MAX_COLUMNS:
                 raise BatchFileError(f"the sheet has more than {MAX_COLUMNS:,} columns")
-            self.cell = {"col": col, "t": _attr(attrs, "t") or "n", "s": _attr(attrs, "s")}
-        elif self.cell is not None and t == "v":
-            self.collect, self.inline = True, False
-        elif self.cell is not None and t == "is":
-            self.inline = True
-        elif self.cell is not None and t == "t" and self.inline:
-            self.collect = True
+            self.in_cell, self.col = True, col
+            self.kind, self.style = attrs.get("t") or "n", attrs.get("s")
+        elif t == "v":
+            self.collect, self.inline = self.in_cell, False
+        elif t == "row":
+            r = attrs.get("r") or ""
+            self.row_number = int(r) if r.isdigit() and len(r) < 9 else self.row_number + 1
+            self.row = []
+        elif t == "is":
+            self.inline = self.in_cell
+        elif t == "t":
+            self.collect = self.inline
         elif t in ("rPh", "f"):
             self.collect = False
 
     def end(self, tag: str) -> None:
-        t = _local(tag)
-        if t in ("v", "t"):
+        t = tag[tag.find(":") + 1:]
+        if t == "c":
+            if self.in_cell and self.row is not None:
+                raw = "".join(self.parts)
+                self.parts, self.size = [], 0
+                value = self._value(self.kind, self.style, raw)
+                if value is not None:
+                    row, col = self.row, self.col
+                    if col >= len(row):
+                        row.extend([None] * (col + 1 - len(row)))
+                    row[col] = value
+            self.in_cell = self.collect = self.inline = False
+        elif t in ("v", "t"):
             self.collect = False
-        elif t == "c" and self.cell is not None and self.row is not None:
-            value = self._value(self.cell, self.text.take())
-            col = self.cell["col"]
-            if value is not None:
-                if col >= len(self.row):
-                    self.row.extend([None] * (col + 1 - len(self.row)))
-                self.row[col] = value
-            self.cell = None
         elif t == "row" and self.row is not None:
             if self.row:
                 self.cells += len(self.row)
@@ -316,10 +334,13 @@ class _Sheet:
 
     def data(self, data: str) -> None:
         if self.collect:
-            self.text.add(data)
+            self.size += len(data)
+            if self.size > MAX_CELL_CHARS:
+                raise BatchFileError(f"a cell of the XLSX sheet is longer than "
+                                     f"{MAX_CELL_CHARS:,} characters (Excel's own limit)")
+            self.parts.append(data)
 
-    def _value(self, cell: dict[str, Any], raw: str) -> Any:
-        kind = cell["t"]
+    def _value(self, kind: str, s: str | None, raw: str) -> Any:
         if kind == "s":
             i = int(raw) if raw.strip().isdigit() and len(raw) < 12 else -1
             return self.shared[i] if 0 <= i < len(self.shared) else None
@@ -333,7 +354,6 @@ class _Sheet:
             v = float(raw)
         except ValueError:
             return raw
-        s = cell["s"]
         if s is not None and s.isdigit() and len(s) < 6 and int(s) < len(self.dates) \
                 and self.dates[int(s)] and 0 <= v < 2_958_466:
             return self.epoch + timedelta(milliseconds=round(v * 86_400_000))
@@ -364,5 +384,6 @@ def iter_xlsx_rows(data: bytes) -> Iterator[tuple[int, list[Any]]]:
         handler = _Sheet(shared, dates, date1904)
         # Rows are kept as they come: the table needs them all; the bounds above keep
         # them to at most MAX_CELLS short cells.
-        _feed(zf, sheet, _parser(handler.start, handler.end, handler.data))
+        _feed(zf, sheet, _parser(handler.start, handler.end, handler.data,
+                                 namespaces=False))
     yield from handler.rows
