@@ -263,3 +263,26 @@ def test_parsers_are_linear_in_their_input() -> None:
     }
     ratios = {name: _ratio(make, parse, size) for name, (make, parse, size) in cases.items()}
     assert all(r < 3 for r in ratios.values()), ratios
+
+
+# ------------------------------------------------------------- in-process bounds
+
+
+def test_xlsx_rows_are_counted_while_streaming(tmp_path: Path, cli_baseline: int) -> None:
+    """A sheet of 300,000 rows is refused at row 100,001, before the rest is read."""
+    from tests.app.upload_bombs import xlsx_rows
+
+    path = xlsx_rows(tmp_path / "rows.xlsx", 300_000)
+    code, err, peak = _cli_peak("batch", str(path), "-o", str(tmp_path / "out.csv"),
+                                "--no-progress")
+    assert code == 2 and "more than 100,000 data rows" in err, err
+    assert peak - cli_baseline < GROWTH, (peak, cli_baseline)
+
+
+def test_xlsx_of_too_many_parts_is_refused_from_its_directory(tmp_path: Path) -> None:
+    from app.services.batch import BatchFileError, read_table
+    from tests.app.upload_bombs import xlsx_many_parts
+
+    data = xlsx_many_parts(tmp_path / "parts.xlsx", 1200).read_bytes()
+    with pytest.raises(BatchFileError, match="at most 1,000 are read"):
+        read_table(data, "parts.xlsx")

@@ -60,3 +60,31 @@ def wide_csv(columns: int) -> bytes:
     """A CSV whose header has ``columns`` distinct names, then one data row."""
     header = ",".join([*REQUIRED, *(f"extra_{i}" for i in range(columns - len(REQUIRED)))])
     return (header + "\n" + ",".join(["1"] * len(REQUIRED)) + "\n").encode()
+
+
+def xlsx_rows(path: Path, rows: int) -> Path:
+    """An XLSX of the required header and ``rows`` data rows of numbers (raw XML, fast)."""
+    letters = "ABCDEFGHIJ"
+    header = "".join(_inline(f"{letters[i]}1", n) for i, n in enumerate(REQUIRED))
+    row = "".join(f"<c><v>{v}</v></c>" for v in (199.1, 60.9, 143.1, 60.6, 17.4, 22.5, 32))
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, text in _PARTS.items():
+            zf.writestr(name, text)
+        with zf.open("xl/worksheets/sheet1.xml", "w", force_zip64=True) as fh:
+            fh.write(f'<?xml version="1.0" encoding="UTF-8"?><worksheet xmlns="{_NS}">'
+                     f'<sheetData><row r="1">{header}</row>'.encode())
+            block = (f"<row>{row}</row>" * 1000).encode()
+            for _ in range(rows // 1000):
+                fh.write(block)
+            fh.write(b"</sheetData></worksheet>")
+    return path
+
+
+def xlsx_many_parts(path: Path, parts: int) -> Path:
+    """A ZIP with the parts of a workbook and ``parts`` more empty files."""
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, text in _PARTS.items():
+            zf.writestr(name, text)
+        for i in range(parts):
+            zf.writestr(f"xl/media/empty{i}.bin", b"")
+    return path
