@@ -286,3 +286,25 @@ def test_xlsx_of_too_many_parts_is_refused_from_its_directory(tmp_path: Path) ->
     data = xlsx_many_parts(tmp_path / "parts.xlsx", 1200).read_bytes()
     with pytest.raises(BatchFileError, match="at most 1,000 are read"):
         read_table(data, "parts.xlsx")
+
+
+def test_kept_runs_are_bounded_by_bytes() -> None:
+    """Runs are kept for their downloads up to KEEP_BYTES together (a single larger run
+    alone), not only up to KEEP_RUNS."""
+    from app.services.batch import read_table, run_batch
+    from app.web import batch as page
+
+    run = run_batch(read_table((",".join(REQUIRED) + f"\n{_HIP}\n").encode()))
+    assert 0 < page._run_bytes(run) < 10_000
+    half = page.KEEP_BYTES // 2 + 1
+    with page._LOCK:
+        page._RUNS.clear()
+    tokens = [page._keep(page._Kept(1, time.monotonic(), "a.csv", run, {}, {}, half))
+              for _ in range(3)]
+    with page._LOCK:
+        assert list(page._RUNS) == tokens[2:]  # two halves are more than the budget
+    big = page._keep(page._Kept(1, time.monotonic(), "b.csv", run, {}, {},
+                                2 * page.KEEP_BYTES))
+    with page._LOCK:
+        assert list(page._RUNS) == [big]
+        page._RUNS.clear()
