@@ -10,6 +10,7 @@ parser, about 4 for a quadratic one).
 from __future__ import annotations
 
 import argparse
+import gc
 import io
 import os
 import resource
@@ -30,12 +31,15 @@ _HIP = "199.1,60.9,143.1,60.6,17.4,22.5,32"
 def _best(parse: Callable[[Any], Any], x: Any, repeat: int) -> float:
     best = float("inf")
     for _ in range(repeat):
+        gc.collect()
+        gc.disable()  # a full collection costs the whole heap, not the parser's work
         t = time.perf_counter()
         try:
             parse(x)
         except Exception:  # noqa: BLE001 - a refusal is measured like a result
             pass
         best = min(best, time.perf_counter() - t)
+        gc.enable()
     return best
 
 

@@ -188,11 +188,20 @@ def test_activity_and_cup_field_over_the_csv_limit_is_422(server: LiveServer,
 
 
 def _best(f: Callable[[], Any], n: int = 5) -> float:
+    """Best of ``n`` runs, the garbage collector paused (its full passes cost the size of
+    the whole heap, which would blur the parser's own growth)."""
+    import gc
+
     best = float("inf")
     for _ in range(n):
-        t = time.perf_counter()
-        f()
-        best = min(best, time.perf_counter() - t)
+        gc.collect()
+        gc.disable()
+        try:
+            t = time.perf_counter()
+            f()
+            best = min(best, time.perf_counter() - t)
+        finally:
+            gc.enable()
     return best
 
 
