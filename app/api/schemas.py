@@ -196,6 +196,8 @@ class Provenance(_Open):
     original_created_at: str | None = None
     original_created_by: str | None = None
     original_model_version: str = Field(description="model version of the file's results")
+    original_superseded_by: int | None = Field(
+        None, description="id of the analysis that superseded it in the source archive")
     tolerance: dict[str, float] = Field(
         description="relative (and, near zero, absolute) tolerance of the comparison")
     n_differences: int = Field(description="number of quantities that differ")
@@ -210,6 +212,9 @@ class AnalysisPublic(BaseModel):
     previous_id: int | None = Field(None, description="the analysis this one corrects")
     superseded_by: int | None = Field(
         None, description="the analysis that corrects this one (null while current)")
+    superseded_in_source: bool = Field(
+        False, description="imported from an archive in which it was already superseded: "
+                           "never current here")
     created_at: datetime
     created_by: str | None = Field(description="username of the author")
     model_version: str

@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import TYPE_CHECKING, Any
 
-from sqlalchemy import JSON, ForeignKey, String, func, select
+from sqlalchemy import JSON, Boolean, ForeignKey, Index, String, false, func, select
 from sqlalchemy.orm import Mapped, aliased, column_property, mapped_column, relationship
 
 from app.models.base import Base, UTCDateTime, utcnow
@@ -23,9 +23,14 @@ class Analysis(Base):
     object of :func:`app.services.compute.compute`. ``provenance`` is set on analyses
     imported from a saved file (:mod:`app.services.archive`): the original id, date and
     model version, and the quantities whose recomputed values differ from the file's.
+    ``import_key`` recognises the same saved analysis imported again for the same patient
+    (unique per patient); ``superseded_in_source`` marks an imported analysis that was
+    already superseded where it was saved (never current here).
     """
 
     __tablename__ = "analyses"
+    __table_args__ = (Index("uq_analyses_patient_import_key", "patient_id", "import_key",
+                            unique=True),)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     patient_id: Mapped[int | None] = mapped_column(
@@ -39,12 +44,22 @@ class Analysis(Base):
     previous_id: Mapped[int | None] = mapped_column(
         ForeignKey("analyses.id"), index=True, default=None)
     provenance: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
+    #: SHA-256 (hex) of the source analysis id, its created time and its inputs
+    #: (:func:`app.services.archive.import_key`); None for analyses made here.
+    import_key: Mapped[str | None] = mapped_column(String(64), default=None)
+    superseded_in_source: Mapped[bool] = mapped_column(Boolean, default=False,
+                                                       server_default=false())
 
     author: Mapped[User] = relationship(foreign_keys=[created_by], lazy="joined")
     if TYPE_CHECKING:
         #: Id of the first analysis that corrects this one (None while it is current);
         #: a read-only column computed by the query (mapped below the class).
         superseded_by: Mapped[int | None]
+
+    @property
+    def is_current(self) -> bool:
+        """Neither corrected here nor superseded in the archive it was imported from."""
+        return self.superseded_by is None and not self.superseded_in_source
 
 
 class Correction(Base):

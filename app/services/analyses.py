@@ -14,7 +14,18 @@ from __future__ import annotations
 from functools import cache
 from typing import Any, cast
 
-from sqlalchemy import Executable, Select, Table, bindparam, exists, func, insert, select
+from sqlalchemy import (
+    ColumnElement,
+    Executable,
+    Select,
+    Table,
+    bindparam,
+    exists,
+    func,
+    insert,
+    not_,
+    select,
+)
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, make_transient_to_detached
 from sqlalchemy.orm.instrumentation import manager_of_class
@@ -222,7 +233,8 @@ def _insert_new(session: Session, inputs: HipInputs, user: User, patient_id: int
     # and its dict filled), without the attribute events of the constructor.
     a: Analysis = manager_of_class(Analysis).new_instance()
     a.__dict__.update({k: v for k, v in params.items() if k in _COLUMNS}, id=new_id,
-                      previous_id=None, provenance=None,
+                      previous_id=None, provenance=None, import_key=None,
+                      superseded_in_source=False,
                       superseded_by=None,  # nothing corrects a new record yet
                       author=user)
     make_transient_to_detached(a)  # every column loaded, nothing pending
@@ -236,13 +248,19 @@ def _check_patient(session: Session, patient_id: int, user: User) -> None:
         raise Conflict("the patient record is deleted; restore it before adding analyses")
 
 
+def _current() -> ColumnElement[bool]:
+    # Current: nothing here corrects it, and it was not superseded in the archive it was
+    # imported from (:attr:`Analysis.is_current` in SQL).
+    return Analysis.superseded_by.is_(None) & not_(Analysis.superseded_in_source)
+
+
 def _page(session: Session, stmt: Select[Analysis], limit: int, offset: int,
           current_only: bool, descending: bool = True) -> tuple[list[Analysis], int]:
     # Current analyses first (newest first), then the superseded ones.
     if current_only:
-        stmt = stmt.where(Analysis.superseded_by.is_(None))
+        stmt = stmt.where(_current())
     total = session.scalar(select(func.count()).select_from(stmt.subquery())) or 0
-    order = (Analysis.superseded_by.is_not(None),
+    order = (not_(_current()),
              Analysis.id.desc() if descending else Analysis.id.asc())
     rows = session.scalars(stmt.order_by(*order).limit(limit).offset(offset))
     return list(rows), int(total)
@@ -303,7 +321,7 @@ def _page_by_identifier(session: Session, stmt: Select[Analysis], limit: int, of
                         current_only: bool,
                         descending: bool) -> tuple[list[Analysis], int]:
     if current_only:
-        stmt = stmt.where(Analysis.superseded_by.is_(None))
+        stmt = stmt.where(_current())
     total = session.scalar(select(func.count()).select_from(stmt.subquery())) or 0
     ident = Patient.identifier.desc() if descending else Patient.identifier.asc()
     # Without a patient there is no identifier: such analyses come last either way.
@@ -317,7 +335,7 @@ def _page_by_reading(session: Session, stmt: Select[Analysis], limit: int, offse
     # The reading shown may be re-derived from the stored numbers (older records), so it
     # is not a column: rank every visible analysis here, then load one page of them.
     if current_only:
-        stmt = stmt.where(Analysis.superseded_by.is_(None))
+        stmt = stmt.where(_current())
     ids = stmt.with_only_columns(Analysis.id, Analysis.inputs, Analysis.results)
     ranked = []
     for aid, inputs, results in session.execute(ids):
@@ -355,7 +373,9 @@ def history(session: Session, a: Analysis, user: User) -> list[Analysis]:
 
 def analysis_public(a: Analysis) -> dict[str, Any]:
     """The stored analysis as the API returns it and ``export.json`` saves it: the record,
-    ``superseded_by`` (id of the analysis that corrects it, or None), the results with
+    ``superseded_by`` (id of the analysis that corrects it, or None),
+    ``superseded_in_source`` (imported from an archive where it was superseded), the
+    results with
     the current reading, the ``summary`` of the patient's state and the ``provenance`` of
     an imported analysis (None otherwise)."""
     results = current_results(a.inputs, a.results)
@@ -364,6 +384,7 @@ def analysis_public(a: Analysis) -> dict[str, Any]:
         "patient_id": a.patient_id,
         "previous_id": a.previous_id,
         "superseded_by": a.superseded_by,
+        "superseded_in_source": bool(a.superseded_in_source),
         "created_at": a.created_at.isoformat(),
         "created_by": a.author.username if a.author is not None else None,
         "model_version": a.model_version,

@@ -27,13 +27,12 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
-from collections.abc import Iterator
 from datetime import datetime
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from app.core.csvsafe import csv_uncell
@@ -41,6 +40,14 @@ from app.models import Analysis, Patient, User, utcnow
 from app.schemas.inputs import HipInputs
 from app.services import audit
 from app.services.analyses import analysis_public, create_analysis
+from app.services.archive_diff import ABS_TOL, REL_TOL, differences, finite, quoted
+from app.services.archive_history import (
+    AlreadyImported,
+    check_same_patient,
+    find_imported,
+    import_key,
+    same_identifier,
+)
 from app.services.errors import DomainError, Forbidden, InvalidInput
 from app.services.patients import (
     PatientData,
@@ -73,13 +80,8 @@ FORMAT_ANALYSIS = "hipstress.analysis/1"
 FORMAT_PATIENT = "hipstress.patient/1"
 #: Largest file accepted (a patient with a few hundred analyses fits easily).
 MAX_FILE_BYTES = 2 * 1024 * 1024
-#: A recomputed value differs from the file's when it is not within this relative
-#: tolerance (or, for values near zero, the absolute one): far above the round-off of
-#: the same model on another machine, far below any change a clinician could notice.
-REL_TOL = 1e-9
-ABS_TOL = 1e-12
 _MAX_LISTED = 200  # differences kept per analysis (a foreign file could have thousands)
-_MAX_TEXT = 200  # characters of a text value quoted in a difference
+_MAX_QUOTED = 200  # characters of an offending input quoted in an error
 _MAX_DEPTH = 32  # nesting of a file's results (ours is 5 deep)
 _MAX_ANALYSES = 2000
 
@@ -136,6 +138,8 @@ class SavedAnalysis(BaseModel):
     format: str | None = None
     id: int | None = Field(None, ge=1, le=2**63 - 1)
     previous_id: int | None = Field(None, ge=1, le=2**63 - 1)
+    superseded_by: int | None = Field(None, ge=1, le=2**63 - 1)
+    superseded_in_source: bool = False
     created_at: datetime | None = None
     created_by: str | None = Field(None, max_length=200)
     model_version: str = Field(min_length=1, max_length=64)
@@ -175,8 +179,8 @@ def _validation_errors(exc: ValidationError, prefix: list[str | int]) -> FileRej
             "type": str(e["type"]),
         }
         inp = e.get("input")
-        if isinstance(inp, int | float | bool) or isinstance(inp, str) and len(inp) <= _MAX_TEXT:
-            item["input"] = _quoted(inp)
+        if isinstance(inp, int | float | bool) or isinstance(inp, str) and len(inp) <= _MAX_QUOTED:
+            item["input"] = quoted(inp)
         errors.append(item)
     return FileRejected(errors)
 
@@ -191,13 +195,6 @@ def _text(data: bytes) -> str:
                           "expected)", "unicode_decode") from None
 
 
-def _finite(text: str) -> float:
-    v = float(text)
-    if not math.isfinite(v):
-        raise ValueError(f"number out of range: {text[:40]}")
-    return v
-
-
 def _no_constant(name: str) -> Any:
     raise ValueError(f"{name} is not a number JSON allows")
 
@@ -205,7 +202,7 @@ def _no_constant(name: str) -> Any:
 def _load_json(data: bytes) -> Any:
     text = _text(data)
     try:
-        return json.loads(text, parse_float=_finite, parse_constant=_no_constant)
+        return json.loads(text, parse_float=finite, parse_constant=_no_constant)
     except json.JSONDecodeError as exc:
         raise _reject([], f"the file is not valid JSON (truncated or damaged?): {exc.msg} "
                           f"at line {exc.lineno}, column {exc.colno}", "json_invalid") from None
@@ -259,7 +256,7 @@ def _numbers(node: dict[str, Any]) -> dict[str, Any]:
             out[k] = _numbers(v)
             continue
         try:
-            out[k] = _finite(v) if isinstance(v, str) else v
+            out[k] = finite(v) if isinstance(v, str) else v
         except ValueError:
             out[k] = v
     return out
@@ -390,85 +387,6 @@ def patient_file(session: Session, patient_id: int, user: User, *,
     return out
 
 
-# --- comparing results ---------------------------------------------------------------
-
-def _leaves(obj: Any, prefix: str) -> Iterator[tuple[str, Any]]:
-    # The keys of exports.flatten (the CSV's), so JSON and CSV files compare alike.
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            yield from _leaves(v, f"{prefix}.{k}")
-    elif isinstance(obj, list):
-        for i, v in enumerate(obj):
-            yield from _leaves(v, f"{prefix}.{i}")
-    else:
-        yield prefix, obj
-
-
-def _as_csv_value(v: Any) -> Any:
-    """A value as the CSV gives it back: text turned into None, bool or float."""
-    if v is None or isinstance(v, bool):
-        return v
-    text = repr(v) if isinstance(v, float) else str(v)
-    if text == "":
-        return None
-    if text in ("True", "False"):
-        return text == "True"
-    try:
-        return _finite(text)
-    except (ValueError, OverflowError):
-        return text
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool)
-
-
-def _same(old: Any, new: Any) -> bool:
-    if _is_number(old) and _is_number(new):
-        try:
-            return math.isclose(float(old), float(new), rel_tol=REL_TOL, abs_tol=ABS_TOL)
-        except OverflowError:  # an integer too large for a float
-            return bool(old == new)
-    return type(old) is type(new) and bool(old == new)
-
-
-def _quoted(v: Any) -> Any:
-    if isinstance(v, str) and len(v) > _MAX_TEXT:
-        return v[:_MAX_TEXT] + "…"
-    if isinstance(v, int) and not isinstance(v, bool) and abs(v) > 2**63:
-        return str(v)[:_MAX_TEXT]
-    return v
-
-
-def differences(file_results: dict[str, Any], new_results: dict[str, Any], *,
-                from_csv: bool = False) -> list[dict[str, Any]]:
-    """The result quantities whose recomputed value differs from the file's.
-
-    Numbers differ when they are not within :data:`REL_TOL` (relative) or
-    :data:`ABS_TOL` (absolute, near zero); text and truth values when they are not
-    equal; a quantity on one side only is listed with ``None`` on the other.
-    ``results.model_version`` is left out (provenance records it).
-
-    Returns
-    -------
-    list of dict
-        ``{quantity, old, new}`` with dotted names (``results.stress.pmax_bw``), in the
-        order of the recomputed results, then those only in the file.
-    """
-    old = dict(_leaves(file_results, "results"))
-    new = dict(_leaves(new_results, "results"))
-    out = []
-    for key in [*new, *(k for k in old if k not in new)]:
-        if key == "results.model_version":
-            continue
-        o, n = old.get(key), new.get(key)
-        if from_csv:
-            o, n = _as_csv_value(o), _as_csv_value(n)
-        if not _same(o, n):
-            out.append({"quantity": key, "old": _quoted(o), "new": _quoted(n)})
-    return out
-
-
 # --- importing -----------------------------------------------------------------------
 
 def _provenance(saved: SavedAnalysis, fmt: str) -> dict[str, Any]:
@@ -479,12 +397,18 @@ def _provenance(saved: SavedAnalysis, fmt: str) -> dict[str, Any]:
         "original_created_at": saved.created_at.isoformat() if saved.created_at else None,
         "original_created_by": saved.created_by,
         "original_model_version": saved.model_version,
+        "original_superseded_by": saved.superseded_by,
         "tolerance": {"relative": REL_TOL, "absolute": ABS_TOL},
     }
 
 
+def _key(saved: SavedAnalysis) -> str:
+    return import_key(saved.id, saved.created_at, saved.inputs.model_dump(mode="json"))
+
+
 def _store(session: Session, saved: SavedAnalysis, fmt: str, *, user: User,
-           patient_id: int | None, previous_id: int | None, channel: str) -> Analysis:
+           patient_id: int | None, previous_id: int | None, channel: str,
+           superseded_in_source: bool) -> Analysis:
     """Recompute and store one analysis of a file (transaction left open)."""
     a = create_analysis(session, saved.inputs, user=user, patient_id=patient_id,
                         previous_id=previous_id, channel=channel, commit=False)
@@ -492,18 +416,27 @@ def _store(session: Session, saved: SavedAnalysis, fmt: str, *, user: User,
     # Set before the transaction ends: nobody has seen the record yet.
     a.provenance = {**_provenance(saved, fmt), "n_differences": len(diff),
                     "differences": diff[:_MAX_LISTED]}
+    a.import_key = _key(saved)
+    a.superseded_in_source = superseded_in_source
     audit.record(session, user=user, action="analysis.import", entity="analysis",
                  entity_id=a.id, channel=channel)
     return a
+
+
+def _check_block(p: Patient, block: SavedPatient) -> None:
+    check_same_patient(p, name=block.name, sex=block.sex, birth_date=block.birth_date)
 
 
 def _target_patient(session: Session, saved: SavedAnalysis, user: User,
                     into: int | None, channel: str) -> int | None:
     if into is not None:
         p = get_patient_for_user(session, into, user)
-        if saved.patient is not None and saved.patient.identifier != p.identifier:
-            raise _reject(["patient", "identifier"], "the file is of another patient (its "
-                          "identifier differs from this patient's)", "patient_mismatch")
+        if saved.patient is not None:
+            if not same_identifier(saved.patient.identifier, p.identifier):
+                raise _reject(["patient", "identifier"], "the file is of another patient "
+                              "(its identifier differs from this patient's)",
+                              "patient_mismatch")
+            _check_block(p, saved.patient)
         return p.id
     if saved.patient is None:
         return None
@@ -512,6 +445,7 @@ def _target_patient(session: Session, saved: SavedAnalysis, user: User,
                         "file holds a patient record")
     found = find_by_identifier(session, saved.patient.identifier, user)
     if found is not None:
+        _check_block(found, saved.patient)
         return found.id
     data = PatientData.model_validate(saved.patient.model_dump())
     return create_patient(session, data, user=user, channel=channel, commit=False).id
@@ -533,16 +467,41 @@ def import_analysis(session: Session, saved: SavedAnalysis, fmt: str, *, user: U
         patient (created with the file's fields if missing); a file without a block gives
         an analysis without patient.
 
+    Returns
+    -------
+    Analysis
+        Superseded in the source archive (never current) when the file says it was
+        superseded there.
+
     Raises
     ------
+    AlreadyImported
+        The same file (:func:`app.services.archive_history.import_key`) was imported
+        for this patient before (409, naming that analysis).
+    PatientMismatch
+        The block's identifier is a stored patient's, its name, sex or birth date are
+        not (409).
     FileRejected, Forbidden, NotFound, Conflict, hipmodel.ModelDomainError
         Nothing is stored then. Researchers may import files without patient data only.
     """
+    target: int | None = None
     try:
         target = _target_patient(session, saved, user, patient_id, channel)
+        earlier = find_imported(session, _key(saved), patient_id=target, user=user)
+        if earlier is not None:
+            raise AlreadyImported(earlier)
         a = _store(session, saved, fmt, user=user, patient_id=target, previous_id=None,
-                   channel=channel)
+                   channel=channel,
+                   superseded_in_source=saved.superseded_in_source
+                   or saved.superseded_by is not None)
         session.commit()
+    except IntegrityError:
+        # the same file imported concurrently: the unique key refused the second one
+        session.rollback()
+        earlier = find_imported(session, _key(saved), patient_id=target, user=user)
+        if earlier is None:
+            raise
+        raise AlreadyImported(earlier) from None
     except BaseException:
         session.rollback()
         raise
@@ -570,12 +529,17 @@ def import_patient(session: Session, saved: SavedPatientFile, *, user: User,
         stored = []
         order = sorted(range(len(saved.analyses)),
                        key=lambda i: saved.analyses[i].id or 0)
+        # Superseded in the file by an analysis the file holds: linked here; by one it
+        # does not hold: superseded in the source archive.
+        corrected = {a.previous_id for a in saved.analyses}
         for i in order:
             item = saved.analyses[i]
             prev = new_ids[item.previous_id] if item.previous_id is not None else None
             try:
                 a = _store(session, item, "patient", user=user, patient_id=p.id,
-                           previous_id=prev, channel=channel)
+                           previous_id=prev, channel=channel,
+                           superseded_in_source=item.superseded_in_source
+                           or (item.superseded_by is not None and item.id not in corrected))
             except ModelDomainError as exc:
                 raise FileRejected([{"loc": ["body", "analyses", i, "inputs"],
                                      "msg": str(exc),

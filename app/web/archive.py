@@ -21,6 +21,7 @@ from app.models import Patient, User
 from app.services import analyses as analyses_service
 from app.services import archive
 from app.services import patients as patients_service
+from app.services.archive_history import AlreadyImported
 from app.services.errors import DomainError
 from app.web.render import attachment, check_csrf, render
 from hipmodel.validation import ModelDomainError
@@ -34,13 +35,15 @@ _FORM_OVERHEAD = 64 * 1024  # multipart boundaries and the other fields
 
 
 def _patient_page(request: Request, session: Session, user: User, p: Patient,
-                  error: str, status_code: int) -> Response:
-    # The patient page as pages.patient_page renders it, with the upload's error.
+                  error: str, status_code: int, existing: int | None = None) -> Response:
+    # The patient page as pages.patient_page renders it, with the upload's error (and,
+    # for a file imported before, the analysis that import made).
     items, _ = analyses_service.list_patient_analyses(session, p.id, user, limit=500)
-    current = [a for a in items if a.superseded_by is None]
+    current = [a for a in items if a.is_current]
     return render(request, "patient.html", {
         "patient": p, "analyses": current, "show_all": False,
-        "n_superseded": len(items) - len(current), "import_error": error}, status_code)
+        "n_superseded": len(items) - len(current), "import_error": error,
+        "import_existing": existing}, status_code)
 
 
 def _import_into(request: Request, session: Session, user: User, patient_id: int,
@@ -56,6 +59,10 @@ def _import_into(request: Request, session: Session, user: User, patient_id: int
         a = archive.import_analysis(session, saved, kind, user=user, patient_id=p.id)
     except ModelDomainError as exc:
         return _patient_page(request, session, user, p, str(exc), 422)
+    except AlreadyImported as exc:
+        return _patient_page(request, session, user, p,
+                             "this file was already imported for this patient", 409,
+                             existing=exc.analysis_id)
     except DomainError as exc:
         return _patient_page(request, session, user, p, exc.message, exc.status_code)
     return RedirectResponse(f"/analyses/{a.id}", status_code=303)

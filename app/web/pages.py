@@ -267,7 +267,7 @@ def patient_page(request: Request, patient_id: Id, user: PageUser, session: Sess
     items, _ = analyses_service.list_patient_analyses(session, p.id, user, limit=500)
     audit.record_list(session, user=user, action="analysis.list", count=len(items),
                       entity="patient", entity_id=p.id)
-    current = [a for a in items if a.superseded_by is None]
+    current = [a for a in items if a.is_current]
     return render(request, "patient.html", {
         "patient": p, "analyses": items if show_all else current, "show_all": show_all,
         "n_superseded": len(items) - len(current)})

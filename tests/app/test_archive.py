@@ -108,10 +108,12 @@ def test_json_round_trip_into_fresh_database(live_server: LiveServer,
                                                                     **PERSON}
         # stored as read back
         assert c.get(f"/api/v1/analyses/{new['id']}").json()["provenance"] == prov
-    # the same file again: a new analysis of the same (now existing) patient
-    again = _import(fresh_server, text).json()
-    assert again["patient_id"] == new["patient_id"] and again["id"] != new["id"]
-    assert _counts(fresh_server) == (before[0] + 1, before[1] + 2)
+    assert new["superseded_in_source"] is False
+    # the same file again: nothing new, 409 naming the analysis the first import made
+    again = _import(fresh_server, text)
+    assert again.status_code == 409, again.text
+    assert f"#{new['id']}" in again.json()["detail"]
+    assert _counts(fresh_server) == (before[0] + 1, before[1] + 1)
 
 
 def test_csv_round_trip_into_fresh_database(live_server: LiveServer,

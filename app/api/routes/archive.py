@@ -100,8 +100,14 @@ async def import_analysis(request: Request, user: CurrentUser, session: SessionD
     differs beyond a relative tolerance of 1e-9, with the old and new value.
 
     With a ``patient`` block the analysis goes to the patient of that identifier
-    (created if missing; clinicians and administrators only); without one it is stored
-    without patient. Nothing is stored when the file is rejected (422)."""
+    (compared ignoring case and surrounding blanks; created if missing; clinicians and
+    administrators only); without one it is stored without patient. Nothing is stored
+    when the file is rejected (422) or conflicts (409): a file already imported for that
+    patient (the message names the analysis it became), or a patient block whose
+    identifier is a stored patient's but whose name, sex or birth date differ.
+
+    The analysis of a file saved while superseded is imported as superseded
+    (``superseded_in_source``): it never counts as current (``current_only``)."""
     data = await _body(request)
     try:
         saved, kind = await run_in_threadpool(archive.parse_analysis_file, data,
