@@ -37,6 +37,7 @@ from app.web.cup import router as cup_router
 from app.web.help import router as help_router
 from app.web.nomograms import router as nomograms_router
 from app.web.pages import router as pages_router
+from app.web.patient_edit import router as patient_edit_router
 from app.web.render import make_templates
 from app.web.research import router as research_router
 from app.web.site import router as site_router
@@ -181,6 +182,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # ----------------------------------------------------------------------------------
     app.include_router(admin_router)
     app.include_router(pages_router)
+    app.include_router(patient_edit_router)
     app.include_router(research_router)
     app.include_router(archive_pages_router)
     app.include_router(help_router)

@@ -26,6 +26,8 @@ _DESCRIPTIONS: dict[int, tuple[str, Any]] = {
     403: ("Your role does not allow this", ErrorResponse),
     404: ("Not found, or not visible to you", ErrorResponse),
     409: ("Conflicts with an existing record", ErrorResponse),
+    412: ("The record changed since you read it (stale If-Match): read it again",
+          ErrorResponse),
     413: ("The uploaded file is too large (the limit is in the message)", ErrorResponse),
     422: ("Invalid input (field, unit and allowed range), or the hip lies outside the "
           "model's validity (reason and message)", ValidationErrorResponse),

@@ -553,4 +553,6 @@ def import_patient(session: Session, saved: SavedPatientFile, *, user: User,
     except BaseException:
         session.rollback()
         raise
+    for a in stored:  # loaded before its correction was stored
+        session.expire(a, ["superseded_by"])
     return p, stored

@@ -3,7 +3,8 @@
 
 from __future__ import annotations
 
-__all__ = ["DomainError", "NotFound", "Forbidden", "Conflict", "InvalidInput"]
+__all__ = ["DomainError", "NotFound", "Forbidden", "Conflict", "InvalidInput",
+           "PreconditionFailed"]
 
 
 class DomainError(Exception):
@@ -42,3 +43,9 @@ class InvalidInput(DomainError):
     def __init__(self, message: str, field: str | None = None) -> None:
         super().__init__(message)
         self.field = field
+
+
+class PreconditionFailed(DomainError):
+    """The record changed since the client read it (a stale ``If-Match``, → 412)."""
+
+    status_code = 412

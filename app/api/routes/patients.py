@@ -1,10 +1,10 @@
-"""``/api/v1/patients``: create, search and read patients; their analyses."""
+"""``/api/v1/patients``: create, search, read and change patients; their analyses."""
 
 from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Path, Query, Request, status
+from fastapi import APIRouter, Header, Path, Query, Request, Response, status
 
 from app.api.deps import CurrentUser, SessionDep
 from app.api.errors import responses
@@ -12,8 +12,9 @@ from app.api.schemas import AnalysisCreate, AnalysisPublic, Page, PatientPublic
 from app.core.db import get_database
 from app.schemas.text import SafeText
 from app.services import analyses as analyses_service
-from app.services import audit
+from app.services import audit, patient_edit
 from app.services import patients as patients_service
+from app.services.patient_edit import PatientPatch
 from app.services.patients import PatientData
 
 __all__ = ["router"]
@@ -58,15 +59,49 @@ async def search_patients(
     return {"items": items, "total": total, "limit": limit, "offset": offset}
 
 
+_ETAG = {"ETag": {"description": "version of the record: send it as If-Match with "
+                                  "PATCH", "schema": {"type": "string"}}}
+
+
 @router.get("/{patient_id}", response_model=PatientPublic,
-            responses=responses(401, 403, 404, 422), summary="Read a patient")
-async def read_patient(request: Request, patient_id: PatientId, user: CurrentUser,
-                       session: SessionDep) -> Any:
-    """One patient record."""
+            responses={**responses(401, 403, 404, 422),
+                       200: {"description": "The patient record", "headers": _ETAG}},
+            summary="Read a patient")
+async def read_patient(request: Request, response: Response, patient_id: PatientId,
+                       user: CurrentUser, session: SessionDep) -> Any:
+    """One patient record; the ``ETag`` header is its version (for ``PATCH``)."""
     db = get_database(request)
     p = await db.run(patients_service.get_patient_for_user, session, patient_id, user)
     await db.run(audit.record_access, session, user=user, action="patient.read",
                  entity="patient", entity_id=p.id, channel="api")
+    response.headers["ETag"] = patient_edit.etag(p)
+    return p
+
+
+@router.patch("/{patient_id}", response_model=PatientPublic,
+              responses={**responses(401, 403, 404, 409, 412, 422),
+                         200: {"description": "The changed record", "headers": _ETAG}},
+              summary="Change a patient's personal data")
+async def update_patient(
+    request: Request, response: Response, patient_id: PatientId, body: PatientPatch,
+    user: CurrentUser, session: SessionDep,
+    if_match: Annotated[str | None, Header(
+        alias="If-Match", max_length=1000,
+        description="the ETag of GET /api/v1/patients/{id}: refused with 412 when the "
+                    "record changed since")] = None,
+) -> Any:
+    """Change the fields sent (name, sex, birth date, side, notes; the identifier for
+    administrators only, 403 otherwise); a field left out stays, ``null`` clears it.
+    The same rules as for creating a patient apply (422 naming the field). With
+    ``If-Match`` (recommended) the change is refused with 412 when the record changed
+    since it was read. Each changed field is audited as ``patient.update.<field>``
+    (which field, never its value). 409: the new identifier is another patient's, or
+    the record is deleted."""
+    db = get_database(request)
+    await db.run(patient_edit.update_patient, session, patient_id, body, user=user,
+                 if_match=if_match, channel="api")
+    p = await db.run(patients_service.get_patient_for_user, session, patient_id, user)
+    response.headers["ETag"] = patient_edit.etag(p)
     return p
 
 
