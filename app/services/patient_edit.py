@@ -59,8 +59,10 @@ def if_match_ok(header: str | None, current: str) -> bool:
     (no header, ``*``, or a list naming it; a weak ``W/`` prefix is ignored)."""
     if header is None or header.strip() == "*":
         return True
-    tags = [t.strip().removeprefix("W/") for t in header.split(",")]
-    return current in tags
+    # The edit page carries the tag without its quotes (an HTML attribute), so quotes
+    # are not part of the comparison.
+    tags = [t.strip().removeprefix("W/").strip('"') for t in header.split(",")]
+    return current.strip('"') in tags
 
 
 def update_patient(session: Session, patient_id: int, patch: PatientPatch, *, user: User,

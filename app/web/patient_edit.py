@@ -47,7 +47,7 @@ def _page(request: Request, p: Patient, values: dict[str, str], *,
           status_code: int = 200) -> Response:
     return render(request, "patient_edit.html", {
         "patient": p, "values": values, "errors": errors or {},
-        "meanwhile": meanwhile or [], "version": patient_edit.etag(p),
+        "meanwhile": meanwhile or [], "version": patient_edit.etag(p).strip('"'),
         "original": _as_text(patient_edit.snapshot(p))}, status_code)
 
 
