@@ -49,6 +49,7 @@ __all__ = [
     "READING_RANK",
     "analysis_public",
     "history",
+    "current_version",
 ]
 
 
@@ -354,6 +355,19 @@ def patients_of(session: Session, analyses: list[Analysis], user: User) -> dict[
     if not ids or not user.may_see_patients:
         return {}
     return {p.id: p for p in session.scalars(select(Patient).where(Patient.id.in_(ids)))}
+
+
+def current_version(session: Session, a: Analysis, user: User) -> Analysis | None:
+    """The analysis of ``a``'s history that nothing corrects (``a`` itself while it is
+    current); None when a later version is not visible to ``user``."""
+    cur, seen = a, {a.id}
+    while cur.superseded_by is not None and cur.superseded_by not in seen:
+        try:
+            cur = get_analysis_for_user(session, cur.superseded_by, user)
+        except NotFound:
+            return None
+        seen.add(cur.id)
+    return cur
 
 
 def history(session: Session, a: Analysis, user: User) -> list[Analysis]:

@@ -31,7 +31,7 @@ from app.schemas.text import SafeText
 from app.services import analyses as analyses_service
 from app.services import archive, audit, reports
 from app.services import patients as patients_service
-from app.services.errors import DomainError, Forbidden, InvalidInput
+from app.services.errors import Conflict, DomainError, Forbidden, InvalidInput
 from app.services.patients import PatientData
 from app.services.throttle import HashingBusy, Locked
 from app.services.users import authenticate, change_password
@@ -392,8 +392,35 @@ def analysis_new(
     patient = (patients_service.get_patient_for_user(session, patient_id, user)
                if patient_id else None)
     values = _inputs_to_form(previous.inputs) if previous is not None else {}
-    return render(request, "analysis_form.html",
-                  _form_context(user, patient, previous, values, {}))
+    # "Change" on a superseded analysis: its values, as a correction of the current one
+    current = _retarget(session, previous, user) if previous is not None else None
+    ctx = _form_context(user, patient, current or previous, values, {})
+    ctx.update(_retargeted(previous, current, refused=False) if previous and current
+               else _superseded_context(session, previous, user))
+    return render(request, "analysis_form.html", ctx)
+
+
+def _superseded_context(session: Any, previous: Analysis | None,
+                        user: Any) -> dict[str, Any]:
+    """What the form says about the analysis being changed: superseded in its source
+    archive (an imported record), if so."""
+    if previous is None:
+        return {}
+    return {"source_superseded": bool(previous.superseded_in_source)}
+
+
+def _retarget(session: Any, previous: Analysis, user: Any) -> Analysis | None:
+    """The current analysis to correct instead of a superseded ``previous`` (None when
+    ``previous`` is current, or its successor is not visible)."""
+    if previous.superseded_by is None:
+        return None
+    current = analyses_service.current_version(session, previous, user)
+    return current if current is not None and current.id != previous.id else None
+
+
+def _retargeted(old: Analysis, current: Analysis, *, refused: bool) -> dict[str, Any]:
+    return {"superseded_note": {"previous_id": old.id, "by": old.superseded_by},
+            "current": current, "retargeted": refused}
 
 
 @router.post("/analyses/new")
@@ -414,9 +441,9 @@ def analysis_create(request: Request, user: PageUser, session: SessionDep,
     values.update(_patient_form_values(form))
 
     def again(errors: dict[str, str], model_error: str | None = None) -> Response:
-        return render(request, "analysis_form.html",
-                      _form_context(user, patient, previous, values, errors, model_error),
-                      422)
+        ctx = _form_context(user, patient, previous, values, errors, model_error)
+        ctx.update(_superseded_context(session, previous, user))
+        return render(request, "analysis_form.html", ctx, 422)
 
     inputs, errors = parse_analysis_form(form)
     new_patient: PatientData | None = None
@@ -440,10 +467,33 @@ def analysis_create(request: Request, user: PageUser, session: SessionDep,
             patient = patients_service.create_patient(session, new_patient, user=user)
         except DomainError as exc:
             return again({"identifier": exc.message})
-    a = analyses_service.create_analysis(
-        session, inputs, user=user, patient_id=patient.id if patient else None,
-        previous_id=previous.id if previous else None)
+    try:
+        a = analyses_service.create_analysis(
+            session, inputs, user=user, patient_id=patient.id if patient else None,
+            previous_id=previous.id if previous else None)
+    except Conflict as exc:
+        if previous is None:
+            raise
+        return _correction_refused(request, session, user, patient, previous, values, exc)
     return _redirect(f"/analyses/{a.id}")
+
+
+def _correction_refused(request: Request, session: Any, user: Any, patient: Patient | None,
+                        previous: Analysis, values: dict[str, str],
+                        exc: Conflict) -> Response:
+    """The form again (409) with what was typed when the analysis being changed was
+    corrected by someone else (before or meanwhile): it now changes the current
+    analysis, and says so; any other conflict (a deleted patient) is said above it."""
+    session.rollback()
+    session.expire(previous, ["superseded_by"])
+    current = _retarget(session, previous, user)
+    if current is None:
+        ctx = _form_context(user, patient, previous, values, {})
+        ctx["conflict"] = exc.message
+        return render(request, "analysis_form.html", ctx, 409)
+    ctx = _form_context(user, patient, current, values, {})
+    ctx.update(_retargeted(previous, current, refused=True))
+    return render(request, "analysis_form.html", ctx, 409)
 
 
 def _audit_read(session: Any, user: Any, a: Analysis, action: str) -> None:
