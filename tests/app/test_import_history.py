@@ -104,6 +104,8 @@ def test_superseded_file_imports_as_superseded(live_server: LiveServer,
         result = web.get(f"/analyses/{imported['id']}").text
         assert 'id="source-superseded-banner"' in result
         assert "Superseded in the source archive" in result
+        change = web.get(f"/analyses/new?previous_id={imported['id']}").text
+        assert 'id="source-superseded-previous"' in change
         report = web.get(f"/analyses/{imported['id']}/report").text
         assert 'id="report-source-superseded"' in report
         listing = web.get("/analyses?all=true").text
