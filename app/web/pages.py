@@ -396,12 +396,11 @@ def analysis_new(
     current = _retarget(session, previous, user) if previous is not None else None
     ctx = _form_context(user, patient, current or previous, values, {})
     ctx.update(_retargeted(previous, current, refused=False) if previous and current
-               else _superseded_context(session, previous, user))
+               else _source_note(previous))
     return render(request, "analysis_form.html", ctx)
 
 
-def _superseded_context(session: Any, previous: Analysis | None,
-                        user: Any) -> dict[str, Any]:
+def _source_note(previous: Analysis | None) -> dict[str, Any]:
     """What the form says about the analysis being changed: superseded in its source
     archive (an imported record), if so."""
     if previous is None:
@@ -442,7 +441,7 @@ def analysis_create(request: Request, user: PageUser, session: SessionDep,
 
     def again(errors: dict[str, str], model_error: str | None = None) -> Response:
         ctx = _form_context(user, patient, previous, values, errors, model_error)
-        ctx.update(_superseded_context(session, previous, user))
+        ctx.update(_source_note(previous))
         return render(request, "analysis_form.html", ctx, 422)
 
     inputs, errors = parse_analysis_form(form)
