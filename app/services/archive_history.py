@@ -57,7 +57,10 @@ def import_key(source_id: int | None, created_at: datetime | None,
     if created_at is not None:
         aware = created_at if created_at.tzinfo else created_at.replace(tzinfo=UTC)
         when = aware.astimezone(UTC).isoformat()
-    text = json.dumps({"id": source_id, "created_at": when, "inputs": inputs},
+    # Unset optional inputs (None) are left out: an input added in a later version,
+    # absent from older files, does not make their file another one.
+    given = {k: v for k, v in inputs.items() if v is not None}
+    text = json.dumps({"id": source_id, "created_at": when, "inputs": given},
                       sort_keys=True, separators=(",", ":"), ensure_ascii=True)
     return hashlib.sha256(text.encode()).hexdigest()
 

@@ -27,7 +27,8 @@ def _import_key(source_id: Any, created_at: Any, inputs: Any) -> str:
     if isinstance(created_at, str) and created_at:
         dt = datetime.fromisoformat(created_at)
         when = (dt if dt.tzinfo else dt.replace(tzinfo=UTC)).astimezone(UTC).isoformat()
-    text = json.dumps({"id": source_id, "created_at": when, "inputs": inputs},
+    given = {k: v for k, v in inputs.items() if v is not None}
+    text = json.dumps({"id": source_id, "created_at": when, "inputs": given},
                       sort_keys=True, separators=(",", ":"), ensure_ascii=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
