@@ -87,7 +87,7 @@ def patient_hips(analyses: list[Analysis]) -> PatientHips:
         hip = hips[a.side if a.side in ("left", "right") else None]
         p = point_of(a)
         hip.points.append(p)
-        if a.superseded_by is None:
+        if a.is_current:
             if hip.current is None:
                 hip.current = p  # current first, newest first
             hip.trend.insert(0, p)
