@@ -6,7 +6,7 @@ from app.models.base import Base, utcnow
 from app.models.idempotency import IdempotencyKey
 from app.models.patient import SEXES, SIDES, Patient
 from app.models.throttle import LoginThrottle
-from app.models.user import ROLES, ApiKey, User
+from app.models.user import ROLES, ApiKey, User, username_key
 
 __all__ = [
     "Analysis",
@@ -21,5 +21,6 @@ __all__ = [
     "SEXES",
     "SIDES",
     "User",
+    "username_key",
     "utcnow",
 ]

@@ -2,18 +2,25 @@
 
 from __future__ import annotations
 
+import unicodedata
 from datetime import datetime
 
 from sqlalchemy import Boolean, ForeignKey, Integer, String
-from sqlalchemy.orm import Mapped, mapped_column, relationship
+from sqlalchemy.orm import Mapped, mapped_column, relationship, validates
 
 from app.models.base import Base, UTCDateTime, utcnow
 
-__all__ = ["User", "ApiKey", "ROLES"]
+__all__ = ["User", "ApiKey", "ROLES", "username_key"]
 
 #: Roles: administrators manage accounts and see deleted patients; clinicians work with
 #: patient records; researchers may compute and store anonymous analyses only.
 ROLES = ("admin", "clinician", "researcher")
+
+
+def username_key(username: str) -> str:
+    """The form in which user names are unique and looked up: NFC, trimmed, case-folded
+    (``Admin`` and ``admin`` are one account, as the login throttle counts them)."""
+    return unicodedata.normalize("NFC", username.strip()).casefold()
 
 
 class User(Base):
@@ -23,6 +30,8 @@ class User(Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     username: Mapped[str] = mapped_column(String(64), unique=True)
+    #: :func:`username_key` of ``username`` (set with it), unique.
+    username_key: Mapped[str] = mapped_column(String(200), unique=True)
     role: Mapped[str] = mapped_column(String(16))
     password_hash: Mapped[str | None] = mapped_column(String(255), default=None)
     is_active: Mapped[bool] = mapped_column(Boolean, default=True)
@@ -34,6 +43,11 @@ class User(Base):
     #: password increments it, which ends every older session cookie of the user on the
     #: server side (the signed cookie itself cannot be recalled).
     session_epoch: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+
+    @validates("username")
+    def _keep_key(self, _attr: str, value: str) -> str:
+        self.username_key = username_key(value)
+        return value
 
     @property
     def is_admin(self) -> bool:

@@ -14,7 +14,22 @@ from typing import Annotated, Any
 
 from pydantic import AfterValidator, BeforeValidator
 
-__all__ = ["SafeText", "MultilineText", "check_text", "text_problem"]
+__all__ = ["SafeText", "MultilineText", "check_text", "text_problem", "bidi_problem",
+           "BIDI_CONTROLS"]
+
+#: Unicode bidirectional controls (embeddings, overrides, isolates and marks): they
+#: reorder the text around them on screen, so a name holding one can pass for another.
+BIDI_CONTROLS = frozenset("\u061c\u200e\u200f\u202a\u202b\u202c\u202d\u202e"
+                          "\u2066\u2067\u2068\u2069")
+
+
+def bidi_problem(value: str) -> str | None:
+    """Why ``value`` may not be a display name (user or API key), or ``None``."""
+    bad = sorted({f"U+{ord(ch):04X}" for ch in value if ch in BIDI_CONTROLS})
+    if bad:
+        return ("must not contain bidirectional control characters (" + ", ".join(bad)
+                + "): they change how the text around them is displayed")
+    return None
 
 #: Control characters allowed in multi-line text (notes); everything else below U+0020
 #: (and DEL) is refused.

@@ -5,6 +5,10 @@ Policy (defaults; each is a setting, :class:`app.core.config.Settings`):
 - **per account**: 5 failed logins within 15 min lock the account for 15 min;
 - **per address**: 20 failed logins from one client address within 1 min lock that
   address out for 5 min (whatever account it tries);
+- every attempt is counted *before* its password is checked, in one conditional
+  ``UPDATE`` that also enforces the limit (:func:`reserve`), so at most the configured
+  number of passwords is ever verified per window, however many requests arrive at once
+  (a successful login takes its attempt back and clears the account's count);
 - while locked, even the right password is refused, with a message saying until when;
   a successful login clears the account's count; an administrator can clear a lock
   (``Administration → Users``, :func:`clear`).
@@ -28,14 +32,16 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 
-from sqlalchemy import delete, select, update
+from sqlalchemy import case, delete, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from app.models import LoginThrottle, utcnow
 from app.services.errors import DomainError
 
-__all__ = ["Policy", "Locked", "HashingBusy", "hashing_slot", "check", "record_failure",
+__all__ = ["Policy", "Locked", "HashingBusy", "hashing_slot", "check", "reserve", "Attempt",
+           "cancel",
+           "record_failure",
            "record_success", "clear", "active_locks", "account_key", "address_key",
            "HASH_SLOTS"]
 
@@ -112,64 +118,81 @@ def address_key(address: str | None) -> str | None:
     return "addr:" + address[:100] if address else None
 
 
-def _locked_until(session: Session, key: str, now: datetime) -> datetime | None:
-    until = session.scalar(select(LoginThrottle.locked_until).where(LoginThrottle.key == key))
-    return until if until is not None and until > now else None
-
-
-def check(session: Session, username: str, address: str | None) -> None:
-    """Refuse a login attempt while its account or address is locked (before any
-    password is checked, so a locked account costs no hashing).
-
-    Raises
-    ------
-    Locked
-        With the end of the lock-out.
-    """
-    now = utcnow()
-    akey = address_key(address)
-    if akey is not None and (until := _locked_until(session, akey, now)) is not None:
-        raise Locked(until, account=False)
-    if (until := _locked_until(session, account_key(username), now)) is not None:
-        raise Locked(until, account=True)
-
-
-def _hit(session: Session, key: str, now: datetime, limit: int, window: timedelta,
-         lockout: timedelta) -> datetime | None:
-    """Count one failure of ``key``; the end of the lock-out when it starts now."""
-    row = session.get(LoginThrottle, key, with_for_update=True)
-    if row is None:
+def _ensure_row(session: Session, key: str, now: datetime) -> None:
+    if session.scalar(select(LoginThrottle.key).where(LoginThrottle.key == key)) is None:
         try:
             with session.begin_nested():
                 session.add(LoginThrottle(key=key, failures=0, window_start=now))
         except IntegrityError:  # another process inserted it first
             pass
-        row = session.get(LoginThrottle, key, with_for_update=True, populate_existing=True)
-        assert row is not None
-    if row.window_start <= now - window and (row.locked_until is None
-                                              or row.locked_until <= now):
-        row.failures, row.window_start, row.locked_until = 0, now, None
-    # Atomic increment: parallel failures of one account all count.
+
+
+def _take(session: Session, key: str, now: datetime, limit: int, window: timedelta,
+          lockout: timedelta) -> int | datetime:
+    """Reserve one attempt of ``key``: its number in the window, or the end of the
+    lock-out that refuses it.
+
+    One conditional ``UPDATE`` both checks the limit and counts the attempt, so parallel
+    requests (threads, processes, instances) cannot all pass the check before any of
+    them is counted: the database serialises the updates of one row (PostgreSQL
+    re-evaluates the ``WHERE`` of a waiting update on the row it finally locks; SQLite
+    has one writer at a time).
+    """
+    _ensure_row(session, key, now)
+    row = LoginThrottle
+    # A finished lock-out or a window gone by starts afresh.
+    session.execute(update(row).where(row.key == key).where(
+        ((row.locked_until.is_not(None)) & (row.locked_until <= now))
+        | (row.locked_until.is_(None) & (row.window_start <= now - window)))
+        .values(failures=0, window_start=now, locked_until=None)
+        .execution_options(synchronize_session=False))
+    taken = session.execute(
+        update(row).where(row.key == key).where(row.failures < limit)
+        .where(row.locked_until.is_(None) | (row.locked_until <= now))
+        .values(failures=row.failures + 1,
+                # the attempt that reaches the limit locks at once: no later one is
+                # verified, whatever the outcome of those still being verified
+                locked_until=case((row.failures + 1 >= limit, now + lockout),
+                                  else_=row.locked_until))
+        .execution_options(synchronize_session=False))
+    if getattr(taken, "rowcount", 0) == 1:
+        number = session.scalar(select(row.failures).where(row.key == key))
+        return int(number or limit)
+    until = session.scalar(select(row.locked_until).where(row.key == key))
+    return until if until is not None and until > now else now + lockout
+
+
+def _give_back(session: Session, key: str) -> None:
+    """Return a reserved attempt (its request was refused before the password check)."""
     session.execute(update(LoginThrottle).where(LoginThrottle.key == key)
-                    .values(failures=LoginThrottle.failures + 1)
+                    .where(LoginThrottle.failures > 0)
+                    .values(failures=LoginThrottle.failures - 1)
                     .execution_options(synchronize_session=False))
-    session.flush()
-    failures = session.scalar(select(LoginThrottle.failures).where(LoginThrottle.key == key))
-    if failures is not None and failures >= limit and (row.locked_until is None
-                                                       or row.locked_until <= now):
-        until = now + lockout
-        session.execute(update(LoginThrottle).where(LoginThrottle.key == key)
-                        .values(locked_until=until)
-                        .execution_options(synchronize_session=False))
-        return until
-    return None
 
 
-def record_failure(session: Session, username: str, address: str | None,
-                   policy: Policy) -> tuple[datetime | None, datetime | None]:
-    """Count a failed login for the account and the address (in the caller's
-    transaction); returns the ends of the lock-outs that start with this failure
-    (account, address), ``None`` for each that did not."""
+@dataclass(frozen=True)
+class Attempt:
+    """A login attempt allowed to check its password (:func:`reserve`): its number in
+    the account's and in the address's window."""
+
+    account: int
+    address: int | None
+
+
+def reserve(session: Session, username: str, address: str | None,
+            policy: Policy) -> Attempt:
+    """Count a login attempt *before* its password is checked, and commit.
+
+    Every attempt counts as a failure until :func:`record_success` takes it back, so at
+    most ``policy.account_failures`` passwords are ever verified per account and window
+    (and ``address_failures`` per address), however many requests arrive at once. An
+    attempt whose process dies before the verdict stays counted (the safe side).
+
+    Raises
+    ------
+    Locked
+        The account or the address is locked (nothing is counted).
+    """
     now = utcnow()
     # Forget counters that can no longer matter, so unknown names do not pile up.
     horizon = now - max(policy.account_window, policy.address_window)
@@ -178,18 +201,75 @@ def record_failure(session: Session, username: str, address: str | None,
                     .where((LoginThrottle.locked_until.is_(None))
                            | (LoginThrottle.locked_until < now))
                     .execution_options(synchronize_session=False))
-    account = _hit(session, account_key(username), now, policy.account_failures,
-                   policy.account_window, policy.account_lockout)
     akey = address_key(address)
-    addr = None if akey is None else _hit(session, akey, now, policy.address_failures,
-                                          policy.address_window, policy.address_lockout)
-    return account, addr
+    addr: int | None = None
+    if akey is not None:
+        got = _take(session, akey, now, policy.address_failures, policy.address_window,
+                    policy.address_lockout)
+        if isinstance(got, datetime):
+            session.commit()
+            raise Locked(got, account=False)
+        addr = got
+    got = _take(session, account_key(username), now, policy.account_failures,
+                policy.account_window, policy.account_lockout)
+    if isinstance(got, datetime):
+        if akey is not None:
+            _give_back(session, akey)
+        session.commit()
+        raise Locked(got, account=True)
+    session.commit()
+    return Attempt(account=got, address=addr)
 
 
-def record_success(session: Session, username: str) -> None:
-    """Forget the account's failures after a successful login."""
+def check(session: Session, username: str, address: str | None) -> None:
+    """Refuse while the account or the address is locked (a read only; a login uses
+    :func:`reserve`, which checks and counts in one step).
+
+    Raises
+    ------
+    Locked
+        With the end of the lock-out.
+    """
+    now = utcnow()
+    for key, account in ((address_key(address), False), (account_key(username), True)):
+        if key is None:
+            continue
+        until = session.scalar(select(LoginThrottle.locked_until)
+                               .where(LoginThrottle.key == key))
+        if until is not None and until > now:
+            raise Locked(until, account=account)
+
+
+def cancel(session: Session, attempt: Attempt, username: str, address: str | None,
+           policy: Policy) -> None:
+    """Give back an attempt whose password was never checked (the server was busy),
+    lifting the lock-out it started."""
+    keys = [(account_key(username), attempt.account >= policy.account_failures)]
+    if (akey := address_key(address)) is not None and attempt.address is not None:
+        keys.append((akey, attempt.address >= policy.address_failures))
+    for key, locked_by_it in keys:
+        _give_back(session, key)
+        if locked_by_it:
+            session.execute(update(LoginThrottle).where(LoginThrottle.key == key)
+                            .values(locked_until=None)
+                            .execution_options(synchronize_session=False))
+
+
+def record_failure(attempt: Attempt, policy: Policy) -> tuple[bool, bool]:
+    """Whether this failed attempt started the lock-out of the account and of the
+    address (it was already counted by :func:`reserve`)."""
+    return (attempt.account >= policy.account_failures,
+            attempt.address is not None and attempt.address >= policy.address_failures)
+
+
+def record_success(session: Session, username: str, address: str | None = None) -> None:
+    """Forget the account's failures after a successful login, and give the address
+    back the attempt :func:`reserve` counted (only failures count there)."""
     session.execute(delete(LoginThrottle).where(LoginThrottle.key == account_key(username))
                     .execution_options(synchronize_session=False))
+    akey = address_key(address)
+    if akey is not None:
+        _give_back(session, akey)
 
 
 def clear(session: Session, username: str) -> bool:

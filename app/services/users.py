@@ -17,7 +17,8 @@ from app.core.security import (
     new_password,
     verify_password,
 )
-from app.models import ROLES, ApiKey, User, utcnow
+from app.models import ROLES, ApiKey, User, username_key, utcnow
+from app.schemas.text import bidi_problem
 from app.services import audit, throttle
 from app.services.errors import Conflict, Forbidden, InvalidInput, NotFound
 from app.services.passwords import check_password
@@ -57,11 +58,22 @@ def _check_role(role: str) -> None:
                            field="role")
 
 
-def _check_username(username: str) -> str:
+def _check_username(username: str, field: str = "username") -> str:
     u = username.strip()
     if not (1 <= len(u) <= 64) or any(c.isspace() for c in u):
-        raise InvalidInput("username must be 1 to 64 characters without spaces",
-                           field="username")
+        raise InvalidInput(f"{field} must be 1 to 64 characters without spaces",
+                           field=field)
+    if any(c < " " or c == "\x7f" for c in u):
+        raise InvalidInput(f"{field} must not contain control characters", field=field)
+    try:
+        u.encode("utf-8")
+    except UnicodeEncodeError:
+        raise InvalidInput(f"{field} must not contain unpaired surrogates (invalid "
+                           "Unicode)", field=field) from None
+    if (problem := bidi_problem(u)) is not None:
+        # U+202E and the like reorder what follows them: "admin\u202enimda" would show
+        # as another name in the user list and the audit trail.
+        raise InvalidInput(f"{field} {problem}", field=field)
     return u
 
 
@@ -82,8 +94,10 @@ def create_user(session: Session, *, username: str, role: str, password: str | N
     """
     username = _check_username(username)
     _check_role(role)
-    if session.scalar(select(User).where(User.username == username)) is not None:
-        raise Conflict(f"user {username!r} already exists")
+    if session.scalar(select(User).where(User.username_key == username_key(username))
+                      ) is not None:
+        raise Conflict(f"user {username!r} already exists (user names are unique "
+                       "regardless of case)")
     if password is not None:
         check_password(password, username)
     pw = password or new_password()
@@ -101,7 +115,7 @@ def create_user(session: Session, *, username: str, role: str, password: str | N
 
 def get_user(session: Session, username: str) -> User:
     """The account named ``username`` (raises :class:`NotFound`)."""
-    user = session.scalar(select(User).where(User.username == username))
+    user = session.scalar(select(User).where(User.username_key == username_key(username)))
     if user is None:
         raise NotFound(f"no user {username!r}")
     return user
@@ -263,37 +277,42 @@ def authenticate(session: Session, username: str, password: str, *,
     name = _lookup_name(username)
     key_name = name if name is not None else "\ufffd"  # every unusable name counts as one
     try:
-        throttle.check(session, key_name, address)
+        attempt = throttle.reserve(session, key_name, address, policy)
     except throttle.Locked:
         audit.record(session, user=None, action="user.login_locked", actor="anonymous")
         session.commit()
         raise
-    user = None if name is None else session.scalar(select(User).where(User.username == name))
+    user = None if name is None else session.scalar(
+        select(User).where(User.username_key == username_key(name)))
     known = user is not None and not user.is_service and user.is_active
-    with throttle.hashing_slot(hash_timeout):
-        # Unknown names take the same time as a real check.
-        ok = verify_password(user.password_hash if known and user is not None
-                             else _DUMMY_HASH, password) and known
+    try:
+        with throttle.hashing_slot(hash_timeout):
+            # Unknown names take the same time as a real check.
+            ok = verify_password(user.password_hash if known and user is not None
+                                 else _DUMMY_HASH, password) and known
+    except throttle.HashingBusy:
+        throttle.cancel(session, attempt, key_name, address, policy)
+        session.commit()
+        raise
     if not ok or user is None:
         if known and user is not None:
             audit.record(session, user=user, action="user.login_failed", entity="user",
                          entity_id=user.id)
         else:
             audit.record(session, user=None, action="user.login_failed", actor="anonymous")
-        account_until, address_until = throttle.record_failure(session, key_name, address,
-                                                               policy)
-        if account_until is not None:
+        account_locked, address_locked = throttle.record_failure(attempt, policy)
+        if account_locked:
             audit.record(session, user=user if known else None, action="user.lockout",
                          entity="user" if known and user else None,
                          entity_id=user.id if known and user else None,
                          actor=None if known else "anonymous")
-        if address_until is not None:
+        if address_locked:
             audit.record(session, user=None, action="user.address_lockout",
                          actor="anonymous")
         session.commit()
         return None
     user.last_login_at = utcnow()
-    throttle.record_success(session, key_name)
+    throttle.record_success(session, key_name, address)
     audit.record(session, user=user, action="user.login", entity="user", entity_id=user.id)
     session.commit()
     return user
@@ -342,12 +361,12 @@ class NewApiKey:
 def create_api_key(session: Session, *, name: str, role: str = "clinician",
                    actor: User | None = None, channel: str = "cli") -> NewApiKey:
     """Create an API key acting as a new service account ``api:<name>`` with ``role``."""
-    name = _check_username(name)
+    name = _check_username(name, "name")
     _check_role(role)
     if session.scalar(select(ApiKey).where(ApiKey.name == name)) is not None:
         raise Conflict(f"API key {name!r} already exists")
     service_name = f"api:{name}"
-    user = session.scalar(select(User).where(User.username == service_name))
+    user = session.scalar(select(User).where(User.username_key == username_key(service_name)))
     if user is None:
         user = User(username=service_name, role=role, is_service=True)
         session.add(user)
