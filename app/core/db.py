@@ -12,7 +12,9 @@ import os
 import select
 import threading
 import time
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Callable, Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -24,7 +26,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from starlette.concurrency import run_in_threadpool
 
 __all__ = ["Database", "get_session", "get_database", "migrations_dir", "alembic_config",
-           "private_dir"]
+           "private_dir", "HeldCommits", "holding_commits"]
 
 T = TypeVar("T")
 
@@ -44,7 +46,70 @@ def alembic_config(url: str) -> Any:
     return cfg
 
 
-class _SerialWriteSession(Session):
+class _DeferrableSession(Session):
+    """A session whose ``commit`` only flushes while ``info["defer_commit"]`` is set: the
+    request's transaction is committed by :class:`HeldCommits` once the response exists
+    (so a request that fails, even while its response is serialised, stores nothing)."""
+
+    def commit(self) -> None:
+        if self.info.get("defer_commit"):
+            self.flush()
+            return
+        super().commit()
+
+
+class HeldCommits:
+    """The database sessions of one request, whose commits wait for its response.
+
+    :func:`get_session` registers its session here while :func:`holding_commits` is
+    active; the caller (:mod:`app.core.idempotency`) then commits them with
+    :meth:`commit` (after adding to them what must be stored in the same transaction, the
+    response of an ``Idempotency-Key``) or discards them with :meth:`rollback`.
+    """
+
+    def __init__(self) -> None:
+        self.sessions: list[Session] = []
+
+    def add(self, session: Session) -> None:
+        session.info["defer_commit"] = True
+        self.sessions.append(session)
+
+    def commit(self) -> None:
+        """Commit and close every held session (in the order they were opened)."""
+        try:
+            for session in self.sessions:
+                session.info.pop("defer_commit", None)
+                session.commit()
+        finally:
+            self.close()
+
+    def rollback(self) -> None:
+        """Discard what the request did and close its sessions."""
+        self.close()
+
+    def close(self) -> None:
+        for session in self.sessions:
+            session.info.pop("defer_commit", None)
+            session.close()  # rolls back what is not committed
+        self.sessions.clear()
+
+
+_held: ContextVar[HeldCommits | None] = ContextVar("hipstress_held_commits", default=None)
+
+
+@contextmanager
+def holding_commits() -> Iterator[HeldCommits]:
+    """Within this context (one request), :func:`get_session` sessions commit only
+    through the :class:`HeldCommits` yielded."""
+    held = HeldCommits()
+    token = _held.set(held)
+    try:
+        yield held
+    finally:
+        _held.reset(token)
+
+
+class _SerialWriteSession(_DeferrableSession):
     """A session that takes the database's write lock from its first flush to the end of
     its transaction (SQLite only).
 
@@ -85,6 +150,9 @@ class _SerialWriteSession(Session):
         return super().execute(statement, *args, **kwargs)
 
     def commit(self) -> None:
+        if self.info.get("defer_commit"):  # the write lock is kept until the real commit
+            self.flush()
+            return
         try:
             super().commit()
         finally:
@@ -278,7 +346,8 @@ class Database:
             self.session_factory = sessionmaker(self.engine, class_=cls,
                                                 expire_on_commit=False)
         else:
-            self.session_factory = sessionmaker(self.engine, expire_on_commit=False)
+            self.session_factory = sessionmaker(self.engine, class_=_DeferrableSession,
+                                                expire_on_commit=False)
         # Whether a session holds a connection (a transaction begun on it), so that
         # get_session knows when closing it needs I/O (a rollback).
         event.listen(self.session_factory, "after_begin", _connected)
@@ -370,6 +439,11 @@ async def get_session(conn: HTTPConnection) -> AsyncIterator[Session]:
     if not db.is_migrated:
         await run_in_threadpool(db.migrate)
     session = db.session_factory()
+    held = _held.get()
+    if held is not None:  # committed or rolled back with the response (HeldCommits)
+        held.add(session)
+        yield session
+        return
     try:
         yield session
     finally:

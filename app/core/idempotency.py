@@ -6,14 +6,16 @@ authenticated caller:
 
 - the first request is recorded (user, key, SHA-256 of method, path, query and body) in
   the table ``idempotency_keys`` *before* the route runs, then its response (status,
-  content type, ``Location``, body) once it has finished;
+  content type, ``Location``, body) in the same transaction as what the route stored
+  (:class:`IdempotencyMiddleware`), so that no crash can separate the two;
 - a resend with the same key and the same request gets that response again (header
   ``Idempotent-Replayed: true``) and the route does not run: nothing new is created;
 - the same key with a different request is refused with 422;
 - a resend while the first is still running gets 409 with ``Retry-After: 1`` (the unique
   key (user, key) in the database decides which of two simultaneous requests runs, across
   processes and on SQLite and PostgreSQL alike);
-- responses with status 5xx are not kept (the key is released: the client may retry);
+- a request answered 5xx stores nothing (its transaction is rolled back), and its key is
+  released: the client may retry;
 - keys expire :data:`TTL` (24 h) after the first request; a record left "processing" by
   a crashed process is taken over after :data:`STALE`.
 
@@ -25,15 +27,19 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
+import signal
+from dataclasses import dataclass
 from datetime import timedelta
 from typing import Any
 
-from sqlalchemy import delete, select
+from sqlalchemy import delete, select, update
 from sqlalchemy.exc import IntegrityError
 from starlette.concurrency import run_in_threadpool
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from app.core.db import HeldCommits, holding_commits
 from app.models import IdempotencyKey, utcnow
 
 __all__ = ["IdempotencyMiddleware", "TTL", "STALE", "HEADER", "request_digest"]
@@ -55,10 +61,23 @@ def _json(status: int, detail: str, headers: dict[str, str] | None = None
 
 class IdempotencyMiddleware:
     """ASGI middleware; install inside the session middleware (it reads the session
-    cookie of browser callers) and outside nothing else it depends on."""
+    cookie of browser callers) and outside nothing else it depends on.
+
+    Every POST under ``/api/`` (with a key or without) runs with its database commits
+    held (:func:`app.core.db.holding_commits`): the route's transaction is committed here,
+    once the response has been produced in full, and not at all when it is a 5xx (an
+    exception, or a response that could not be serialised). With a key, the response is
+    written into the key's row *in that same transaction*, so the record and the answer
+    to a resend are stored together or not at all — a crash at any moment leaves either
+    both (a resend gets the first response) or neither (a resend runs the request again).
+    """
 
     def __init__(self, app: ASGIApp) -> None:
         self.app = app
+        # Fault injection for the crash tests (only with HIPSTRESS_ENVIRONMENT=test): the
+        # process kills itself right after committing a request to this path.
+        self._kill_after = (os.environ.get("HIPSTRESS_TEST_SIGKILL_AFTER_COMMIT") or None
+                            if os.environ.get("HIPSTRESS_ENVIRONMENT") == "test" else None)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if (scope["type"] != "http" or scope["method"] != "POST"
@@ -67,7 +86,7 @@ class IdempotencyMiddleware:
             return
         raw = dict(scope["headers"]).get(HEADER.encode())
         if raw is None:
-            await self.app(scope, receive, send)
+            await self._held(scope, receive, send, None)
             return
         key = raw.decode("latin-1")
         if not _KEY_RE.match(key):
@@ -87,30 +106,40 @@ class IdempotencyMiddleware:
         if verdict is not None:
             await _send(send, *verdict)
             return
-        # The response is held back until it is recorded, so that a resend right after
-        # it gets the replay, not "still being processed".
+        await self._held(scope, replay, send, (user_id, key))
+
+    async def _held(self, scope: Scope, receive: Receive, send: Send,
+                    claim: tuple[int, str] | None) -> None:
+        """Run the route with its commits held; commit (with the key's response) and
+        then send, or roll back on a 5xx (releasing the key: nothing was stored)."""
+        db = scope["app"].state.db
+        # The response is held back until it is committed, so that a client never sees
+        # a success that was not stored (and a resend right after it gets the replay).
         messages: list[Message] = []
 
         async def capture(message: Message) -> None:
             messages.append(message)
 
-        try:
-            await self.app(scope, replay, capture)
-        except BaseException:
-            await run_in_threadpool(_release, db, user_id, key)
-            raise
-        start = next((m for m in messages if m["type"] == "http.response.start"), None)
-        status = None if start is None else int(start["status"])
-        if status is None or status >= 500:
-            await run_in_threadpool(_release, db, user_id, key)
-        else:
-            hdrs = {k.lower(): v for k, v in start["headers"]} if start else {}
-            await run_in_threadpool(
-                _store, db, user_id, key, status,
-                hdrs.get(b"content-type", b"").decode("latin-1") or None,
-                hdrs.get(b"location", b"").decode("latin-1") or None,
-                b"".join(m.get("body", b"") for m in messages
-                         if m["type"] == "http.response.body"))
+        with holding_commits() as held:
+            try:
+                await self.app(scope, receive, capture)
+            except BaseException:
+                await run_in_threadpool(_abandon, db, held, claim)
+                raise
+            start = next((m for m in messages if m["type"] == "http.response.start"), None)
+            status = None if start is None else int(start["status"])
+            if status is None or status >= 500:
+                await run_in_threadpool(_abandon, db, held, claim)
+            else:
+                hdrs = {k.lower(): v for k, v in start["headers"]} if start else {}
+                reply = _Reply(status,
+                               hdrs.get(b"content-type", b"").decode("latin-1") or None,
+                               hdrs.get(b"location", b"").decode("latin-1") or None,
+                               b"".join(m.get("body", b"") for m in messages
+                                        if m["type"] == "http.response.body"))
+                await run_in_threadpool(_commit, db, held, claim, reply)
+                if self._kill_after is not None and scope["path"] == self._kill_after:
+                    os.kill(os.getpid(), signal.SIGKILL)
         for message in messages:
             await send(message)
 
@@ -205,15 +234,38 @@ def _claim(db: Any, user_id: int, key: str, digest: str
         return row.status_code, headers, row.body or b""
 
 
-def _store(db: Any, user_id: int, key: str, status: int, content_type: str | None,
-           location: str | None, body: bytes) -> None:
-    with db.session() as session:
-        row = session.scalar(select(IdempotencyKey).where(
-            IdempotencyKey.user_id == user_id, IdempotencyKey.key == key))
-        if row is not None:
-            row.status_code, row.content_type = status, content_type
-            row.location, row.body = location, body
-            session.commit()
+@dataclass(frozen=True)
+class _Reply:
+    status: int
+    content_type: str | None
+    location: str | None
+    body: bytes
+
+
+def _commit(db: Any, held: HeldCommits, claim: tuple[int, str] | None, reply: _Reply
+            ) -> None:
+    """Commit the request's work; with a key, its response in the same transaction."""
+    if claim is None:
+        held.commit()
+        return
+    user_id, key = claim
+    if not held.sessions:  # the route wrote nothing (a computation): the key alone
+        held.add(db.session())
+    session = held.sessions[0]
+    session.execute(update(IdempotencyKey)
+                    .where(IdempotencyKey.user_id == user_id, IdempotencyKey.key == key)
+                    .values(status_code=reply.status, content_type=reply.content_type,
+                            location=reply.location, body=reply.body)
+                    .execution_options(synchronize_session=False))
+    held.commit()
+
+
+def _abandon(db: Any, held: HeldCommits, claim: tuple[int, str] | None) -> None:
+    """Discard the request's work and release its key (nothing was stored, so a retry
+    may run it again)."""
+    held.rollback()
+    if claim is not None:
+        _release(db, *claim)
 
 
 def _release(db: Any, user_id: int, key: str) -> None:
