@@ -76,6 +76,12 @@ class Settings(BaseSettings):
         default="urn:hipstress:patient-identifier", min_length=1,
         description="FHIR Identifier.system of the patient identifier (the hospital's MRN "
                     "namespace, e.g. urn:oid:... or https://hospital.example/mrn)")
+    public_url: str | None = Field(
+        default=None, min_length=1, max_length=500,
+        description="the address clients reach this installation at "
+                    "(https://hipstress.hospital.example/): the base of FHIR identifiers "
+                    "and urn:uuid names, which must not follow a request's Host header; "
+                    "unset: urn:hipstress:local/ (stable, but not a resolvable address)")
     templates_dir: Path = Field(default_factory=lambda: asset_dir("templates"))
     static_dir: Path = Field(default_factory=lambda: asset_dir("static"))
 
@@ -86,6 +92,28 @@ class Settings(BaseSettings):
         if v.startswith("postgresql://") or v.startswith("postgres://"):
             return "postgresql+psycopg://" + v.split("://", 1)[1]
         return v
+
+    @field_validator("public_url")
+    @classmethod
+    def _plain_http_url(cls, v: str | None) -> str | None:
+        if v is None:
+            return None
+        from urllib.parse import urlsplit
+
+        v = v.strip()
+        parts = urlsplit(v)
+        if (parts.scheme not in ("http", "https") or not parts.netloc or parts.query
+                or parts.fragment or any(c <= " " or c == "\x7f" for c in v)):
+            raise ValueError("HIPSTRESS_PUBLIC_URL must be an http:// or https:// address "
+                             "without query, fragment or blanks, e.g. "
+                             "https://hipstress.hospital.example/")
+        return v if v.endswith("/") else v + "/"
+
+    @property
+    def fhir_base_url(self) -> str:
+        """Base of FHIR identifiers and references (ends with ``/``): ``public_url``, or a
+        fixed URN when it is unset — never the Host of a request."""
+        return self.public_url or "urn:hipstress:local/"
 
     def login_policy(self) -> Any:
         """The lock-out limits (:class:`app.services.throttle.Policy`)."""

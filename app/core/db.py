@@ -386,8 +386,11 @@ class Database:
         threads costs more (thread wake-ups, GIL hand-overs) than it saves, so they run
         inline; PostgreSQL work, which waits on the network, goes to the thread pool.
         """
-        if self.is_sqlite:
+        if self.is_sqlite and _held.get() is None:
             return fn(*args, **kwargs)
+        # With commits held (HeldCommits), another request's session may hold SQLite's
+        # write lock until its response is committed, which needs the event loop: a
+        # wait for that lock must not block the loop.
         return await run_in_threadpool(fn, *args, **kwargs)
 
     def ping(self) -> bool:

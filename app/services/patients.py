@@ -78,9 +78,12 @@ def find_by_identifier(session: Session, identifier: str, user: User) -> Patient
 
 
 def create_patient(session: Session, data: PatientData, *, user: User,
-                   channel: str = "web", commit: bool = True) -> Patient:
+                   channel: str = "web", commit: bool = True,
+                   savepoint: bool = False) -> Patient:
     """Store a new patient (raises :class:`Conflict` on a duplicate MRN); ``commit=False``
-    leaves the transaction open for an import that stores several records at once."""
+    leaves the transaction open for an import that stores several records at once, and
+    ``savepoint`` inserts under a SAVEPOINT, so that a duplicate found only by the
+    database (a concurrent insert) leaves the caller's transaction usable."""
     require_patient_access(user)
     # Unique after trimming and case-folding: "case-a" and "CASE-A" are one patient.
     if session.scalar(select(Patient.id).where(
@@ -88,11 +91,17 @@ def create_patient(session: Session, data: PatientData, *, user: User,
         raise Conflict("a patient with this identifier already exists (identifiers are "
                        "compared without case)")
     p = Patient(**data.model_dump(), created_by=user.id)
-    session.add(p)
     try:
-        session.flush()
+        if savepoint:  # a lost race undoes this insert only, not the caller's transaction
+            with session.begin_nested():
+                session.add(p)
+                session.flush()
+        else:
+            session.add(p)
+            session.flush()
     except IntegrityError as exc:  # concurrent insert of the same MRN
-        session.rollback()
+        if not savepoint:
+            session.rollback()
         raise Conflict("a patient with this identifier already exists") from exc
     audit.record(session, user=user, action="patient.create", entity="patient", entity_id=p.id,
                  channel=channel)

@@ -38,7 +38,9 @@ def _fhir(body: dict[str, Any], status_code: int = 200) -> JSONResponse:
 
 
 def _base_url(request: Request) -> str:
-    return str(request.base_url)
+    # The configured address (HIPSTRESS_PUBLIC_URL), not request.base_url: the Host
+    # header is the client's to choose, and identifiers must not change with it.
+    return str(request.app.state.settings.fhir_base_url)
 
 
 @router.get("/analyses/{analysis_id}/fhir",

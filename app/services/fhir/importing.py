@@ -10,6 +10,7 @@ from sqlalchemy.orm import Session
 from app.models import Patient, User
 from app.services import analyses as analyses_service
 from app.services import audit
+from app.services.errors import Conflict
 from app.services.fhir.codes import _dump
 from app.services.fhir.parsing import (
     FhirInvalid,
@@ -30,7 +31,15 @@ def _apply_patient(session: Session, data: PatientData, side: str | None, *, use
         data = data.model_copy(update={"side": side})
     p = find_by_identifier(session, data.identifier, user)
     if p is None:
-        return create_patient(session, data, user=user, channel="api", commit=False), True
+        try:
+            return create_patient(session, data, user=user, channel="api", commit=False,
+                                  savepoint=True), True
+        except Conflict:
+            # Lost the race to another import of the same new MRN (its insert committed
+            # after our look-up): the record exists now, so this one completes it.
+            p = find_by_identifier(session, data.identifier, user)
+            if p is None:
+                raise
     if p.is_deleted:
         raise FhirInvalid([(path, "the patient record is deleted; restore it first")], 409)
     changed = False
