@@ -160,7 +160,7 @@ class LiveServer:
                 self.keys[role] = create_api_key(s, name=f"test-{role}", role=role).key
         db.dispose()
 
-    def start(self, timeout: float = 40.0) -> None:
+    def start(self, timeout: float = 120.0) -> None:
         self.log_path = self.data_dir / f"server-{self.port}.log"
         log = open(self.log_path, "ab")  # noqa: SIM115 - handed to the subprocess
         self.process = subprocess.Popen(

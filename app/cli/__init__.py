@@ -16,7 +16,7 @@ __all__ = ["main", "build_parser", "COMMAND_MODULES"]
 #: Sub-command modules, registered in this order.
 COMMAND_MODULES = ["app.cli.analyse", "app.cli.optimise", "app.cli.validate", "app.cli.batch",
                    "app.cli.nomograms", "app.cli.activity", "app.cli.cup", "app.cli.backup",
-                   "app.cli.server"]
+                   "app.cli.check", "app.cli.server"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -352,6 +352,10 @@ class Database:
         # get_session knows when closing it needs I/O (a rollback).
         event.listen(self.session_factory, "after_begin", _connected)
         event.listen(self.session_factory, "after_transaction_end", _released)
+        from app.core.stored_text import check_flush
+
+        # No row breaking the text rules reaches the database (app.core.stored_text).
+        event.listen(self.session_factory, "before_flush", check_flush)
         self._migrated = False
         self._lock = threading.Lock()
 

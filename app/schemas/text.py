@@ -15,7 +15,7 @@ from typing import Annotated, Any
 from pydantic import AfterValidator, BeforeValidator
 
 __all__ = ["SafeText", "MultilineText", "check_text", "text_problem", "bidi_problem",
-           "BIDI_CONTROLS"]
+           "BIDI_CONTROLS", "json_text_problem", "repair_text", "repair_json"]
 
 #: Unicode bidirectional controls (embeddings, overrides, isolates and marks): they
 #: reorder the text around them on screen, so a name holding one can pass for another.
@@ -73,3 +73,52 @@ SafeText = Annotated[str, BeforeValidator(_strict_str), AfterValidator(check_tex
 #: Multi-line text (notes): tabs and line breaks allowed.
 MultilineText = Annotated[str, BeforeValidator(_strict_str),
                           AfterValidator(lambda v: check_text(v, multiline=True))]
+
+
+def json_text_problem(value: Any, path: tuple[str | int, ...] = ()
+                      ) -> tuple[tuple[str | int, ...], str] | None:
+    """The first string (key or value) of a JSON value that may not be stored: its path
+    and why (line breaks and tabs allowed), or ``None``.
+
+    Iterative, so that a deeply nested value cannot exhaust the stack.
+    """
+    stack: list[tuple[tuple[str | int, ...], Any]] = [(path, value)]
+    while stack:
+        where, v = stack.pop()
+        if isinstance(v, str):
+            if (problem := text_problem(v, multiline=True)) is not None:
+                return where, problem
+        elif isinstance(v, dict):
+            for k, item in v.items():
+                if isinstance(k, str) and (problem := text_problem(k)) is not None:
+                    return (*where, "<key>"), problem
+                stack.append(((*where, str(k)), item))
+        elif isinstance(v, list | tuple):
+            stack.extend(((*where, i), item) for i, item in enumerate(v))
+    return None
+
+
+def repair_text(value: str, *, multiline: bool = False) -> str:
+    """``value`` with what :func:`text_problem` refuses replaced: a lone surrogate by
+    U+FFFD, NUL and other control characters removed."""
+    out = []
+    for ch in value:
+        if unicodedata.category(ch) == "Cs":
+            out.append("\ufffd")
+        elif (ch < " " or ch == "\x7f") and not (multiline and ch in _MULTILINE_OK):
+            continue
+        else:
+            out.append(ch)
+    return "".join(out)
+
+
+def repair_json(value: Any) -> Any:
+    """A JSON value with every string repaired (:func:`repair_text`)."""
+    if isinstance(value, str):
+        return repair_text(value, multiline=True)
+    if isinstance(value, dict):
+        return {repair_text(k) if isinstance(k, str) else k: repair_json(v)
+                for k, v in value.items()}
+    if isinstance(value, list):
+        return [repair_json(v) for v in value]
+    return value

@@ -39,6 +39,7 @@ from sqlalchemy.orm import Session
 from app.core.csvsafe import csv_uncell
 from app.models import Analysis, Patient, User, utcnow
 from app.schemas.inputs import HipInputs
+from app.schemas.text import SafeText, json_text_problem
 from app.services import audit
 from app.services.analyses import analysis_public, create_analysis
 from app.services.errors import DomainError, Forbidden, InvalidInput
@@ -137,8 +138,8 @@ class SavedAnalysis(BaseModel):
     id: int | None = Field(None, ge=1, le=2**63 - 1)
     previous_id: int | None = Field(None, ge=1, le=2**63 - 1)
     created_at: datetime | None = None
-    created_by: str | None = Field(None, max_length=200)
-    model_version: str = Field(min_length=1, max_length=64)
+    created_by: SafeText | None = Field(None, max_length=200)
+    model_version: SafeText = Field(min_length=1, max_length=64)
     inputs: HipInputs
     results: dict[str, Any]
     patient: SavedPatient | None = None
@@ -304,6 +305,7 @@ def parse_analysis_file(data: bytes, kind: str | None = None) -> tuple[SavedAnal
     except ValidationError as exc:
         raise _validation_errors(exc, []) from None
     _check_depth(saved.results, ["results"])
+    _check_results_text(saved.results, ["results"])
     return saved, kind
 
 
@@ -329,6 +331,7 @@ def parse_patient_file(data: bytes) -> SavedPatientFile:
     seen: set[int] = set()
     for i, a in enumerate(saved.analyses):
         _check_depth(a.results, ["analyses", i, "results"])
+        _check_results_text(a.results, ["analyses", i, "results"])
         if a.id is None:
             raise _reject(["analyses", i, "id"], "every analysis of a patient file needs "
                                                  "its id", "missing")
@@ -467,6 +470,16 @@ def differences(file_results: dict[str, Any], new_results: dict[str, Any], *,
         if not _same(o, n):
             out.append({"quantity": key, "old": _quoted(o), "new": _quoted(n)})
     return out
+
+
+def _check_results_text(results: dict[str, Any], loc: list[str | int]) -> None:
+    """Refuse a file whose results hold text that may not be stored (a lone surrogate,
+    NUL, control characters): they are quoted in the provenance, and a stored lone
+    surrogate would make every later read of the record fail."""
+    found = json_text_problem(results)
+    if found is not None:
+        where, problem = found
+        raise _reject([*loc, *where], f"text {problem}", "text")
 
 
 # --- importing -----------------------------------------------------------------------

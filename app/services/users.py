@@ -18,7 +18,7 @@ from app.core.security import (
     verify_password,
 )
 from app.models import ROLES, ApiKey, User, username_key, utcnow
-from app.schemas.text import bidi_problem
+from app.schemas.text import bidi_problem, text_problem
 from app.services import audit, throttle
 from app.services.errors import Conflict, Forbidden, InvalidInput, NotFound
 from app.services.passwords import check_password
@@ -236,13 +236,10 @@ def reactivate_user(session: Session, *, user_id: int, actor: User | None,
 
 def _lookup_name(username: str) -> str | None:
     """``username`` stripped, or ``None`` when it cannot be a user name (too long, a
-    NUL byte or a lone surrogate: PostgreSQL would refuse the query with an error)."""
+    NUL byte, a lone surrogate or another control character: PostgreSQL would refuse the
+    query, and the throttle's counter could not be stored)."""
     name = username.strip()
-    if not name or len(name) > 64 or "\x00" in name:
-        return None
-    try:
-        name.encode("utf-8")
-    except UnicodeEncodeError:
+    if not name or len(name) > 64 or text_problem(name) is not None:
         return None
     return name
 
