@@ -262,14 +262,22 @@ def record_failure(attempt: Attempt, policy: Policy) -> tuple[bool, bool]:
             attempt.address is not None and attempt.address >= policy.address_failures)
 
 
-def record_success(session: Session, username: str, address: str | None = None) -> None:
+def record_success(session: Session, username: str, address: str | None = None,
+                   attempt: Attempt | None = None, policy: Policy | None = None) -> None:
     """Forget the account's failures after a successful login, and give the address
-    back the attempt :func:`reserve` counted (only failures count there)."""
+    back the attempt :func:`reserve` counted (only failures count there), lifting the
+    address's lock-out if this very attempt started it."""
     session.execute(delete(LoginThrottle).where(LoginThrottle.key == account_key(username))
                     .execution_options(synchronize_session=False))
     akey = address_key(address)
-    if akey is not None:
-        _give_back(session, akey)
+    if akey is None:
+        return
+    _give_back(session, akey)
+    if (attempt is not None and policy is not None and attempt.address is not None
+            and attempt.address >= policy.address_failures):
+        session.execute(update(LoginThrottle).where(LoginThrottle.key == akey)
+                        .values(locked_until=None)
+                        .execution_options(synchronize_session=False))
 
 
 def clear(session: Session, username: str) -> bool:

@@ -309,7 +309,7 @@ def authenticate(session: Session, username: str, password: str, *,
         session.commit()
         return None
     user.last_login_at = utcnow()
-    throttle.record_success(session, key_name, address)
+    throttle.record_success(session, key_name, address, attempt, policy)
     audit.record(session, user=user, action="user.login", entity="user", entity_id=user.id)
     session.commit()
     return user

@@ -9,6 +9,7 @@ from __future__ import annotations
 import threading
 from collections import Counter
 from collections.abc import Iterator
+from pathlib import Path
 
 import httpx
 import pytest
@@ -135,3 +136,24 @@ def test_bidi_names_refused_over_http(servers: list[LiveServer]) -> None:
         assert r.status_code in (400, 422), r.status_code
         assert "bidirectional control" in r.text
         assert "zed\u202eoof" not in adm.get("/admin/users").text
+
+
+def test_success_gives_the_address_its_attempt_back(tmp_path: Path) -> None:
+    """Only failures count against an address: a login that succeeds on the attempt that
+    reached the address limit does not leave the address locked."""
+    from app.services import throttle
+
+    db = Database(f"sqlite:///{tmp_path / 'a.db'}")
+    policy = throttle.Policy(address_failures=3)
+    with db.session() as s:
+        users.create_user(s, username="ana", role="clinician", password=GOOD)
+        for i in range(2):
+            assert users.authenticate(s, f"x{i}", "bad-password-1", address="10.0.0.9",
+                                      policy=policy) is None
+        assert users.authenticate(s, "ana", GOOD, address="10.0.0.9", policy=policy)
+        assert users.authenticate(s, "ANA", GOOD, address="10.0.0.9", policy=policy)
+        assert users.authenticate(s, "x9", "bad-password-1", address="10.0.0.9",
+                                  policy=policy) is None  # the third failure locks
+        with pytest.raises(throttle.Locked, match="from your address"):
+            users.authenticate(s, "ana", GOOD, address="10.0.0.9", policy=policy)
+    db.dispose()
