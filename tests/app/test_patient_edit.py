@@ -79,7 +79,7 @@ def test_patch_validation_and_roles(live_server: LiveServer) -> None:
                          json={"identifier": other_mrn}).status_code == 200
     with live_server.api() as c:
         for body, field in (({"birth_date": "2999-01-01"}, "birth_date"),
-                            ({"sex": "x"}, "sex"), ({"side": "both"}, "side"),
+                            ({"sex": "x"}, "sex"), ({"side": "middle"}, "side"),
                             ({"name": "a" * 201}, "name"), ({"height": 1}, "height"),
                             ({"identifier": None}, "identifier")):
             r = c.patch(f"/api/v1/patients/{pid}", json=body)
