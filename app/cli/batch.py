@@ -6,7 +6,9 @@
 and the study figures as SVG and PDF. Bad rows are reported in the output and counted on
 standard error; an unreadable file or bad arguments exit with code 2. ``--store`` writes
 the good rows as analyses into the configured database (``HIPSTRESS_DATABASE_URL``),
-through the services and audited with channel ``cli``.
+through the services and audited with channel ``cli``, in transactions of
+:data:`~app.services.batch.CHUNK_ROWS` rows; the file's SHA-256 and the user make the
+run, so a rerun of the same file (after a crash) stores only the rows not yet stored.
 """
 
 from __future__ import annotations
@@ -65,7 +67,8 @@ def _run(args: argparse.Namespace) -> int:
         if size > batch.MAX_BYTES:
             raise batch.BatchFileError(
                 f"the file is larger than {batch.MAX_BYTES // (1024 * 1024)} MB")
-        table = batch.read_table(args.input.read_bytes(), args.input.name)
+        data = args.input.read_bytes()
+        table = batch.read_table(data, args.input.name)
     except OSError as exc:
         return _fail(f"cannot read {args.input}: {exc.strerror or exc}")
     except batch.BatchFileError as exc:
@@ -77,7 +80,7 @@ def _run(args: argparse.Namespace) -> int:
 
         run = batch.run_batch(table, progress=progress)
     if args.store:
-        code = _store(args, run)
+        code = _store(args, run, batch.file_digest(data))
         if code:
             return code
     try:
@@ -108,7 +111,9 @@ def _plots(run: Any, statistics: dict[str, Any], directory: Path) -> None:
             (directory / f"{stem}.{fmt}").write_bytes(study_figure_bytes(fig, fmt))
 
 
-def _store(args: argparse.Namespace, run: Any) -> int:
+def _store(args: argparse.Namespace, run: Any, digest: str) -> int:
+    """Store the good rows; the bar counts the rows committed (a rerun of the same file
+    after a crash starts where the committed rows end)."""
     from tqdm import tqdm
 
     from app.core.config import get_settings
@@ -125,14 +130,18 @@ def _store(args: argparse.Namespace, run: Any) -> int:
                 user = get_user(session, args.user)
             except DomainError as exc:
                 return _fail(exc.message)
-            with tqdm(total=run.n_ok, unit="rows", desc="storing", file=sys.stderr,
+            with tqdm(total=run.n_ok, unit="rows", desc="stored", file=sys.stderr,
                       disable=True if args.no_progress else None) as bar:
-                summary = store_rows(session, run, user=user, channel="cli",
+                summary = store_rows(session, run, user=user, channel="cli", digest=digest,
+                                     file_name=args.input.name,
                                      progress=lambda done, total: bar.update(done - bar.n))
     except BatchFileError as exc:
         return _fail(exc.message)
     finally:
         db.dispose()
-    print(f"stored {summary.analyses} analyses ({summary.patients_created} new patients, "
-          f"{summary.without_patient} without a patient)", file=sys.stderr)
+    already = (f"; {summary.already} rows were stored before by this run and not again"
+               if summary.already else "")
+    print(f"run {summary.run_id}: stored {summary.analyses} analyses "
+          f"({summary.patients_created} new patients, {summary.without_patient} without a "
+          f"patient) in {summary.transactions} transactions{already}", file=sys.stderr)
     return 0

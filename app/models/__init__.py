@@ -3,6 +3,7 @@
 from app.models.analysis import Analysis, Correction
 from app.models.audit import AuditEvent
 from app.models.base import Base, utcnow
+from app.models.batch_run import BatchRun, BatchRunRow
 from app.models.idempotency import IdempotencyKey
 from app.models.patient import SEXES, SIDES, Patient
 from app.models.throttle import LoginThrottle
@@ -12,6 +13,8 @@ __all__ = [
     "Analysis",
     "ApiKey",
     "AuditEvent",
+    "BatchRun",
+    "BatchRunRow",
     "Correction",
     "IdempotencyKey",
     "LoginThrottle",

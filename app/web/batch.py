@@ -59,6 +59,7 @@ class _Kept:
     statistics: dict[str, Any]
     figures: dict[str, Any]
     size: int = 0
+    stored: batch_service.StoreSummary | None = None
 
 
 def _run_bytes(run: batch_service.BatchRun) -> int:
@@ -131,11 +132,14 @@ async def _upload(request: Request) -> tuple[dict[str, Any], bytes | None, str, 
 def _compute(user: Any, session: Any, data: bytes, name: str, store: bool) -> _Kept:
     table = batch_service.read_table(data, name)
     run = batch_service.run_batch(table)
+    summary = None
     if store:
-        batch_service.store_rows(session, run, user=user, channel="web")
+        summary = batch_service.store_rows(session, run, user=user, channel="web",
+                                           digest=batch_service.file_digest(data),
+                                           file_name=name)
     statistics = study_statistics(run)
     return _Kept(user.id, time.monotonic(), name, run, statistics,
-                 study_figures(run, statistics), _run_bytes(run))
+                 study_figures(run, statistics), _run_bytes(run), summary)
 
 
 @router.post("/batch")
@@ -177,7 +181,8 @@ def _result_context(kept: _Kept, token: str, svgs: dict[str, Markup]) -> dict[st
     shown_errors = [r for r in errors if r not in first]
     return {"run": run, "token": token, "name": kept.name, "stats": kept.statistics,
             "figures": svgs, "quantities": QUANTITIES, "rows": first,
-            "more_errors": shown_errors, "columns": batch_service.RESULT_COLUMNS}
+            "more_errors": shown_errors, "columns": batch_service.RESULT_COLUMNS,
+            "summary": kept.stored}
 
 
 @router.get("/batch/{token}/{filename}")

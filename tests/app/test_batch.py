@@ -379,13 +379,25 @@ def test_cli_store_creates_patients_and_analyses(study_csv: Path, tmp_path: Path
         events = list(s.scalars(select(AuditEvent).where(AuditEvent.channel == "cli")))
         assert sum(e.action == "analysis.create" for e in events) == 28
         assert sum(e.action == "patient.create" for e in events) == 28
-    # a second run adds analyses to the same patients
+    # a rerun of the same file stores nothing again and reports the earlier ids
     p = _cli("batch", str(short), "-o", str(tmp_path / "out2.csv"), "--store", "--user",
              "doc", "--no-progress", env=env)
     assert p.returncode == 0, p.stderr
+    assert "stored 0 analyses" in p.stderr and "28 rows were stored before" in p.stderr
+    again = _read_out_csv(tmp_path / "out2.csv")
+    assert [r["analysis_id"] for r in again] == [r["analysis_id"] for r in rows]
     with db.session() as s:
         assert len(list(s.scalars(select(Patient)))) == 28
-        assert len(list(s.scalars(select(Analysis)))) == 56
+        assert len(list(s.scalars(select(Analysis)))) == 28
+    # another file (one more line) is another run: its rows are stored as new analyses
+    longer = tmp_path / "longer.csv"
+    longer.write_text("\n".join(study_csv.read_text().splitlines()[:32]) + "\n")
+    p = _cli("batch", str(longer), "-o", str(tmp_path / "out3.csv"), "--store", "--user",
+             "doc", "--no-progress", env=env)
+    assert p.returncode == 0, p.stderr
+    with db.session() as s:
+        assert len(list(s.scalars(select(Patient)))) == 29
+        assert len(list(s.scalars(select(Analysis)))) == 57
     db.dispose()
 
 

@@ -27,7 +27,8 @@ The subjects: :mod:`~app.services.batch.columns` (limits, columns,
 :class:`Table`), :mod:`~app.services.batch.parsing` (cells and columns checked),
 :mod:`~app.services.batch.rows` (:class:`BatchRow`, :class:`BatchRun`),
 :mod:`~app.services.batch.run` (:func:`run_batch`), :mod:`~app.services.batch.writers`
-(CSV / XLSX output) and :mod:`~app.services.batch.store` (:func:`store_rows`).
+(CSV / XLSX output) and :mod:`~app.services.batch.store` (:func:`store_rows`: resumable,
+in transactions of :data:`CHUNK_ROWS` rows, one run per file and user).
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ from app.services.batch.parsing import parse_number
 from app.services.batch.reading import Table, read_table
 from app.services.batch.rows import BatchRow, BatchRun
 from app.services.batch.run import hip_inputs, run_batch
-from app.services.batch.store import StoreSummary, store_rows
+from app.services.batch.store import CHUNK_ROWS, StoreSummary, file_digest, store_rows
 from app.services.batch.writers import write_csv, write_table, write_xlsx
 
 __all__ = [
@@ -71,4 +72,6 @@ __all__ = [
     "write_xlsx",
     "write_table",
     "store_rows",
+    "file_digest",
+    "CHUNK_ROWS",
 ]
