@@ -58,10 +58,20 @@ def _check_role(role: str) -> None:
                            field="role")
 
 
-def _check_username(username: str, field: str = "username") -> str:
+#: Prefix of the service account of an API key (``api:<key name>``): reserved, so that
+#: no person account can become (or be mistaken for) a key's account.
+SERVICE_PREFIX = "api:"
+#: Longest user name [characters] (the column's width).
+MAX_USERNAME = 64
+#: Longest API key name [characters]: its service account's name must fit the column.
+MAX_KEY_NAME = MAX_USERNAME - len(SERVICE_PREFIX)
+
+
+def _check_username(username: str, field: str = "username",
+                    limit: int = MAX_USERNAME) -> str:
     u = username.strip()
-    if not (1 <= len(u) <= 64) or any(c.isspace() for c in u):
-        raise InvalidInput(f"{field} must be 1 to 64 characters without spaces",
+    if not (1 <= len(u) <= limit) or any(c.isspace() for c in u):
+        raise InvalidInput(f"{field} must be 1 to {limit} characters without spaces",
                            field=field)
     if any(c < " " or c == "\x7f" for c in u):
         raise InvalidInput(f"{field} must not contain control characters", field=field)
@@ -74,6 +84,14 @@ def _check_username(username: str, field: str = "username") -> str:
         # U+202E and the like reorder what follows them: "admin\u202enimda" would show
         # as another name in the user list and the audit trail.
         raise InvalidInput(f"{field} {problem}", field=field)
+    return u
+
+
+def _check_person_name(username: str) -> str:
+    u = _check_username(username)
+    if u.casefold().startswith(SERVICE_PREFIX):
+        raise InvalidInput(f"username must not begin with {SERVICE_PREFIX!r} (reserved for "
+                           "the accounts of API keys)", field="username")
     return u
 
 
@@ -92,7 +110,7 @@ def create_user(session: Session, *, username: str, role: str, password: str | N
     InvalidInput
         A bad username or role, or a password breaking the policy.
     """
-    username = _check_username(username)
+    username = _check_person_name(username)
     _check_role(role)
     if session.scalar(select(User).where(User.username_key == username_key(username))
                       ) is not None:
@@ -358,12 +376,17 @@ class NewApiKey:
 def create_api_key(session: Session, *, name: str, role: str = "clinician",
                    actor: User | None = None, channel: str = "cli") -> NewApiKey:
     """Create an API key acting as a new service account ``api:<name>`` with ``role``."""
-    name = _check_username(name, "name")
+    name = _check_username(name, "name", limit=MAX_KEY_NAME)
     _check_role(role)
     if session.scalar(select(ApiKey).where(ApiKey.name == name)) is not None:
         raise Conflict(f"API key {name!r} already exists")
-    service_name = f"api:{name}"
+    service_name = f"{SERVICE_PREFIX}{name}"
     user = session.scalar(select(User).where(User.username_key == username_key(service_name)))
+    if user is not None and not user.is_service:
+        # a person account of that name (made before the prefix was reserved) is never
+        # taken over as the key's account
+        raise Conflict(f"the account {service_name!r} is a person's account; choose "
+                       "another key name")
     if user is None:
         user = User(username=service_name, role=role, is_service=True)
         session.add(user)

@@ -96,7 +96,7 @@ def users_page(request: Request, user: AdminUser, session: SessionDep) -> Respon
 def user_create(request: Request, user: AdminUser, session: SessionDep,
                 form: FormData) -> Response:
     check_csrf(request, form.get("csrf_token"))
-    values = {"username": form.get("username", "").strip()[:64],
+    values = {"username": form.get("username", "").strip()[:256],
               "role": form.get("role", "")[:16]}
     try:
         _safe_name(values["username"], "username")
@@ -175,7 +175,7 @@ def api_keys_page(request: Request, user: AdminUser, session: SessionDep) -> Res
 def api_key_create(request: Request, user: AdminUser, session: SessionDep,
                    form: FormData) -> Response:
     check_csrf(request, form.get("csrf_token"))
-    values = {"name": form.get("name", "").strip()[:64], "role": form.get("role", "")[:16]}
+    values = {"name": form.get("name", "").strip()[:256], "role": form.get("role", "")[:16]}
     try:
         _safe_name(values["name"], "name")
         k = users_service.create_api_key(session, name=values["name"], role=values["role"],
