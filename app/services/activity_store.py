@@ -10,7 +10,8 @@ uploaded them. The viewer recomputes the results from them
 accepted series), so the stored file is the exact input and the numbers are the page's.
 
 Bounds: a kept activity lives :data:`KEEP_SECONDS`; at most :data:`KEEP_PER_USER` per
-user and :data:`KEEP_TOTAL` in all (the oldest go first); a file holds at most
+user (that user's oldest go first: one user's activities never evict another's, so the
+folder holds at most accounts × :data:`KEEP_PER_USER` files); a file holds at most
 :data:`app.services.activity.MAX_SAMPLES` samples. A token of another user, an expired
 or unknown token and a malformed one all raise :class:`~app.services.errors.NotFound`
 alike.
@@ -35,14 +36,13 @@ from app.services.activity import MAX_SAMPLES
 from app.services.errors import NotFound
 from hipmodel.activity import ActivityResult, activity_stress
 
-__all__ = ["KEEP_SECONDS", "KEEP_PER_USER", "KEEP_TOTAL", "TOKEN_PATTERN", "KeptActivity",
+__all__ = ["KEEP_SECONDS", "KEEP_PER_USER", "TOKEN_PATTERN", "KeptActivity",
            "keep_activity", "kept_activity"]
 
 #: Lifetime of a kept activity [s] (6 h: a working session).
 KEEP_SECONDS = 6 * 3600
-#: Kept activities per user and in all (each file is at most ~1.5 MB).
+#: Kept activities per user (each file is at most ~1.5 MB).
 KEEP_PER_USER = 8
-KEEP_TOTAL = 64
 #: Tokens as issued (``secrets.token_urlsafe(24)``: 192 random bits).
 TOKEN_PATTERN = r"^[A-Za-z0-9_-]{32}$"
 _TOKEN = re.compile(TOKEN_PATTERN)
@@ -102,7 +102,7 @@ def _num(v: float) -> float | None:
 
 
 def _prune(folder: Path, now: float, user_id: int) -> None:
-    """Drop expired files, then the oldest beyond the per-user and total bounds."""
+    """Drop expired files, then this user's oldest beyond :data:`KEEP_PER_USER`."""
     entries: list[tuple[float, Path, int | None]] = []
     for path in folder.glob("*.json"):
         try:
@@ -119,9 +119,6 @@ def _prune(folder: Path, now: float, user_id: int) -> None:
     entries.sort(key=lambda e: e[0])  # oldest first
     mine = [e for e in entries if e[2] == user_id]
     for _m, path, _o in mine[:max(0, len(mine) - (KEEP_PER_USER - 1))]:
-        path.unlink(missing_ok=True)
-    rest = [e for e in entries if e[1].exists()]
-    for _m, path, _o in rest[:max(0, len(rest) - (KEEP_TOTAL - 1))]:
         path.unlink(missing_ok=True)
 
 

@@ -4,8 +4,10 @@ the clinical study and its figures (researchers and clinicians).
 ``GET /batch`` shows the form; ``POST /batch`` (multipart: ``file``, optional ``store``)
 runs :func:`app.services.batch.run_batch` and renders the result, or 422 with the reason
 for a file that cannot be read. The run is kept in this process for an hour (the last
-:data:`KEEP_RUNS` runs, and no more than :data:`KEEP_BYTES` of them, by an estimate of
-their memory; a single larger run is kept alone) so that its files can be saved:
+:data:`KEEP_RUNS` runs of each user, and no more than :data:`KEEP_BYTES` of them all, by an
+estimate of their memory, the user holding the most giving up their oldest first; a single
+larger run is kept alone: one user's runs never evict another's by number, and by size
+only when that other holds more) so that its files can be saved:
 ``/batch/{token}/results.csv``, ``results.xlsx``, ``stats.json`` and
 ``plots/{name}.svg|.pdf``, for its author only.
 """
@@ -36,7 +38,7 @@ __all__ = ["router", "KEEP_RUNS", "KEEP_BYTES", "SHOWN_ROWS"]
 
 router = APIRouter(include_in_schema=False)
 
-#: Runs kept for their downloads (per process), and for how long [s].
+#: Runs kept for their downloads (per user and process), and for how long [s].
 KEEP_RUNS = 8
 KEEP_SECONDS = 3600
 #: Memory of the kept runs together [bytes, estimated by :func:`_run_bytes`].
@@ -82,9 +84,17 @@ def _keep(kept: _Kept) -> str:
         for t in [t for t, k in _RUNS.items() if now - k.at > KEEP_SECONDS]:
             del _RUNS[t]
         _RUNS[token] = kept
-        while len(_RUNS) > KEEP_RUNS or (
-                len(_RUNS) > 1 and sum(k.size for k in _RUNS.values()) > KEEP_BYTES):
-            _RUNS.popitem(last=False)
+        mine = [t for t, k in _RUNS.items() if k.user_id == kept.user_id]  # oldest first
+        for t in mine[:max(0, len(mine) - KEEP_RUNS)]:
+            del _RUNS[t]
+        while len(_RUNS) > 1 and sum(k.size for k in _RUNS.values()) > KEEP_BYTES:
+            held: dict[int, int] = {}
+            for k in _RUNS.values():
+                held[k.user_id] = held.get(k.user_id, 0) + k.size
+            heaviest = max(held, key=held.__getitem__)
+            others = [t for t in _RUNS if t != token]
+            victim = next((t for t in others if _RUNS[t].user_id == heaviest), others[0])
+            del _RUNS[victim]
     return token
 
 
