@@ -9,6 +9,11 @@ engine, :class:`app.core.db.Database`), and PostgreSQL's messages quote the valu
 broke a constraint (``DETAIL:  Key (identifier)=(MRN-1) already exists``, ``Failing row
 contains (...)``). :func:`scrub` removes both from every message and traceback, whoever
 logs them (our handlers, uvicorn, libraries).
+
+The PDF libraries are the third way: WeasyPrint logs every character its fonts lack
+(``.notdef glyph rendered for Unicode string unsupported by fonts: "김" (U+AE40)``), so a
+patient's name would reach the log one letter at a time. :class:`LibraryTextFilter`
+removes the text from such records of ``weasyprint`` and ``fontTools``.
 """
 
 from __future__ import annotations
@@ -22,8 +27,8 @@ import uuid
 from datetime import UTC, datetime
 from typing import Any
 
-__all__ = ["configure_logging", "JsonFormatter", "PlainFormatter", "RequestLogMiddleware",
-           "scrub"]
+__all__ = ["configure_logging", "JsonFormatter", "LibraryTextFilter", "PlainFormatter",
+           "RequestLogMiddleware", "scrub"]
 
 _STD = set(vars(logging.makeLogRecord({})).keys()) | {"message", "asctime", "color_message"}
 
@@ -63,6 +68,50 @@ def scrub(text: str) -> str:
     return text
 
 
+#: Loggers of the libraries that lay out and subset a document's text.
+_TEXT_LIBRARIES = ("weasyprint", "fontTools")
+_CODE_POINT = re.compile(r"U\+[0-9A-Fa-f]{4,6}")
+
+
+class LibraryTextFilter(logging.Filter):
+    """Records of :data:`_TEXT_LIBRARIES` without the document text they quote.
+
+    A record whose message holds a non-ASCII character or a code point (``U+AE40``) is
+    about the document's text: it is kept as its template alone, every argument replaced
+    by ``...`` (the kind of problem stays visible, the characters do not); an identical
+    message again within :attr:`REPEAT_SECONDS` is dropped (one name of 16 missing
+    letters is one line, not 16). Records of other loggers pass unchanged.
+    """
+
+    REPEAT_SECONDS = 60.0
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._last: dict[str, float] = {}
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if not record.name.startswith(_TEXT_LIBRARIES):
+            return True
+        try:
+            text = record.getMessage()
+        except Exception:  # noqa: BLE001 - a bad format string: keep no arguments
+            text = "\x80"
+        if text.isascii() and not _CODE_POINT.search(text):
+            return True
+        template = str(record.msg).encode("ascii", "replace").decode()
+        if record.args:
+            template = re.sub(r"%[-#0 +]*\d*(?:\.\d+)?[sdifrxXeEgGc]", "...", template)
+        record.msg = _CODE_POINT.sub("U+...", template)
+        record.args = None
+        now = time.monotonic()
+        if now - self._last.get(record.msg, -self.REPEAT_SECONDS) < self.REPEAT_SECONDS:
+            return False
+        if len(self._last) > 256:
+            self._last.clear()
+        self._last[record.msg] = now
+        return True
+
+
 class PlainFormatter(logging.Formatter):
     """Human-readable lines, scrubbed like :class:`JsonFormatter`."""
 
@@ -94,6 +143,7 @@ def configure_logging(level: str = "INFO", *, json_lines: bool = True) -> None:
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(JsonFormatter() if json_lines else PlainFormatter(
         "%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    handler.addFilter(LibraryTextFilter())  # on the handler: it sees every sub-logger
     root = logging.getLogger()
     root.handlers[:] = [handler]
     root.setLevel(level.upper())

@@ -122,3 +122,34 @@ def test_scrub_removes_quoted_values() -> None:
     out = scrub(text)
     assert "MRN-77" not in out and "Ana Novak" not in out and "[SQL: INSERT ...]" in out
     assert scrub("plain message") == "plain message"
+
+
+def test_a_cjk_patient_name_in_a_pdf_leaves_no_letter_in_the_log(
+        live_server: LiveServer) -> None:
+    # WeasyPrint logs each character its fonts lack; the filter keeps the kind of
+    # problem and drops the characters (and their code points)
+    import shutil
+    import subprocess
+
+    name = f"김민수 {_marker()}"
+    with live_server.api() as api:
+        p = api.post("/api/v1/patients", json={"identifier": _marker(), "name": name})
+        assert p.status_code == 201, p.text
+        a = api.post(f"/api/v1/patients/{p.json()['id']}/analyses", json=HIP_A)
+        assert a.status_code == 201, a.text
+        pdf = api.get(f"/api/v1/analyses/{a.json()['id']}/report.pdf", timeout=120)
+        assert pdf.status_code == 200 and pdf.content[:5] == b"%PDF-"
+        api.get("/healthz")  # a request after the PDF: its line ends the wait
+    hangul = bool(shutil.which("fc-list")) and bool(subprocess.run(
+        ["fc-list", ":lang=ko"], capture_output=True, text=True).stdout.strip())
+    for _ in range(200):
+        log = live_server.log()
+        if '"/healthz"' in log and (hangul or ".notdef glyph" in log):
+            break
+        time.sleep(0.05)
+    for ch in ("김", "민", "수", "U+AE40", "U+BBFC", "U+C218", "\\uae40", "\\ubbfc"):
+        assert ch not in log, ch
+    assert name.split()[1] not in log
+    if not hangul:  # the warning was given (once per worker), without its characters
+        assert 'unsupported by fonts: \\"...\\" (U+...)' in log
+        assert log.count(".notdef glyph") < 3
