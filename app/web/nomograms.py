@@ -17,6 +17,7 @@ from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import PageUser, SessionDep
 from app.services import analyses as analyses_service
+from app.services import audit
 from app.services import nomograms as nomo
 from app.services.errors import NotFound
 from app.web.render import attachment, error_page, render
@@ -29,9 +30,13 @@ Num = Annotated[float | None, Query(ge=-1e6, le=1e6)]
 
 
 def _reading(session: Any, user: Any, analysis: int | None,
-             values: dict[str, float | None], rule: str = "interpolated") -> Any:
+             values: dict[str, float | None], rule: str = "interpolated",
+             audited: bool = True) -> Any:
     if analysis is not None:
         a = analyses_service.get_analysis_for_user(session, analysis, user)
+        if audited:  # the charts show the analysis' measurements: a read of the record
+            audit.record_access(session, user=user, action="analysis.read_nomogram",
+                                entity="analysis", entity_id=a.id)
         return nomo.reading_from_analysis(a.inputs, rule)
     given = {k: v for k, v in values.items() if v is not None}
     return nomo.reading_from_values(given, None, rule) if given else None
@@ -43,7 +48,7 @@ def _both(session: Any, user: Any, analysis: int | None,
     rd = _reading(session, user, analysis, values)
     if rd is None:
         return None
-    near = _reading(session, user, analysis, values, "nearest")
+    near = _reading(session, user, analysis, values, "nearest", audited=False)  # one read
     return nomo.both_rules_json(rd, near)
 
 

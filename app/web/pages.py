@@ -404,6 +404,15 @@ def analysis_new(
         patient_id = previous.patient_id
     patient = (patients_service.get_patient_for_user(session, patient_id, user)
                if patient_id else None)
+    # the form shows the patient (and the measurements being corrected): reads
+    if previous is not None:
+        audit.record(session, user=user, action="analysis.read_for_correction",
+                     entity="analysis", entity_id=previous.id)
+    if patient is not None:
+        audit.record(session, user=user, action="patient.read", entity="patient",
+                     entity_id=patient.id)
+    if previous is not None or patient is not None:
+        session.commit()
     values = _inputs_to_form(previous.inputs) if previous is not None else {}
     # the side preselected: asked for (the patient page's "analyse the left hip"), else
     # the default an empty choice would get (the predecessor's, the patient's one hip)

@@ -113,14 +113,19 @@ _NOTHING_TO_SHOW = {
 }
 
 
-def _viewable(session: Session, analysis_id: int, user: User, kind: str) -> Analysis:
+def _viewable(session: Session, analysis_id: int, user: User, kind: str,
+              action: str | None = None) -> Analysis:
     """The analysis if ``user`` may see it and it has what scene ``kind`` needs
-    (raises :class:`NotFound` otherwise, alike for both cases)."""
+    (raises :class:`NotFound` otherwise, alike for both cases); with ``action``, the
+    read is audited under that name."""
     analysis = get_analysis_for_user(session, analysis_id, user)
     usable = _has_muscles(analysis.inputs) if kind == "muscles" else _has_scene(
         analysis.results)
     if not usable:
         raise NotFound(_NOTHING_TO_SHOW[kind])
+    if action is not None:
+        audit.record_access(session, user=user, action=action, entity="analysis",
+                            entity_id=analysis.id)
     return analysis
 
 
@@ -169,7 +174,7 @@ def viewer_page(
     request: Request, analysis_id: ViewerId, user: PageUser, session: SessionDep
 ) -> HTMLResponse:
     """The 3D stress map of one analysis (viser's client, talking to the relay below)."""
-    _viewable(session, analysis_id, user, "stress")
+    _viewable(session, analysis_id, user, "stress", "analysis.view_3d_page")
     return _client_page(request)
 
 
@@ -183,7 +188,7 @@ def viewer_muscles_page(
     and ``criterion`` (as chosen on the muscle page) are what it opens on."""
     from hipmodel.optimisation import CRITERIA, MODELS
 
-    _viewable(session, analysis_id, user, "muscles")
+    _viewable(session, analysis_id, user, "muscles", "analysis.view_3d_page")
     # viser's client connects its websocket to the page's path without the query: the
     # choice travels in the (signed) session cookie.
     if model in MODELS and criterion in CRITERIA:
@@ -215,7 +220,7 @@ def viewer_preview(
 ) -> Response:
     """A static picture of the sphere from the viewer's initial camera, shown by the
     result page in the viewer's place until the 3D view has drawn it."""
-    analysis = _viewable(session, analysis_id, user, "stress")
+    analysis = _viewable(session, analysis_id, user, "stress", "analysis.view_3d_preview")
     try:
         data = service_for(request.app).preview(
             _scene_request(session, analysis, "stress", user))
@@ -232,7 +237,7 @@ def viewer_static_page(
     request: Request, analysis_id: ViewerId, user: PageUser, session: SessionDep
 ) -> Response:
     """viser's client playing the static scene file (no websocket, no controls)."""
-    analysis = _viewable(session, analysis_id, user, "stress")
+    analysis = _viewable(session, analysis_id, user, "stress", "analysis.view_3d_page")
     scene_path = f"/viewer/analyses/{analysis.id}/scene.viser"
     # Only our own scene file: a crafted playbackPath could show someone else's picture.
     if request.query_params.get("playbackPath") != scene_path or len(request.query_params) != 1:
