@@ -218,37 +218,88 @@ def restore(url: str, file: Path) -> None:
                         "--single-transaction", f"--dbname={uri}", str(file)],
                        check=True, env=env)
         return
-    _json_restore(url, json.loads(file.read_text()))
+    try:
+        dump = json.loads(file.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        raise ValueError("not a HIPSTRESS backup file (neither SQLite, pg_dump nor "
+                         "JSON)") from None
+    _json_restore(url, dump)
+
+
+def _restore_engine(url: str) -> Any:
+    """An engine whose transactions include DDL on SQLite too (pysqlite would commit
+    each CREATE TABLE at once), with statement parameters kept out of its errors."""
+    from sqlalchemy import create_engine, event
+
+    engine = create_engine(url, hide_parameters=True)
+    if engine.dialect.name == "sqlite":
+        @event.listens_for(engine, "connect")
+        def _no_driver_transactions(dbapi_conn: Any, _record: Any) -> None:
+            dbapi_conn.isolation_level = None
+
+        @event.listens_for(engine, "begin")
+        def _begin(conn: Any) -> None:
+            conn.exec_driver_sql("BEGIN IMMEDIATE")
+    return engine
 
 
 def _json_restore(url: str, dump: dict[str, Any]) -> None:
+    """Check every row against the target first, then create the schema and insert the
+    rows in one transaction: a failure leaves the target as empty as it was."""
     from alembic import command
-    from sqlalchemy import create_engine, text
+    from sqlalchemy import text
+    from sqlalchemy.exc import DBAPIError
 
+    from app.cli.backup_check import problems
     from app.core.db import alembic_config
+    from app.core.logging import scrub
     from app.models import Base
 
-    if dump.get("format") != _JSON_FORMAT:
+    if not isinstance(dump, dict) or dump.get("format") != _JSON_FORMAT:
         raise ValueError("not a HIPSTRESS backup file")
-    # The schema of the backup's revision; the server migrates further at start-up.
-    command.upgrade(alembic_config(url), dump["revision"])
-    engine = create_engine(url)
+    engine = _restore_engine(url)
     try:
-        with engine.begin() as conn:
-            for table in Base.metadata.sorted_tables:
-                data = dump["tables"].get(table.name)
-                if not data or not data["rows"]:
-                    continue
-                cols = [table.c[name] for name in data["columns"]]
-                conn.execute(table.insert(), [
-                    {c.name: _decode(c, v) for c, v in zip(cols, row, strict=True)}
-                    for row in data["rows"]])
-            if engine.dialect.name == "postgresql":
+        found = problems(dump, engine.dialect.name)
+        if found:
+            raise ValueError(f"{len(found)} problem(s) with the backup for this database; "
+                             "nothing was written:\n  " + "\n  ".join(found))
+        table = None
+        try:
+            with engine.begin() as conn:
+                # The schema of the backup's revision; the server migrates further at
+                # start-up.
+                cfg = alembic_config(url)
+                cfg.attributes["connection"] = conn
+                command.upgrade(cfg, dump["revision"])
                 for table in Base.metadata.sorted_tables:
-                    if "id" in table.c and table.c["id"].primary_key:
-                        # Inserted ids bypassed the sequence: continue after the largest.
-                        conn.execute(text(
-                            f"SELECT setval(pg_get_serial_sequence('{table.name}', 'id'), "
-                            f"COALESCE(MAX(id), 1), MAX(id) IS NOT NULL) FROM {table.name}"))
+                    data = dump["tables"].get(table.name)
+                    if not data or not data["rows"]:
+                        continue
+                    cols = [table.c[name] for name in data["columns"]]
+                    conn.execute(table.insert(), [
+                        {c.name: _decode(c, v) for c, v in zip(cols, row, strict=True)}
+                        for row in data["rows"]])
+                table = None
+                if engine.dialect.name == "postgresql":
+                    _reset_sequences(conn, text)
+        except DBAPIError as exc:
+            # the first line of the driver's message (its DETAIL may quote values, the
+            # parameters are hidden): what failed, not what was in the row
+            reason = scrub(str(exc.orig).splitlines()[0] if str(exc.orig) else
+                           type(exc.orig).__name__)
+            where = f" in table {table.name}" if table is not None else ""
+            raise ValueError(f"the restore failed{where}: {reason}; nothing was "
+                             "written") from None
     finally:
         engine.dispose()
+
+
+def _reset_sequences(conn: Any, text: Any) -> None:
+    from app.models import Base
+
+    for table in Base.metadata.sorted_tables:
+        if "id" in table.c and table.c["id"].primary_key:
+            # Inserted ids bypassed the sequence: continue after the largest.
+            conn.execute(text(
+                f"SELECT setval(pg_get_serial_sequence('{table.name}', 'id'), "
+                f"COALESCE(MAX(id), 1), MAX(id) IS NOT NULL) FROM {table.name}"))
