@@ -115,3 +115,41 @@ def test_sigkill_then_rerun_stores_each_row_once(kind: str, tmp_path: Path) -> N
         db.dispose()
         if schema is not None:
             schema.drop()
+
+
+def test_the_page_stores_a_file_once_and_names_the_run(live_server: Any) -> None:
+    import re
+
+    from tests.conftest import csrf_from
+
+    body = io.StringIO()
+    w = csv.writer(body)
+    w.writerow(["identifier", *HIP_A])
+    tag = os.urandom(4).hex()
+    for i in range(12):
+        w.writerow([f"PAGE-{tag}-{i}", *dict(HIP_A, ce_deg=20.0 + i).values()])
+    data = body.getvalue().encode()
+
+    def upload(c: Any) -> str:
+        token = csrf_from(c.get("/batch").text)
+        r = c.post("/batch", data={"csrf_token": token, "store": "on"},
+                   files={"file": ("page.csv", data, "text/csv")}, timeout=300)
+        assert r.status_code == 200, r.text[:300]
+        return r.text
+
+    with live_server.browser_client("clin") as c:
+        first = upload(c)
+        assert "Stored 12 analyses" in first and 'id="stored-before"' not in first
+        run = re.search(r"Run (\d+): <span id=\"stored-count\">12</span> of 12", first)
+        assert run, first[first.find('id="stored"'):][:400]
+        ids = re.findall(r'href="/analyses/(\d+)"', first)
+        again = upload(c)
+        assert "Stored 0 analyses" in again
+        assert f"12 rows of this file were stored before by run {run.group(1)}" in again
+        assert re.findall(r'href="/analyses/(\d+)"', again) == ids  # the same records
+        found = c.get("/patients", params={"q": f"PAGE-{tag}-3"}).text
+        assert found.count(f"PAGE-{tag}-3</a>") == 1
+    with live_server.api("admin") as api:
+        listed = api.get("/api/v1/analyses", params={"limit": 100}).json()
+        assert len([a for a in listed["items"] if str(a["id"]) in ids]) == 12
+    assert '"msg": "batch rows stored"' in live_server.log()

@@ -11,6 +11,7 @@ transaction committed, and a concurrent second copy of a row fails on the primar
 from __future__ import annotations
 
 import hashlib
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -20,6 +21,8 @@ from app.services.batch.rows import BatchRow, BatchRun
 from app.services.batch.run import hip_inputs
 
 __all__ = ["CHUNK_ROWS", "StoreSummary", "file_digest", "store_rows"]
+
+_log = logging.getLogger("hipstress.batch")
 
 #: Rows stored per transaction (a crash loses at most this many rows' work, never data).
 CHUNK_ROWS = 500
@@ -240,8 +243,12 @@ def store_rows(session: Any, run: BatchRun, *, user: Any, digest: str, file_name
             out.already += len(taken)
             todo = [r for r in chunk if r.row not in stored] + todo
             continue
+        done = out.already + out.analyses
+        # counts and ids only: the server log says how far a run got when it commits
+        _log.info("batch rows stored", extra={"run_id": record.id, "stored": done,
+                                              "of": len(good)})
         if progress is not None:
-            progress(out.already + out.analyses, len(good))
+            progress(done, len(good))
     stored = _stored_rows(session, record.id)
     for r in good:
         if r.analysis_id is None and r.row in stored:
