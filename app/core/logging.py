@@ -112,6 +112,12 @@ class LibraryTextFilter(logging.Filter):
         return True
 
 
+#: On WeasyPrint's own logger too (a filter of a logger sees the records logged to it),
+#: so that the text stays out under any logging set-up (``uvicorn app.main:app`` with a
+#: log config of its own), not only under :func:`configure_logging`'s handler.
+logging.getLogger("weasyprint").addFilter(LibraryTextFilter())
+
+
 class PlainFormatter(logging.Formatter):
     """Human-readable lines, scrubbed like :class:`JsonFormatter`."""
 

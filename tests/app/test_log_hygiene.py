@@ -153,3 +153,19 @@ def test_a_cjk_patient_name_in_a_pdf_leaves_no_letter_in_the_log(
     if not hangul:  # the warning was given (once per worker), without its characters
         assert 'unsupported by fonts: \\"...\\" (U+...)' in log
         assert log.count(".notdef glyph") < 3
+
+
+def test_font_warnings_carry_no_text_under_any_logging_setup(
+        caplog: pytest.LogCaptureFixture) -> None:
+    # pytest's own handler, not configure_logging's: the filter on WeasyPrint's logger
+    # still removes the letters
+    from weasyprint import HTML
+
+    import app.core.logging  # noqa: F401 - installs the filter
+
+    with caplog.at_level(logging.WARNING, logger="weasyprint"):
+        HTML(string="<p>Patient 이서연 Quillby</p>").write_pdf()
+    text = caplog.text
+    assert not any(ch in text for ch in "이서연") and "U+C774" not in text
+    for r in caplog.records:
+        assert r.getMessage().isascii()
