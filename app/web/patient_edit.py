@@ -15,7 +15,7 @@ from pydantic import ValidationError
 
 from app.api.deps import PageUser, SessionDep
 from app.models import Patient, User
-from app.services import patient_edit
+from app.services import audit, patient_edit
 from app.services import patients as patients_service
 from app.services.errors import DomainError, PreconditionFailed
 from app.services.patient_edit import EDITABLE, PatientPatch
@@ -72,6 +72,9 @@ def _changed_meanwhile(form: dict[str, str], p: Patient) -> list[dict[str, str]]
 def patient_edit_page(request: Request, patient_id: Id, user: PageUser,
                       session: SessionDep) -> Response:
     p = patients_service.get_patient_for_user(session, patient_id, user)
+    # the form shows the patient's record: a read
+    audit.record_access(session, user=user, action="patient.read", entity="patient",
+                        entity_id=p.id)
     return _page(request, p, _as_text(patient_edit.snapshot(p)))
 
 

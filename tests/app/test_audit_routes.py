@@ -26,6 +26,7 @@ WALK: list[tuple[str, str, str, str]] = [
     ("web", "/patients?q={mrn}", "patient.list", ""),
     ("web", "/patients/{p}", "patient.read", "patient"),
     ("web", "/patients/{p}/export", "patient.export", "patient"),
+    ("web", "/patients/{p}/edit", "patient.read", "patient"),
     ("web", "/analyses", "analysis.list", ""),
     ("web", "/analyses/{a}", "analysis.read", "analysis"),
     ("web", "/analyses/{a}/report", "analysis.report", "analysis"),

@@ -56,3 +56,21 @@ def test_one_users_activities_do_not_evict_anothers(tmp_path: Path) -> None:
     assert len(list((tmp_path / "activities").glob("*.json"))) == 1 + 12 * KEEP_PER_USER
     with pytest.raises(NotFound):
         kept_activity(tmp_path, many[0], 2)  # user 2's own oldest went
+
+
+def test_the_byte_budget_takes_from_the_user_holding_most() -> None:
+    import time
+
+    from app.services.batch import read_table, run_batch
+    from app.web import batch as page
+
+    run = run_batch(read_table(_CSV))
+    half = page.KEEP_BYTES // 2 + 1
+    with page._LOCK:
+        page._RUNS.clear()
+    small = page._keep(page._Kept(1, time.monotonic(), "a.csv", run, {}, {}, 1000))
+    theirs = [page._keep(page._Kept(2, time.monotonic(), "b.csv", run, {}, {}, half))
+              for _ in range(3)]
+    with page._LOCK:
+        assert list(page._RUNS) == [small, theirs[2]]  # user 2 gave up their own
+        page._RUNS.clear()

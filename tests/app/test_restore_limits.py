@@ -76,9 +76,9 @@ def _source(tmp: Path) -> str:
         create_analysis(s, HipInputs(**{**HIP_A, "ce_deg": 30.0}), user=doc,
                         previous_id=a.id)
         # made before key names were limited to 60: "api:" + 64 characters
-        s.execute(text("INSERT INTO users (username, role, is_service, is_active, "
-                       "must_change_password, session_epoch, created_at) VALUES "
-                       "(:u, 'clinician', 1, 1, 0, 0, CURRENT_TIMESTAMP)"),
+        s.execute(text("INSERT INTO users (username, username_key, role, is_service, "
+                       "is_active, must_change_password, session_epoch, created_at) VALUES "
+                       "(:u, :u, 'clinician', 1, 1, 0, 0, CURRENT_TIMESTAMP)"),
                   {"u": "api:" + "x" * 64})
         s.commit()
     db.dispose()
@@ -113,8 +113,8 @@ def test_sqlite_to_postgres_and_back(tmp_path: Path) -> None:
         # the long name fixed in the source: the restore goes through
         engine = create_engine(src)
         with engine.begin() as conn:
-            conn.execute(text("UPDATE users SET username = 'api:short' "
-                              "WHERE length(username) > 64"))
+            conn.execute(text("UPDATE users SET username = 'api:short', username_key = "
+                              "'api:short' WHERE length(username) > 64"))
         engine.dispose()
         p = _cli("backup", str(dump), "--database-url", src, "--format", "json")
         assert p.returncode == 0, p.stderr
@@ -151,8 +151,8 @@ def test_a_failure_while_writing_leaves_the_target_empty(kind: str, tmp_path: Pa
     src = _source(tmp_path)
     engine = create_engine(src)
     with engine.begin() as conn:
-        conn.execute(text("UPDATE users SET username = 'api:short' "
-                          "WHERE length(username) > 64"))
+        conn.execute(text("UPDATE users SET username = 'api:short', username_key = "
+                          "'api:short' WHERE length(username) > 64"))
     engine.dispose()
     dump = tmp_path / "source.json"
     assert _cli("backup", str(dump), "--database-url", src, "--format",
