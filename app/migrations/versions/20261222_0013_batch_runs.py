@@ -2,7 +2,7 @@
 ``batch --store`` resumes after a crash without duplicates
 
 Revision ID: 0013_batch_runs
-Revises: 0007_login_throttle
+Revises: 0012_username_casefold
 Create Date: 2026-12-22 03:00:00
 """
 
@@ -14,7 +14,7 @@ from alembic import op
 from app.models.base import UTCDateTime
 
 revision: str = "0013_batch_runs"
-down_revision: str | None = "0007_login_throttle"
+down_revision: str | None = "0012_username_casefold"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
