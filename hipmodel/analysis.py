@@ -19,7 +19,7 @@ from hipmodel.force import ForceResult, resultant_force
 from hipmodel.indices import GRAVITY, Classification, read_hip
 from hipmodel.necrosis import NecrosisResult, necrosis_stress
 from hipmodel.stress import StressResult, contact_stress, contact_stress_frontal, frontal_force
-from hipmodel.validation import PARAMETERS, check_range
+from hipmodel.validation import PARAMETERS, ModelDomainError, check_range
 
 __all__ = ["NecroticCap", "HipAnalysis", "BatchResult", "BatchStress", "BATCH_REASONS",
            "analyse_hip", "analyse_force", "analyse_batch"]
@@ -73,6 +73,9 @@ class HipAnalysis:
         Femoral head radius [m].
     theta_ce : float
         Centre-edge angle [rad].
+    stress_message : str or None
+        Why the contact-stress model gives no number for this hip, in plain words (None
+        when ``stress.valid``; only with ``strict=False``).
     """
 
     R: np.ndarray
@@ -85,40 +88,72 @@ class HipAnalysis:
     radius: float
     theta_ce: float
     classification_intact: Classification | None = None
+    stress_message: str | None = None
+
+    @property
+    def stress_valid(self) -> bool:
+        """Whether the contact-stress model describes the hip (its numbers are given)."""
+        return bool(np.all(self.stress.valid))
 
 
-def _finish(R, theta_R, force, r, theta_ce, body_mass, cap, R_model=None, fast=False):
-    weight = None
-    if body_mass is not None:
-        check_range("weight_kg", body_mass)
-        weight = float(body_mass) * GRAVITY
-    stress = None
+def _stress(R, theta_R, force, r, theta_ce, R_model, fast, strict):
+    """Intact stress, and why it is not valid (plain words) when ``strict`` is false."""
     if R_model is not None:  # frontal-plane force of the reduction model
         if fast:
             check_range("ce_deg", theta_ce)
             check_range("r_mm", r)
             stress = contact_stress_frontal_scalar(float(force.magnitude), theta_R,
                                                    theta_ce, r)
-        if stress is None:  # the vectorised code explains an invalid case
-            stress = contact_stress_frontal(float(force.magnitude), theta_R, theta_ce, r)
+            if stress is not None:
+                return stress, None
+
+        def run(strict_):
+            return contact_stress_frontal(float(force.magnitude), theta_R, theta_ce, r,
+                                          strict=strict_)
     else:
-        stress = contact_stress(R, theta_ce, r)
+        def run(strict_):
+            return contact_stress(R, theta_ce, r, strict=strict_)
+    try:  # the vectorised code explains an invalid case
+        return run(True), None
+    except ModelDomainError as exc:
+        if strict:
+            raise
+        return run(False), exc.plain or str(exc)
+
+
+def _invalid_necrosis(message: str) -> NecrosisResult:
+    """The necrotic head of a hip whose intact head the stress model cannot describe."""
+    return NecrosisResult(None, False, "intact_stress_not_evaluable", message)
+
+
+def _finish(R, theta_R, force, r, theta_ce, body_mass, cap, R_model=None, fast=False,
+            strict=True):
+    weight = None
+    if body_mass is not None:
+        check_range("weight_kg", body_mass)
+        weight = float(body_mass) * GRAVITY
+    stress, message = _stress(R, theta_R, force, r, theta_ce, R_model, fast, strict)
     nec = None
     if cap is not None:
-        if R is None:
-            R = frontal_force(float(force.magnitude), theta_R)
-        nec = necrosis_stress(R, theta_ce, r, cap.theta, cap.phi, cap.radius)
+        if message is not None:
+            nec = _invalid_necrosis(message)
+        else:
+            if R is None:
+                R = frontal_force(float(force.magnitude), theta_R)
+            nec = necrosis_stress(R, theta_ce, r, cap.theta, cap.phi, cap.radius)
     nec_values = None
     if nec is not None:
         ok = nec.valid and nec.stress is not None
         nec_values = (float(nec.stress.gradient_index) if ok else None,
                       float(nec.stress.p_max) if ok else None, nec.message)
+    ok = message is None
     reading, intact_reading = read_hip(float(np.degrees(theta_ce)),
-                                       float(stress.gradient_index), float(stress.p_max),
-                                       weight, necrosis=nec_values)
+                                       float(stress.gradient_index) if ok else None,
+                                       float(stress.p_max) if ok else None,
+                                       weight, necrosis=nec_values, reason=message)
     R_out = R if R_model is None else R_model
     return HipAnalysis(R_out, float(theta_R), force, stress, nec, reading, weight, float(r),
-                       float(theta_ce), intact_reading)
+                       float(theta_ce), intact_reading, message)
 
 
 def analyse_hip(
@@ -132,6 +167,7 @@ def analyse_hip(
     *,
     body_mass: float | None = None,
     cap: NecroticCap | None = None,
+    strict: bool = True,
 ) -> HipAnalysis:
     """Analyse one hip from its radiograph parameters.
 
@@ -148,6 +184,14 @@ def analyse_hip(
         Body mass [kg]; gives stresses in Pa and the peak-stress criterion.
     cap : NecroticCap, optional
         Necrotic cap of the femoral head.
+    strict : bool, optional
+        Raise :class:`ModelDomainError` when the contact-stress model cannot describe
+        the hip (force at or beyond the rim, weight-bearing area too small). If false,
+        such a hip still gets its force and a reading: the stress is NaN with
+        ``stress.valid`` false, ``stress_message`` says why in plain words and the
+        stress criteria are not evaluated (the reading is incomplete). A hip outside
+        the reduction model (negative muscle-group tension) raises either way: it has
+        no force.
 
     Returns
     -------
@@ -182,7 +226,7 @@ def analyse_hip(
     # method; this is what reproduces Θ of Tab. 5.5 within 0.1°. The frontal force
     # vector is built by _finish when the necrosis model needs it.
     return _finish(None, float(force.theta_R), force, r, theta_ce, body_mass, cap,
-                   force.R, fast)
+                   force.R, fast, strict)
 
 
 def analyse_force(
@@ -193,6 +237,7 @@ def analyse_force(
     *,
     body_mass: float | None = None,
     cap: NecroticCap | None = None,
+    strict: bool = True,
 ) -> HipAnalysis:
     """Stress and reading from a known (published or measured) frontal-plane force.
 
@@ -202,7 +247,7 @@ def analyse_force(
         |R|/W_B [1].
     theta_R : float
         Inclination from the vertical, positive laterally [rad].
-    r, theta_ce, body_mass, cap
+    r, theta_ce, body_mass, cap, strict
         As for :func:`analyse_hip`.
 
     Returns
@@ -211,7 +256,8 @@ def analyse_force(
     """
     check_range("force_bw", R)
     check_range("theta_r_deg", theta_R)
-    return _finish(frontal_force(R, theta_R), theta_R, None, r, theta_ce, body_mass, cap)
+    return _finish(frontal_force(R, theta_R), theta_R, None, r, theta_ce, body_mass, cap,
+                   strict=strict)
 
 
 @dataclass(frozen=True)

@@ -36,6 +36,8 @@ __all__ = [
     "POPULATION_MEANS",
     "CRITERIA",
     "DISCLAIMER",
+    "Rule",
+    "RULES",
 ]
 
 #: Centre-edge angle below which a hip is dysplastic [deg] (Wiberg 1939; Daniel 2004).
@@ -72,6 +74,60 @@ _SEVERITY = {"normal": 0, "borderline": 1, "dysplastic": 2, "at_risk": 3}
 
 
 @dataclass(frozen=True)
+class Rule:
+    """Threshold and normal range of one criterion: the one source of these numbers for
+    the reading, its explanations, the pages, the reports and /help.
+
+    Attributes
+    ----------
+    name : str
+        Criterion name (:data:`CRITERIA`); the peak stress has two forms,
+        ``"peak_stress"`` (with a body mass, MPa) and ``"peak_stress_normalised"``.
+    symbol : str
+        Symbol of the value, as the pages write it (``"ϑCE"``, ``"G_p/W_B"``, ``"p_max"``).
+    unit : str
+        Unit of the threshold and the normal range (as in :class:`Criterion`).
+    threshold : float
+        The value at which the criterion flags [unit].
+    flags_below : bool
+        True if the criterion flags below the threshold (ϑCE), False above it.
+    flag : str
+        Category when the criterion flags (``"dysplastic"`` or ``"at_risk"``).
+    normal_low, normal_high : float or None
+        Normal range, inclusive [unit]; None where open.
+    """
+
+    name: str
+    symbol: str
+    unit: str
+    threshold: float
+    flags_below: bool
+    flag: str
+    normal_low: float | None
+    normal_high: float | None
+
+    @property
+    def normal_range(self) -> str:
+        """The normal range in words, e.g. ``"ϑCE ≥ 25°"`` or ``"p_max ≤ 2 MPa"``."""
+        unit = {"deg": "°", "MPa": " MPa", "m^-2": " m⁻²", "m^-3": " m⁻³"}[self.unit]
+        if self.normal_low is not None:
+            return f"{self.symbol} ≥ {self.normal_low:g}{unit}"
+        return f"{self.symbol} ≤ {self.normal_high:g}{unit if self.normal_high else ''}"
+
+
+#: The criteria's thresholds and normal ranges (the peak stress in both forms).
+RULES: dict[str, Rule] = {r.name: r for r in (
+    Rule("centre_edge_angle", "ϑCE", "deg", CE_DYSPLASTIC_DEG, True, "dysplastic",
+         CE_BORDERLINE_DEG, None),
+    Rule("stress_gradient", "G_p/W_B", "m^-3", 0.0, False, "dysplastic", None, 0.0),
+    Rule("peak_stress", "p_max", "MPa", CARTILAGE_DAMAGE_THRESHOLD_PA / 1e6, False,
+         "at_risk", None, CARTILAGE_DAMAGE_THRESHOLD_PA / 1e6),
+    Rule("peak_stress_normalised", "p_max/W_B", "m^-2", PEAK_STRESS_THRESHOLD_BW, False,
+         "at_risk", None, PEAK_STRESS_THRESHOLD_BW),
+)}
+
+
+@dataclass(frozen=True)
 class Criterion:
     """One criterion of the reading.
 
@@ -97,7 +153,9 @@ class Criterion:
         For the peak stress: ``"absolute"`` (2 MPa with the patient's body weight) or
         ``"normalised"`` (p_max/W_B against 2912.5 m⁻², no body mass given).
     reason : str or None
-        Why the criterion was not evaluated.
+        Why the criterion was not evaluated, in plain words.
+    normal_range : str
+        The normal range in words (:attr:`Rule.normal_range`).
     """
 
     name: str
@@ -109,11 +167,30 @@ class Criterion:
     explanation: str
     basis: str | None = None
     reason: str | None = None
+    normal_range: str = ""
 
     @property
     def evaluated(self) -> bool:
         """Whether the criterion has a value and a category."""
         return self.category != "not_evaluated"
+
+    @property
+    def flags(self) -> bool:
+        """Whether the criterion was evaluated and reads other than normal."""
+        return self.evaluated and self.category != "normal"
+
+    @property
+    def ratio(self) -> float | None:
+        """The peak stress as a multiple of its threshold [1] (None for the other
+        criteria, whose thresholds are an angle and a sign, and when not evaluated)."""
+        if self.name != "peak_stress" or self.value is None or not self.threshold:
+            return None
+        return self.value / self.threshold
+
+    @property
+    def margin(self) -> float | None:
+        """Value minus threshold [unit] (None when not evaluated)."""
+        return None if self.value is None else self.value - self.threshold
 
 
 @dataclass(frozen=True)
@@ -146,8 +223,34 @@ class Classification:
         """Whether every criterion was evaluated."""
         return all(c.evaluated for c in self.criteria)
 
+    @property
+    def flags(self) -> list[str]:
+        """Every category an evaluated criterion flags, the most severe first, each once
+        (``["at_risk", "dysplastic"]``; empty when all evaluated criteria are normal)."""
+        found = {c.category for c in self.criteria if c.flags}
+        return sorted(found, key=_SEVERITY.__getitem__, reverse=True)
+
+    @property
+    def headline(self) -> str:
+        """The graded reading in words: every flag, and what could not be evaluated,
+        e.g. ``"at risk · dysplastic"`` or ``"dysplastic — peak stress and stress
+        gradient not evaluable"``."""
+        text = " · ".join(f.replace("_", " ") for f in self.flags) or "normal"
+        missing = [_NAMES[c.name] for c in sorted(self.criteria, key=lambda c: _ORDER[c.name])
+                   if not c.evaluated]
+        if missing:
+            text += " — " + " and ".join(missing) + " not evaluable"
+        return text
+
+
+_NAMES = {"centre_edge_angle": "centre-edge angle", "stress_gradient": "stress gradient",
+          "peak_stress": "peak stress"}
+# What a reader misses most comes first in "… not evaluable".
+_ORDER = {"peak_stress": 0, "stress_gradient": 1, "centre_edge_angle": 2}
+
 
 def _ce(theta_ce_deg: float) -> Criterion:
+    rule = RULES["centre_edge_angle"]
     if theta_ce_deg < CE_DYSPLASTIC_DEG:
         cat = "dysplastic"
     elif theta_ce_deg < CE_BORDERLINE_DEG:
@@ -158,12 +261,18 @@ def _ce(theta_ce_deg: float) -> Criterion:
         "centre_edge_angle", theta_ce_deg, "deg", cat,
         f"ϑCE < {CE_DYSPLASTIC_DEG:g}° dysplastic, {CE_DYSPLASTIC_DEG:g}–"
         f"{CE_BORDERLINE_DEG:g}° borderline, ≥ {CE_BORDERLINE_DEG:g}° normal",
-        CE_DYSPLASTIC_DEG,
+        rule.threshold,
         "Wiberg's centre-edge angle measures how far the acetabular roof covers the femoral "
         f"head laterally: below {CE_DYSPLASTIC_DEG:g}° the hip is dysplastic (Wiberg 1939, "
         f"the split used by Daniel 2004); {CE_DYSPLASTIC_DEG:g}–{CE_BORDERLINE_DEG:g}° is "
         "borderline by the common clinical convention after Wiberg.",
+        normal_range=rule.normal_range,
     )
+
+
+def _e5(value: float) -> str:
+    """``-44500.0`` → ``−0.445 ×10⁵``, the way the papers print gradient indices."""
+    return f"{value / 1e5:+.3f} ×10⁵".replace("-", "−")
 
 
 _GP_RULE = "G_p/W_B > 0 (stress pole outside the weight-bearing area) dysplastic, ≤ 0 normal"
@@ -171,49 +280,57 @@ _GP_TEXT = (
     "The stress-gradient index is the slope of the contact stress at the lateral "
     "acetabular rim; a positive value means the stress pole lies outside the "
     "weight-bearing area and stress rises towards the rim, as in dysplastic hips "
-    "(Pompe et al. 2003; population means −0.445 ×10⁵ m⁻³ normal, +1.481 ×10⁵ m⁻³ "
-    "dysplastic, Mavčič et al. 2002)."
+    "(Pompe et al. 2003; population means "
+    f"{_e5(POPULATION_MEANS['normal']['gradient_index_bw'])} m⁻³ normal, "
+    f"{_e5(POPULATION_MEANS['dysplastic']['gradient_index_bw'])} m⁻³ dysplastic, "
+    "Mavčič et al. 2002)."
 )
 
 
 def _gp(gradient_index_bw: float | None, reason: str | None) -> Criterion:
+    rule = RULES["stress_gradient"]
     if gradient_index_bw is None:
-        return Criterion("stress_gradient", None, "m^-3", "not_evaluated", _GP_RULE, 0.0,
-                         _GP_TEXT, reason=reason)
-    cat = "dysplastic" if gradient_index_bw > 0 else "normal"
-    return Criterion("stress_gradient", gradient_index_bw, "m^-3", cat, _GP_RULE, 0.0,
-                     _GP_TEXT)
+        return Criterion("stress_gradient", None, "m^-3", "not_evaluated", _GP_RULE,
+                         rule.threshold, _GP_TEXT, reason=reason,
+                         normal_range=rule.normal_range)
+    cat = rule.flag if gradient_index_bw > rule.threshold else "normal"
+    return Criterion("stress_gradient", gradient_index_bw, "m^-3", cat, _GP_RULE,
+                     rule.threshold, _GP_TEXT, normal_range=rule.normal_range)
 
 
 def _peak(pmax_bw: float | None, body_weight_n: float | None,
           reason: str | None) -> Criterion:
+    absolute = RULES["peak_stress"]
     if body_weight_n is not None:
         mass = body_weight_n / GRAVITY
-        threshold = CARTILAGE_DAMAGE_THRESHOLD_PA / 1e6
-        rule = f"p_max > {threshold:g} MPa at risk (long-term cartilage damage threshold)"
+        rule = absolute
+        words = (f"p_max > {rule.threshold:g} MPa at risk (long-term cartilage damage "
+                 "threshold)")
         text = (
-            f"Peak contact stress above about {threshold:g} MPa is associated with "
+            f"Peak contact stress above about {rule.threshold:g} MPa is associated with "
             "long-term damage of the articular cartilage (Mavčič et al. 2002; Daniel 2004 "
             f"§5.3.2); applied to the patient's own body weight ({mass:.0f} kg)."
         )
         value = None if pmax_bw is None else pmax_bw * body_weight_n / 1e6
-        unit, basis = "MPa", "absolute"
+        basis = "absolute"
     else:
-        threshold = PEAK_STRESS_THRESHOLD_BW
-        rule = (f"p_max/W_B > {threshold:g} m^-2 at risk (2 MPa for 70 kg; no body mass "
-                "given)")
+        rule = RULES["peak_stress_normalised"]
+        words = (f"p_max/W_B > {rule.threshold:g} m^-2 at risk ({absolute.threshold:g} MPa "
+                 "for 70 kg; no body mass given)")
         text = (
-            "Peak contact stress above about 2 MPa is associated with long-term damage of "
-            "the articular cartilage; no body mass was given, so the normalised threshold "
-            f"of the dissertation's clinical study is applied, p_max/W_B > {threshold:g} "
-            "m⁻², which is 2 MPa for a body mass of 70 kg (Daniel 2004 §5.3.2)."
+            f"Peak contact stress above about {absolute.threshold:g} MPa is associated "
+            "with long-term damage of the articular cartilage; no body mass was given, so "
+            "the normalised threshold of the dissertation's clinical study is applied, "
+            f"p_max/W_B > {rule.threshold:g} m⁻², which is {absolute.threshold:g} MPa for "
+            "a body mass of 70 kg (Daniel 2004 §5.3.2)."
         )
-        value, unit, basis = pmax_bw, "m^-2", "normalised"
+        value, basis = pmax_bw, "normalised"
     if value is None:
-        return Criterion("peak_stress", None, unit, "not_evaluated", rule, threshold, text,
-                         basis, reason)
-    cat = "at_risk" if value > threshold else "normal"
-    return Criterion("peak_stress", value, unit, cat, rule, threshold, text, basis)
+        return Criterion("peak_stress", None, rule.unit, "not_evaluated", words,
+                         rule.threshold, text, basis, reason, rule.normal_range)
+    cat = rule.flag if value > rule.threshold else "normal"
+    return Criterion("peak_stress", value, rule.unit, cat, words, rule.threshold, text,
+                     basis, normal_range=rule.normal_range)
 
 
 def classify(
@@ -272,22 +389,26 @@ def classify(
 
 def read_hip(
     theta_ce_deg: float,
-    gradient_index_bw: float,
-    pmax_bw: float,
+    gradient_index_bw: float | None,
+    pmax_bw: float | None,
     body_weight_n: float | None = None,
     *,
     necrosis: tuple[float | None, float | None, str | None] | None = None,
+    reason: str | None = None,
 ) -> tuple[Classification, Classification | None]:
     """The reading of a hip as it is, and of its intact head when it has a necrosis.
 
     Parameters
     ----------
     theta_ce_deg, gradient_index_bw, pmax_bw, body_weight_n
-        As for :func:`classify`, of the intact head.
+        As for :func:`classify`, of the intact head (the stress values None when the
+        contact-stress model cannot describe the hip).
     necrosis : tuple, optional
         ``(G_p/W_B [m⁻³], p_max/W_B [m⁻²], message)`` of the necrotic head; the two
         values are None, and ``message`` says why, when the necrosis lies outside its
         model's validity.
+    reason : str, optional
+        Why the intact head's stress criteria were not evaluated, in plain words.
 
     Returns
     -------
@@ -298,7 +419,8 @@ def read_hip(
     intact : Classification or None
         Of the intact head when a necrosis is given, else None.
     """
-    intact = classify(theta_ce_deg, gradient_index_bw, pmax_bw, body_weight_n)
+    intact = classify(theta_ce_deg, gradient_index_bw, pmax_bw, body_weight_n,
+                      reason=reason)
     if necrosis is None:
         return intact, None
     gp, pmax, message = necrosis

@@ -46,11 +46,15 @@ class ModelDomainError(ValueError):
     ----------
     reason : str
         Short machine-readable code, e.g. ``"negative_group_tension"``.
+    plain : str or None
+        What it means for the reading, in plain words for a clinician (None where the
+        message says it already).
     """
 
-    def __init__(self, reason: str, message: str) -> None:
+    def __init__(self, reason: str, message: str, plain: str | None = None) -> None:
         super().__init__(message)
         self.reason = reason
+        self.plain = plain
 
 
 @dataclass(frozen=True)

@@ -47,15 +47,33 @@ def _deg(angle: float) -> str:
     return f"{d:.2f}" if abs(d) >= 0.01 else f"{d:.2g}"
 
 
+def plain_reason(reason: str, eps: float, functional_angle: float, frontal: bool,
+                 limit: float = MIN_FUNCTIONAL_ANGLE) -> str:
+    """Why the stress model gives no number for a hip, in plain words for the reading
+    (ε and ϑ_F in rad; ``frontal``: ε is ϑCE + ϑR)."""
+    if reason == OUTSIDE:
+        sum_ = f" (ϑCE + ϑR = {_deg(eps)}°, not above 0°)" if frontal else ""
+        return ("the contact-stress model cannot describe this hip: the hip joint force "
+                f"points at or beyond the lateral rim of the acetabulum{sum_}, so no "
+                "weight-bearing area is left to carry it; no peak stress or stress "
+                "gradient is computed")
+    sum_ = f", ϑCE + ϑR = {_deg(eps)}°" if frontal else ""
+    return ("the contact-stress model cannot describe this hip: its weight-bearing area "
+            f"is too small (functional angle ϑ_F = {_deg(functional_angle)}°, the model "
+            f"needs at least {np.degrees(limit):g}°{sum_}); no peak stress or stress "
+            "gradient is computed")
+
+
 def _domain_error(reason: str, eps: float, functional_angle: float, frontal: bool,
                   where: str, limit: float) -> ModelDomainError:
     """The explanation of one refused hip (ε and ϑ_F in rad)."""
+    plain = plain_reason(reason, eps, functional_angle, frontal, limit)
     if reason == OUTSIDE:
         return ModelDomainError(
             OUTSIDE,
             "outside the contact-stress model's validity: the resultant force points at "
             "or beyond the acetabular rim, so the hemisphere cannot carry it "
-            f"(ϑCE + ϑR ≤ 0°){where}",
+            f"(ϑCE + ϑR ≤ 0°){where}", plain,
         )
     sum_ = f", ϑCE + ϑR = {_deg(eps)}°" if frontal else ""
     return ModelDomainError(
@@ -65,7 +83,7 @@ def _domain_error(reason: str, eps: float, functional_angle: float, frontal: boo
         f"below the limit of {np.degrees(limit):g}°; the resultant force points "
         f"only {_deg(eps)}° inside the acetabular rim{sum_}){where}. The cosine "
         "model treats the cartilage as a thin layer, which a band this narrow is not; "
-        "dysplastic hips average ϑ_F = 66.8° (Mavčič et al. 2002)",
+        "dysplastic hips average ϑ_F = 66.8° (Mavčič et al. 2002)", plain,
     )
 
 
