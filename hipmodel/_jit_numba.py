@@ -292,8 +292,9 @@ def hips(l, C, H, z, x, r, ce, bounds, i0, i1, tol,
                         else:
                             pm = 3.0 * Rm * alpha * sigma / (2.0 * (ri * ri) * tf * dn)
                         gp = (p0 / ri) * cu
+            ok = ok and okf  # no stress without a force (the stand-in |R| = 1)
             sval[i] = ok
-            bval[i] = ok and okf
+            bval[i] = ok
             if ok:
                 theta = (ta if signed >= 0 else -ta) - HALF_PI + cei
                 pole[i, 0] = -math.cos(theta)
@@ -309,5 +310,5 @@ def hips(l, C, H, z, x, r, ce, bounds, i0, i1, tol,
                 pth[i] = tha[i] = p0o[i] = pmo[i] = gpo[i] = fao[i] = nan
                 pphi[i] = 0.0
                 pwba[i] = False
-                code[i] = 2 if into else 1
+                code[i] = 3 if not okf else (2 if into else 1)
     return -1

@@ -54,8 +54,9 @@ STRESS_FIELDS = {"pole": 3, "pole_theta": 0, "pole_phi": 0, "theta_a": 0, "p0": 
                  "p_max": 0, "gradient_index": 0, "functional_angle": 0,
                  "pole_in_weight_bearing_area": 0, "valid": 0, "reason_code": 0}
 #: Texts of the uint8 ``reason_code`` of a batch (its index): 0 valid, 1 the force
-#: points at or beyond the rim, 2 the weight-bearing area is too small.
-BATCH_REASONS = ("", _st.OUTSIDE, _st.TOO_SMALL)
+#: points at or beyond the rim, 2 the weight-bearing area is too small, 3 no force (the
+#: reduction model refuses the hip: a negative muscle-group tension).
+BATCH_REASONS = ("", _st.OUTSIDE, _st.TOO_SMALL, "negative_group_tension")
 
 _REF = REFERENCE_PELVIS_M
 _X0 = float(FEMUR_LENGTH_M)
@@ -451,3 +452,12 @@ def solve_block(inputs, fo, so, sl, S, dtype):
     with np.errstate(invalid="ignore", divide="ignore"):
         Rm, trr = _force(l, C, H, z, x, S, n, fo, sl)
         _stress(Rm, trr, ce, r, S, n, so, sl, np.dtype(dtype), tol)
+    nof = ~fo["valid"][sl]
+    if nof.any():  # the stress of the stand-in force |R| = 1 is no result
+        so["valid"][sl][nof] = False
+        so["reason_code"][sl][nof] = 3  # BATCH_REASONS[3]
+        so["pole_in_weight_bearing_area"][sl][nof] = False
+        for k in ("pole", "pole_theta", "theta_a", "p0", "p_max", "gradient_index",
+                  "functional_angle"):
+            so[k][sl][nof] = np.nan
+        so["pole_phi"][sl][nof] = 0.0

@@ -273,7 +273,8 @@ class BatchStress:
         G_p/W_B [m⁻³]; angles [rad]).
     reason_code : ndarray of uint8
         Why a hip is not valid, as an index into :data:`BATCH_REASONS`: 0 valid, 1
-        ``"force_outside_acetabulum"``, 2 ``"weight_bearing_area_too_small"``.
+        ``"force_outside_acetabulum"``, 2 ``"weight_bearing_area_too_small"``, 3
+        ``"negative_group_tension"`` (no force, so no stress either).
     """
 
     pole: np.ndarray

@@ -76,7 +76,7 @@ def test_numba_equals_numpy_kernel_on_1e5_hips_over_the_input_ranges(workers, mo
     assert not unequal and max(errors.values()) < TOL, (unequal, errors)
     np.testing.assert_array_equal(jit.valid, ref.valid)
     # The population reaches every branch (see test_kernel): both refusal reasons.
-    assert set(np.unique(jit.stress.reason_code)) == {0, 1, 2}
+    assert set(np.unique(jit.stress.reason_code)) == {0, 1, 2, 3}
     # The default engine is the compiled one.
     default = analyse_batch(*pop[:7], workers=workers)
     np.testing.assert_array_equal(default.stress.p_max, jit.stress.p_max)
@@ -110,13 +110,16 @@ def test_reason_codes_give_the_texts_of_the_vectorised_code():
     stress = contact_stress_frontal(np.where(force.valid, force.magnitude, 1.0),
                                     np.where(force.valid, force.theta_R, 0.1), ce, r,
                                     strict=False)
-    assert BATCH_REASONS == ("", "force_outside_acetabulum", "weight_bearing_area_too_small")
+    assert BATCH_REASONS == ("", "force_outside_acetabulum", "weight_bearing_area_too_small",
+                             "negative_group_tension")
+    # Without a force there is no stress: the reason is the reduction model's.
+    expected = np.where(force.valid, stress.reason, "negative_group_tension")
     for engine in ("numba", "numpy"):
         b = analyse_batch(*pop, engine=engine)
         assert b.stress.reason_code.dtype == np.uint8
         reason = b.stress.reason
         assert reason.dtype == stress.reason.dtype  # <U29, as before
-        np.testing.assert_array_equal(reason, stress.reason)
+        np.testing.assert_array_equal(reason, expected)
         assert set(np.unique(reason)) == set(BATCH_REASONS)
 
 

@@ -5,6 +5,7 @@ refusal reasons identical; float32 within its stated error. The compiled engine 
 checked against this one in test_jit.py."""
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +28,15 @@ def _vectorised(pop):
     R = np.where(force.valid, force.magnitude, 1.0)
     stress = contact_stress_frontal(R, np.where(force.valid, force.theta_R, 0.1), ce, r,
                                     strict=False)
+    # Without a force there is no stress (issue 24): not valid, NaN, the force's reason.
+    nof = ~force.valid
+    nan = {f: np.where(nof[..., None] if f == "pole" else nof, np.nan, getattr(stress, f))
+           for f in ("pole", "pole_theta", "theta_a", "p0", "p_max", "gradient_index",
+                     "functional_angle")}
+    stress = replace(stress, **nan, valid=stress.valid & ~nof,
+                     pole_phi=np.where(nof, 0.0, stress.pole_phi),
+                     pole_in_weight_bearing_area=stress.pole_in_weight_bearing_area & ~nof,
+                     reason=np.where(nof, "negative_group_tension", stress.reason))
     return force, stress
 
 
