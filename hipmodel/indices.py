@@ -156,6 +156,8 @@ class Criterion:
         Why the criterion was not evaluated, in plain words.
     normal_range : str
         The normal range in words (:attr:`Rule.normal_range`).
+    symbol : str
+        Symbol of the value (:attr:`Rule.symbol`).
     """
 
     name: str
@@ -168,6 +170,7 @@ class Criterion:
     basis: str | None = None
     reason: str | None = None
     normal_range: str = ""
+    symbol: str = ""
 
     @property
     def evaluated(self) -> bool:
@@ -266,7 +269,7 @@ def _ce(theta_ce_deg: float) -> Criterion:
         f"head laterally: below {CE_DYSPLASTIC_DEG:g}° the hip is dysplastic (Wiberg 1939, "
         f"the split used by Daniel 2004); {CE_DYSPLASTIC_DEG:g}–{CE_BORDERLINE_DEG:g}° is "
         "borderline by the common clinical convention after Wiberg.",
-        normal_range=rule.normal_range,
+        normal_range=rule.normal_range, symbol=rule.symbol,
     )
 
 
@@ -292,10 +295,11 @@ def _gp(gradient_index_bw: float | None, reason: str | None) -> Criterion:
     if gradient_index_bw is None:
         return Criterion("stress_gradient", None, "m^-3", "not_evaluated", _GP_RULE,
                          rule.threshold, _GP_TEXT, reason=reason,
-                         normal_range=rule.normal_range)
+                         normal_range=rule.normal_range, symbol=rule.symbol)
     cat = rule.flag if gradient_index_bw > rule.threshold else "normal"
     return Criterion("stress_gradient", gradient_index_bw, "m^-3", cat, _GP_RULE,
-                     rule.threshold, _GP_TEXT, normal_range=rule.normal_range)
+                     rule.threshold, _GP_TEXT, normal_range=rule.normal_range,
+                     symbol=rule.symbol)
 
 
 def _peak(pmax_bw: float | None, body_weight_n: float | None,
@@ -327,10 +331,11 @@ def _peak(pmax_bw: float | None, body_weight_n: float | None,
         value, basis = pmax_bw, "normalised"
     if value is None:
         return Criterion("peak_stress", None, rule.unit, "not_evaluated", words,
-                         rule.threshold, text, basis, reason, rule.normal_range)
+                         rule.threshold, text, basis, reason, rule.normal_range,
+                         rule.symbol)
     cat = rule.flag if value > rule.threshold else "normal"
     return Criterion("peak_stress", value, rule.unit, cat, words, rule.threshold, text,
-                     basis, normal_range=rule.normal_range)
+                     basis, normal_range=rule.normal_range, symbol=rule.symbol)
 
 
 def classify(

@@ -57,17 +57,28 @@ class ForceResult(_Open):
 
 
 class StressResult(_Open):
-    """Contact stress on the articular sphere."""
+    """Contact stress on the articular sphere. Where the contact-stress model cannot
+    describe the hip (``valid`` false) every value is null, never a number, and
+    ``reason``/``message`` say why; the force and the centre-edge criterion are still
+    given and the reading is incomplete."""
 
-    pole_theta_deg: float = Field(description="stress pole from the vertical, + lateral [deg]")
-    pole_phi_deg: float = Field(description="pole azimuth: 0 medial, 90 anterior, 180 lateral")
-    theta_a_deg: float = Field(description="pole from the acetabular axis [deg]")
-    p0_bw: float = Field(description="p0/W_B [m⁻²]")
-    pmax_bw: float = Field(description="peak stress p_max/W_B [m⁻²]")
-    gradient_index_bw: float = Field(description="stress-gradient index G_p/W_B [m⁻³]")
-    functional_angle_deg: float = Field(description="functional angle ϑ_F [deg]")
-    pole_in_weight_bearing_area: bool
-    pole_vector: list[float] = Field(description="unit vector of the pole, model frame")
+    valid: bool = Field(True, description="false: the stress model cannot describe the hip")
+    reason: str | None = Field(
+        None, description="force_outside_acetabulum or weight_bearing_area_too_small")
+    message: str | None = Field(None, description="why there is no stress, in plain words")
+    pole_theta_deg: float | None = Field(
+        description="stress pole from the vertical, + lateral [deg]")
+    pole_phi_deg: float | None = Field(
+        description="pole azimuth: 0 medial, 90 anterior, 180 lateral")
+    theta_a_deg: float | None = Field(description="pole from the acetabular axis [deg]")
+    p0_bw: float | None = Field(description="p0/W_B [m⁻²]")
+    pmax_bw: float | None = Field(description="peak stress p_max/W_B [m⁻²]")
+    gradient_index_bw: float | None = Field(
+        description="stress-gradient index G_p/W_B [m⁻³]")
+    functional_angle_deg: float | None = Field(description="functional angle ϑ_F [deg]")
+    pole_in_weight_bearing_area: bool | None
+    pole_vector: list[float] | None = Field(
+        description="unit vector of the pole, model frame")
     p0_mpa: float | None = Field(None, description="p0 with the body weight [MPa]")
     pmax_mpa: float | None = Field(None, description="p_max with the body weight [MPa]")
     gradient_index_mpa_per_m: float | None = Field(None, description="G_p [MPa/m]")
@@ -98,6 +109,13 @@ class Criterion(_Open):
     rule: str
     explanation: str | None = Field(None, description="what it measures, threshold, source")
     reason: str | None = Field(None, description="why it was not evaluated")
+    flags: bool | None = Field(None, description="evaluated and other than normal")
+    ratio: float | None = Field(
+        None, description="peak stress: the value as a multiple of the threshold [1]")
+    against: str | None = Field(
+        None, description="the value against its threshold in words, e.g. "
+                          "'p_max 5.34 MPa = 2.7 × the 2 MPa threshold'")
+    normal_range: str | None = Field(None, description="the normal range in words")
 
 
 class Classification(_Open):
@@ -111,6 +129,11 @@ class Classification(_Open):
     evaluated_overall: str | None = Field(
         None, description="category from the evaluated criteria (= overall when complete)")
     criteria: list[Criterion]
+    flags: list[str] | None = Field(
+        None, description="every category a criterion flags, most severe first")
+    headline: str | None = Field(
+        None, description="graded reading in words, e.g. 'at risk · dysplastic' or "
+                          "'dysplastic — peak stress and stress gradient not evaluable'")
     note: str | None = None
 
 
@@ -146,7 +169,13 @@ class Summary(BaseModel):
 
     basis: str = Field(description="intact or necrosis")
     reading: str
+    headline: str | None = Field(
+        None, description="graded reading in words: every flag, and what is not evaluable")
+    flags: list[str] = Field(default_factory=list,
+                             description="every category a criterion flags")
     complete: bool
+    stress_message: str | None = Field(
+        None, description="why the stress model gives no number for this hip (else null)")
     R_bw: float
     theta_R_deg: float
     pole_theta_deg: float | None = None

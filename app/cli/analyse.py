@@ -2,8 +2,11 @@
 
 Output is either a short human summary or, with ``--json``, the stable JSON contract
 (``force.*``, ``stress.*``, ``necrosis_stress``, ``classification``, ``model_version``).
-Bad input or a case outside the models' validity exits with code 2 and a message
-naming the field, its unit and range (or the validity condition).
+Bad input, or a pelvis the reduction model cannot balance (no force), exits with code 2
+and a message naming the field, its unit and range (or the validity condition). A hip
+the contact-stress model cannot describe is not refused: its force and centre-edge
+criterion are given, the stress criteria "not evaluated" with the reason, and the reading
+is incomplete (``classification.complete`` false, exit 0).
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ from app.core.formatting import fmt_criterion, fmt_quantity
 
 __all__ = ["register", "EXIT_INVALID"]
 
-#: Exit code for bad input and for cases outside the models' validity.
+#: Exit code for bad input and for a pelvis outside the reduction model (no force).
 EXIT_INVALID = 2
 
 
@@ -120,15 +123,19 @@ def summary(result: dict[str, Any]) -> str:
     pages (:mod:`app.core.formatting`)."""
     f, s = result["force"], result["stress"]
     q = fmt_quantity
-    lines = [
-        f"R/W_B = {q('R_bw', f['R_bw'])}    ϑR = {q('theta_R_deg', f['theta_R_deg'])}°",
-        f"stress pole Θ = {q('pole_theta_deg', s['pole_theta_deg'])}°"
-        + ("" if s["pole_in_weight_bearing_area"] else " (outside the weight-bearing area)"),
-        f"p_max/W_B = {q('pmax_bw', s['pmax_bw'])} m⁻²"
-        + (f"  ({q('pmax_mpa', s['pmax_mpa'])} MPa)" if "pmax_mpa" in s else ""),
-        f"G_p/W_B = {q('gradient_index_bw', s['gradient_index_bw'])} m⁻³    "
-        f"ϑ_F = {q('functional_angle_deg', s['functional_angle_deg'])}°",
-    ]
+    lines = [f"R/W_B = {q('R_bw', f['R_bw'])}    ϑR = {q('theta_R_deg', f['theta_R_deg'])}°"]
+    if s.get("valid", True):
+        lines += [
+            f"stress pole Θ = {q('pole_theta_deg', s['pole_theta_deg'])}°"
+            + ("" if s["pole_in_weight_bearing_area"]
+               else " (outside the weight-bearing area)"),
+            f"p_max/W_B = {q('pmax_bw', s['pmax_bw'])} m⁻²"
+            + (f"  ({q('pmax_mpa', s['pmax_mpa'])} MPa)" if "pmax_mpa" in s else ""),
+            f"G_p/W_B = {q('gradient_index_bw', s['gradient_index_bw'])} m⁻³    "
+            f"ϑ_F = {q('functional_angle_deg', s['functional_angle_deg'])}°",
+        ]
+    else:
+        lines.append(f"stress: not computed — {s.get('message') or s.get('reason')}")
     n = result.get("necrosis_stress")
     if n is not None:
         if n["valid"]:
@@ -140,11 +147,18 @@ def summary(result: dict[str, Any]) -> str:
             lines.append(f"with necrosis: not computed — {n['message']}")
     c = result["classification"]
     head = " of the necrotic head" if c["basis"] == "necrosis" else ""
-    lines.append(f"reading{head}: {c['overall'].replace('_', ' ')}")
+    lines.append(f"reading{head}: {c.get('headline') or c['overall'].replace('_', ' ')}"
+                 + ("" if c["complete"] else " (incomplete)"))
     for k in c["criteria"]:
-        value = ("not evaluated: " + str(k["reason"]) if not k["evaluated"]
-                 else f"{fmt_criterion(k['unit'], k['value'])} {k['category'].replace('_', ' ')}")
-        lines.append(f"  {k['name'].replace('_', ' ')}: {value}  [{k['rule']}]")
+        if not k["evaluated"]:
+            value = "not evaluated: " + str(k["reason"])
+        else:
+            value = (f"{fmt_criterion(k['unit'], k['value'])} "
+                     f"{k['category'].replace('_', ' ')}")
+            if k.get("against"):
+                value += f" ({k['against']})"
+        normal = f"; normal: {k['normal_range']}" if k.get("normal_range") else ""
+        lines.append(f"  {k['name'].replace('_', ' ')}: {value}  [{k['rule']}{normal}]")
     ci = result.get("classification_intact")
     if ci is not None:
         lines.append(f"intact head (for comparison): {ci['overall'].replace('_', ' ')}")

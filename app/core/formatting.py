@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-__all__ = ["DIGITS", "fmt", "fmt_quantity", "fmt_criterion", "unit_text"]
+__all__ = ["DIGITS", "fmt", "fmt_quantity", "fmt_criterion", "fmt_against", "unit_text"]
 
 #: Decimal places shown for each quantity (keys of the JSON contract).
 DIGITS: dict[str, int] = {
@@ -81,3 +81,29 @@ def fmt_criterion(unit: str, value: Any) -> str:
         return num
     u = unit_text(unit)
     return f"{num}{u}" if u == "°" else f"{num} {u}"
+
+
+def fmt_against(name: str, symbol: str, unit: str, value: Any, threshold: float) -> str:
+    """A criterion's value against its threshold, in words; ``""`` when not evaluated.
+
+    Examples
+    --------
+    >>> fmt_against("peak_stress", "p_max", "MPa", 5.34, 2.0)
+    'p_max 5.34 MPa = 2.7 × the 2 MPa threshold'
+    >>> fmt_against("centre_edge_angle", "ϑCE", "deg", -10.0, 20.0)
+    'ϑCE −10.0° is 30.0° below the 20° threshold'
+    """
+    if value is None or not math.isfinite(float(value)):
+        return ""
+    v = float(value)
+    shown = fmt_criterion(unit, v)
+    u = unit_text(unit)
+    limit = f"{threshold:g}{u}" if u == "°" else f"{threshold:g} {u}"
+    if name == "peak_stress" and threshold:
+        ratio = v / threshold
+        return f"{symbol} {shown} = {fmt(ratio, 1 if ratio >= 1 else 2)} × the {limit} threshold"
+    if name == "stress_gradient":
+        sign = "positive, above" if v > threshold else "not positive, at or below"
+        return f"{symbol} {shown}: {sign} the {limit} threshold"
+    side = "below" if v < threshold else "above"
+    return f"{symbol} {shown} is {fmt(abs(v - threshold), 1)}{u} {side} the {limit} threshold"

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from app.core.formatting import fmt_against
 from app.schemas.inputs import ForceInputs, HipInputs, NecrosisInput
 from hipmodel import MODEL_VERSION, HipAnalysis, NecroticCap, analyse_force, analyse_hip
 from hipmodel.force import GROUPS
@@ -19,7 +20,8 @@ from hipmodel.indices import DISCLAIMER, Classification
 from hipmodel.muscles import MUSCLE_SETS
 from hipmodel.stress import StressResult
 
-__all__ = ["compute", "compute_force", "results_dict", "stress_dict", "classification_dict"]
+__all__ = ["compute", "compute_force", "results_dict", "stress_dict", "invalid_stress_dict",
+           "classification_dict"]
 
 _MM = 1e-3
 _GROUP_NAMES = {"a": "anterior", "b": "middle", "g": "posterior"}
@@ -34,6 +36,21 @@ def _cap(n: NecrosisInput | None) -> NecroticCap | None:
         return None
     return NecroticCap(math.radians(n.theta_deg), math.radians(n.phi_deg),
                        math.radians(n.size_deg))
+
+
+_STRESS_KEYS = ("pole_theta_deg", "pole_phi_deg", "theta_a_deg", "p0_bw", "pmax_bw",
+                "gradient_index_bw", "functional_angle_deg", "pole_in_weight_bearing_area",
+                "pole_vector")
+
+
+def invalid_stress_dict(reason: str, message: str, weight_n: float | None) -> dict[str, Any]:
+    """Stress block of a hip the contact-stress model cannot describe: every value null
+    (never a number), ``valid`` false, the reason code and the plain-words message."""
+    out: dict[str, Any] = dict.fromkeys(_STRESS_KEYS)
+    if weight_n is not None:
+        out.update(dict.fromkeys(("p0_mpa", "pmax_mpa", "gradient_index_mpa_per_m")))
+    out.update({"valid": False, "reason": reason, "message": message})
+    return out
 
 
 def stress_dict(s: StressResult, radius_m: float, weight_n: float | None) -> dict[str, Any]:
@@ -66,10 +83,15 @@ def classification_dict(c: Classification) -> dict[str, Any]:
         "evaluated_overall": c.evaluated_overall,
         "criteria": [
             {"name": k.name, "value": k.value, "unit": k.unit, "category": k.category,
-             "evaluated": k.evaluated, "threshold": k.threshold, "basis": k.basis,
+             "evaluated": k.evaluated, "flags": k.flags, "threshold": k.threshold,
+             "ratio": k.ratio, "against": fmt_against(k.name, k.symbol, k.unit, k.value,
+                                                      k.threshold) or None,
+             "normal_range": k.normal_range, "basis": k.basis,
              "rule": k.rule, "explanation": k.explanation, "reason": k.reason}
             for k in c.criteria
         ],
+        "flags": c.flags,
+        "headline": c.headline,
         "note": DISCLAIMER,
     }
 
@@ -98,9 +120,14 @@ def results_dict(a: HipAnalysis) -> dict[str, Any]:
             nec.update(stress_dict(a.necrosis.stress, a.radius, a.body_weight))
         else:
             nec = {"valid": False, "reason": a.necrosis.reason, "message": a.necrosis.message}
+    if a.stress_message is None:
+        stress = stress_dict(a.stress, a.radius, a.body_weight)
+    else:
+        stress = invalid_stress_dict(str(np.ravel(a.stress.reason)[0]), a.stress_message,
+                                     a.body_weight)
     return {
         "force": force,
-        "stress": stress_dict(a.stress, a.radius, a.body_weight),
+        "stress": stress,
         "necrosis_stress": nec,
         "classification": classification_dict(a.classification),
         "classification_intact": (None if a.classification_intact is None
@@ -111,11 +138,12 @@ def results_dict(a: HipAnalysis) -> dict[str, Any]:
 
 
 def analyse(inputs: HipInputs) -> HipAnalysis:
-    """Run the models for validated radiograph inputs (raises ModelDomainError)."""
+    """Run the models for validated radiograph inputs (raises ModelDomainError without a
+    force; a hip beyond the stress model gets an incomplete reading)."""
     return analyse_hip(
         inputs.l_mm * _MM, inputs.c_mm * _MM, inputs.h_mm * _MM, inputs.z_mm * _MM,
         inputs.x_mm * _MM, inputs.r_mm * _MM, math.radians(inputs.ce_deg),
-        body_mass=inputs.weight_kg, cap=_cap(inputs.necrosis),
+        body_mass=inputs.weight_kg, cap=_cap(inputs.necrosis), strict=False,
     )
 
 
@@ -125,7 +153,9 @@ def compute(inputs: HipInputs) -> dict[str, Any]:
     Raises
     ------
     hipmodel.ModelDomainError
-        When the hip lies outside the reduction or stress model's validity.
+        When the hip lies outside the reduction model's validity (it has no force). A
+        hip the contact-stress model cannot describe gets its force and an incomplete
+        reading, its stress block null with the reason (:func:`invalid_stress_dict`).
     """
     return results_dict(analyse(inputs))
 
@@ -135,5 +165,6 @@ def compute_force(inputs: ForceInputs) -> dict[str, Any]:
     a = analyse_force(
         inputs.force_bw, math.radians(inputs.theta_r_deg), inputs.r_mm * _MM,
         math.radians(inputs.ce_deg), body_mass=inputs.weight_kg, cap=_cap(inputs.necrosis),
+        strict=False,
     )
     return results_dict(a)

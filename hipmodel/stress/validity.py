@@ -52,7 +52,8 @@ def plain_reason(reason: str, eps: float, functional_angle: float, frontal: bool
     """Why the stress model gives no number for a hip, in plain words for the reading
     (ε and ϑ_F in rad; ``frontal``: ε is ϑCE + ϑR)."""
     if reason == OUTSIDE:
-        sum_ = f" (ϑCE + ϑR = {_deg(eps)}°, not above 0°)" if frontal else ""
+        sum_ = (f" (ϑCE + ϑR = {_deg(eps).replace('-', '−')}°, not above 0°)" if frontal
+                else "")
         return ("the contact-stress model cannot describe this hip: the hip joint force "
                 f"points at or beyond the lateral rim of the acetabulum{sum_}, so no "
                 "weight-bearing area is left to carry it; no peak stress or stress "
