@@ -107,12 +107,17 @@ class Rule:
     normal_high: float | None
 
     @property
-    def normal_range(self) -> str:
-        """The normal range in words, e.g. ``"ϑCE ≥ 25°"`` or ``"p_max ≤ 2 MPa"``."""
+    def bound(self) -> str:
+        """The normal range without the symbol, e.g. ``"≥ 25°"`` or ``"≤ 2 MPa"``."""
         unit = {"deg": "°", "MPa": " MPa", "m^-2": " m⁻²", "m^-3": " m⁻³"}[self.unit]
         if self.normal_low is not None:
-            return f"{self.symbol} ≥ {self.normal_low:g}{unit}"
-        return f"{self.symbol} ≤ {self.normal_high:g}{unit if self.normal_high else ''}"
+            return f"≥ {self.normal_low:g}{unit}"
+        return f"≤ {self.normal_high:g}{unit if self.normal_high else ''}"
+
+    @property
+    def normal_range(self) -> str:
+        """The normal range in words, e.g. ``"ϑCE ≥ 25°"`` or ``"p_max ≤ 2 MPa"``."""
+        return f"{self.symbol} {self.bound}"
 
 
 #: The criteria's thresholds and normal ranges (the peak stress in both forms).

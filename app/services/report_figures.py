@@ -167,6 +167,11 @@ def _draw(a: Analysis, pngs: bool, side: str | None) -> tuple[dict[str, Any], bo
     """The pictures, and whether all of them could be drawn (only then are they kept)."""
     out: dict[str, Any] = {"svg": None, "svg_necrosis": None, "map_top": None,
                            "map_frontal": None}
+    if (a.results.get("stress") or {}).get("valid", True) is False:
+        # The stress model cannot describe the hip: no stress to draw (the page says
+        # why), and nothing that failed.
+        out["none"] = str(a.results["stress"].get("message") or "")
+        return out, True
     figs = _figures_module()
     if figs is None:
         return out, False

@@ -15,7 +15,7 @@ import gc
 import logging
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +37,7 @@ from app.services.report_figures import (
     prefetch_figures,
     side_of,
 )
+from hipmodel.indices import RULES
 
 __all__ = [
     "ResultRow",
@@ -69,6 +70,14 @@ class ResultRow:
     label: str
     value: str
     unit: str
+    normal: str = ""
+
+
+#: Results whose normal range the reading defines (:data:`hipmodel.indices.RULES`).
+_NORMAL = {"pmax_bw": RULES["peak_stress_normalised"].bound,
+           "pmax_mpa": RULES["peak_stress"].bound,
+           "gradient_index_bw": RULES["stress_gradient"].bound,
+           "gradient_index_mpa_per_m": RULES["stress_gradient"].bound}
 
 
 def result_rows(results: dict[str, Any], key: str = "stress") -> list[ResultRow]:
@@ -100,7 +109,10 @@ def result_rows(results: dict[str, Any], key: str = "stress") -> list[ResultRow]
     rows.append(ResultRow("functional_angle_deg", "ϑ_F", "functional angle",
                           fmt_quantity("functional_angle_deg", s.get("functional_angle_deg")),
                           "°"))
-    return rows
+    # With a body mass the peak is judged in MPa; 2912.5 m⁻² is 2 MPa only at 70 kg.
+    skip = "pmax_bw" if s.get("pmax_mpa") is not None else ""
+    return [replace(r, normal=_NORMAL.get(r.key, "") if r.key != skip else "")
+            for r in rows]
 
 
 _INPUT_LABELS = [

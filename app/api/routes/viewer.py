@@ -95,7 +95,9 @@ def _client_html_gzip() -> bytes:
 
 
 def _has_scene(results: Any) -> bool:
-    return isinstance(results, dict) and isinstance(results.get("stress"), dict)
+    # A hip the contact-stress model cannot describe has no stress to map.
+    return (isinstance(results, dict) and isinstance(results.get("stress"), dict)
+            and results["stress"].get("valid", True) is not False)
 
 
 def _has_muscles(inputs: Any) -> bool:

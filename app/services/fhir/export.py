@@ -96,9 +96,16 @@ def _observation(a: dict[str, Any], patient: Patient | None, patient_ref: str | 
     for crit in a["results"]["classification"]["criteria"]:
         code, display = CRITERIA_CODES[crit["name"]]
         cat = crit["category"] if crit.get("evaluated") else "incomplete"
+        if not crit.get("evaluated"):
+            words = f"Not evaluated: {crit.get('reason')}"
+        else:  # graded: the value against its threshold, the normal range
+            extra = "; ".join(x for x in (crit.get("against"),
+                                          crit.get("normal_range") and
+                                          f"normal {crit['normal_range']}") if x)
+            words = READINGS[cat] + (f" ({extra})" if extra else "")
         comps.append({"code": {"coding": [_cs_coding(code, display)], "text": display},
                       "valueCodeableConcept": {"coding": [_cs_coding(cat, READINGS[cat])],
-                                               "text": READINGS[cat]}})
+                                               "text": words}})
     reading = a["summary"]["reading"]
     comps.append({"code": {"coding": [_cs_coding("reading", CONCEPTS_OTHER["reading"])]},
                   "valueCodeableConcept": {"coding": [_cs_coding(reading, READINGS[reading])],
@@ -181,7 +188,10 @@ def _conclusion(a: dict[str, Any]) -> str:
     for crit in c["criteria"]:
         cat = crit["category"] if crit.get("evaluated") else "incomplete"
         parts.append(f"{crit['name'].replace('_', ' ')}: {cat.replace('_', ' ')}")
-    text = (f"Reading of {head}: {READINGS[s['reading']]} ({'; '.join(parts)}).")
+    text = (f"Reading of {head}: {s.get('headline') or READINGS[s['reading']]}"
+            f"{'' if s['complete'] else ' (incomplete)'} ({'; '.join(parts)}).")
+    if s.get("stress_message"):
+        text += f" No contact stress: {s['stress_message']}."
     if s["basis"] == "necrosis" and s.get("intact"):
         text += f" Intact head: {str(s['intact'].get('reading')).replace('_', ' ')}."
     if a.get("superseded_by") is not None:
