@@ -3,7 +3,9 @@ radiograph, the clinical reading's criteria, the models' limits and the referenc
 ``/help/models`` serves the model documentation (``docs/models.md``) it cites.
 
 Numbers are never retyped here: ranges come from :data:`hipmodel.validation.PARAMETERS`,
-thresholds and population means from :mod:`hipmodel.indices`, the criteria's rules and
+thresholds, normal ranges and population means from :mod:`hipmodel.indices` (its
+registry :data:`~hipmodel.indices.RULES`, which the reading, the pages and the reports
+use too), the criteria's rules and
 explanations from :func:`hipmodel.indices.classify` itself, so the page cannot disagree
 with what the product computes.
 """
@@ -34,6 +36,7 @@ from hipmodel.indices import (
     GRAVITY,
     PEAK_STRESS_THRESHOLD_BW,
     POPULATION_MEANS,
+    RULES,
     classify,
 )
 from hipmodel.muscles import REFERENCE_PELVIS_M
@@ -172,7 +175,8 @@ def _result_help() -> list[dict[str, Any]]:
          "unit": "m⁻²",
          "meaning": "Highest contact stress in the hip divided by body weight; needs no "
                     "body mass, so hips of different patients compare directly.",
-         "normal": f"Population means {pm['normal']:g} m⁻² (normal) and "
+         "normal": f"Normal range {RULES['peak_stress_normalised'].bound} without a body "
+                   f"mass. Population means {pm['normal']:g} m⁻² (normal) and "
                    f"{pm['dysplastic']:g} m⁻² (dysplastic hips). Above "
                    f"{PEAK_STRESS_THRESHOLD_BW:g} m⁻², which is "
                    f"{CARTILAGE_DAMAGE_THRESHOLD_PA / 1e6:g} MPa at {mass:g} kg, the "
@@ -181,7 +185,8 @@ def _result_help() -> list[dict[str, Any]]:
         {"key": "pmax_mpa", "symbol": "p_max", "name": "Peak contact stress", "unit": "MPa",
          "meaning": f"p_max/W_B times the body weight W_B = {GRAVITY:g} m/s² · m; shown "
                     "only when a body mass is given.",
-         "normal": f"Above {CARTILAGE_DAMAGE_THRESHOLD_PA / 1e6:g} MPa, the long-term "
+         "normal": f"Normal range {RULES['peak_stress'].bound}. Above "
+                   f"{CARTILAGE_DAMAGE_THRESHOLD_PA / 1e6:g} MPa, the long-term "
                    "damage threshold of articular cartilage, the hip reads at risk.",
          "section": "5. Clinical reading"},
         {"key": "gradient_index_bw", "symbol": "G_p/W_B", "name": "Stress-gradient index, "
@@ -189,7 +194,8 @@ def _result_help() -> list[dict[str, Any]]:
          "meaning": "Slope of the contact stress at the lateral acetabular rim divided by "
                     "body weight. Positive when the stress rises towards the rim, i.e. the "
                     "pole lies outside the weight-bearing area.",
-         "normal": f"≤ 0 normal, > 0 dysplastic. Population means {_e5(gp['normal'])} m⁻³ "
+         "normal": f"Normal range {RULES['stress_gradient'].bound}; > 0 dysplastic. "
+                   f"Population means {_e5(gp['normal'])} m⁻³ "
                    f"(normal) and {_e5(gp['dysplastic'])} m⁻³ (dysplastic).",
          "section": "3. Contact stress: the cosine model"},
         {"key": "gradient_index_mpa_per_m", "symbol": "G_p", "name": "Stress-gradient index",
@@ -214,12 +220,16 @@ DOMAIN_ERRORS = [
      "this pelvis: no result from the reduction model. Check l, C, H, z and x.",
      "2. Resultant hip force: the reduction model"),
     ("force_outside_acetabulum", "The resultant force points out of the acetabular "
-     "hemisphere (ϑ_CE + ϑ_R ≤ 0): the cosine model cannot carry it.",
+     "hemisphere (ϑ_CE + ϑ_R ≤ 0): the cosine model cannot carry it. The analysis is "
+     "still computed and stored: the force, and the centre-edge criterion; the stress "
+     "criteria are not evaluated, the reading is incomplete.",
      "3. Contact stress: the cosine model"),
     ("weight_bearing_area_too_small", "The weight-bearing area is a band narrower than "
      f"a functional angle ϑ_F of {MIN_FUNCTIONAL_ANGLE_DEG:g}° (in the frontal plane: "
      "ϑ_CE + ϑ_R below about 3.3°): the thin-layer cosine model does not describe so "
-     "narrow a contact, so no stress is given.", "3. Contact stress: the cosine model"),
+     "narrow a contact, so no stress is given; as above, the force and the centre-edge "
+     "criterion are, and the reading is incomplete.",
+     "3. Contact stress: the cosine model"),
     ("cap_beyond_lateral_rim", "The necrotic cap leaves the acetabular hemisphere (for a "
      "lateral cap ϑ_N + ϑ_0 > ϑ_CE): the necrotic head is not evaluated.",
      "4. Necrosis of the femoral head"),
@@ -259,10 +269,12 @@ def _criteria() -> list[dict[str, Any]]:
     without = classify(CE_BORDERLINE_DEG + 5, -1.0, 1.0).criteria
     with_mass = classify(CE_BORDERLINE_DEG + 5, -1.0, 1.0, 70 * GRAVITY).criteria
     out = [{"name": c.name, "rule": c.rule, "explanation": c.explanation,
+            "normal_range": c.normal_range,
             "when": "without a body mass" if c.name == "peak_stress" else None}
            for c in without]
     peak = next(c for c in with_mass if c.name == "peak_stress")
     out.append({"name": peak.name, "rule": peak.rule, "explanation": peak.explanation,
+                "normal_range": peak.normal_range,
                 "when": "with a body mass (here 70 kg)"})
     return out
 
