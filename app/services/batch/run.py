@@ -55,7 +55,9 @@ def _one_hip(r: BatchRow) -> None:
     r.reading, r.basis = c["overall"], c["basis"]
     r.criteria = {k["name"]: k["category"] for k in c["criteria"]}
     nec = results.get("necrosis_stress")
-    if nec is not None and not nec.get("valid"):
+    if head.get("stress_message"):  # computed, the stress criteria not evaluated
+        r.note = str(head["stress_message"])
+    elif nec is not None and not nec.get("valid"):
         r.note = str(nec.get("message"))
 
 
