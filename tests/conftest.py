@@ -38,6 +38,10 @@ HIP_A: dict[str, Any] = {
     "r_mm": 22.5, "ce_deg": 32.0, "weight_kg": 70.0,
 }
 HIP_A_NECROSIS = {**HIP_A, "necrosis": {"theta_deg": 4.0, "phi_deg": 180.0, "size_deg": 28.0}}
+#: Inputs inside their ranges whose pelvis the reduction model cannot balance (a negative
+#: muscle-group tension): no force, so the one case besides out-of-range inputs refused.
+NO_FORCE: dict[str, Any] = {**HIP_A, "l_mm": 250.0, "c_mm": 56.0, "h_mm": 186.0,
+                            "z_mm": 25.0, "x_mm": 55.0}
 PASSWORD = "test-password-1"
 ADMIN_PASSWORD = "kestrel-hip-2026"
 

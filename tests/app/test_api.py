@@ -9,7 +9,7 @@ import time
 import pytest
 from pypdf import PdfReader
 
-from tests.conftest import HIP_A, HIP_A_NECROSIS, LiveServer
+from tests.conftest import HIP_A, HIP_A_NECROSIS, NO_FORCE, LiveServer
 
 
 def _mrn() -> str:
@@ -60,11 +60,15 @@ def test_compute_validation_names_field_unit_range(live_server: LiveServer) -> N
 
 def test_model_domain_error_is_422_with_reason(live_server: LiveServer) -> None:
     with live_server.api() as c:
+        r = c.post("/api/v1/compute", json=NO_FORCE)
+        assert r.status_code == 422
+        detail = r.json()["detail"]
+        assert detail["reason"] == "negative_group_tension"
+        assert "validity" in detail["message"]
+        # Beyond the stress model only (issue 19): computed, the reading incomplete.
         r = c.post("/api/v1/compute", json={**HIP_A, "ce_deg": -30})
-    assert r.status_code == 422
-    detail = r.json()["detail"]
-    assert detail["reason"] == "force_outside_acetabulum"
-    assert "validity" in detail["message"]
+    assert r.status_code == 200
+    assert r.json()["results"]["classification"]["complete"] is False
 
 
 @pytest.mark.parametrize("headers", [
@@ -160,7 +164,7 @@ def test_store_read_list_analysis_and_pdf(live_server: LiveServer) -> None:
         assert c.get("/api/v1/analyses/999999").status_code == 404
         assert c.get("/api/v1/analyses/999999/report.pdf").status_code == 404
         assert c.post("/api/v1/patients/999999/analyses", json=HIP_A).status_code == 404
-        bad = c.post(f"/api/v1/patients/{pid}/analyses", json={**HIP_A, "ce_deg": -30})
+        bad = c.post(f"/api/v1/patients/{pid}/analyses", json=NO_FORCE)
         assert bad.status_code == 422 and bad.json()["detail"]["reason"]
         assert c.get(f"/api/v1/patients/{pid}/analyses").json()["total"] == 2
 

@@ -18,6 +18,7 @@ from tests.conftest import (
     ADMIN_PASSWORD,
     HIP_A,
     HIP_A_NECROSIS,
+    NO_FORCE,
     LiveServer,
     csrf_from,
     running_server,
@@ -172,12 +173,13 @@ def test_rejected_files_are_422_and_change_nothing(live_server: LiveServer,
     assert "c_mm" in err["msg"] and "mm" in err["msg"] and "20" in err["msg"] \
         and "120" in err["msg"]
 
-    outside = copy.deepcopy(saved)  # valid inputs, outside the model: no patient either
-    outside["inputs"]["ce_deg"] = -30
+    outside = copy.deepcopy(saved)  # valid inputs, no force: no patient either
+    outside["inputs"].update({k: NO_FORCE[k] for k in ("l_mm", "c_mm", "h_mm", "z_mm",
+                                                        "x_mm")})
     outside["patient"]["identifier"] = _mrn()
     r = _import(fresh_server, json.dumps(outside))
     assert r.status_code == 422
-    assert r.json()["detail"]["reason"] == "force_outside_acetabulum"
+    assert r.json()["detail"]["reason"] == "negative_group_tension"
 
     r = _import(fresh_server, json.dumps({**saved, "format": "someone.else/3"}))
     assert r.status_code == 422 and "not a HIPSTRESS" in r.json()["detail"][0]["msg"]
@@ -306,12 +308,13 @@ def test_patient_import_is_all_or_nothing(live_server: LiveServer,
         exported = c.get(f"/api/v1/patients/{pid}/export").json()
     before = _counts(fresh_server)
     broken = copy.deepcopy(exported)
-    broken["analyses"][2]["inputs"]["ce_deg"] = -30  # the last one: outside the model
+    broken["analyses"][2]["inputs"].update(  # the last one: outside the model, no force
+        {k: NO_FORCE[k] for k in ("l_mm", "c_mm", "h_mm", "z_mm", "x_mm")})
     r = _import(fresh_server, json.dumps(broken), path="/api/v1/patients/import")
     assert r.status_code == 422
     err = r.json()["detail"][0]
     assert err["loc"] == ["body", "analyses", 2, "inputs"]
-    assert err["type"] == "model_domain.force_outside_acetabulum"
+    assert err["type"] == "model_domain.negative_group_tension"
     dangling = copy.deepcopy(exported)
     dangling["analyses"] = dangling["analyses"][1:]  # A2 corrects an A1 not in the file
     r = _import(fresh_server, json.dumps(dangling), path="/api/v1/patients/import")

@@ -40,7 +40,6 @@ BAD = {
     7: ("c_mm", "abc", "c_mm"),  # text in a number column
     23: ("r_mm", "5", "r_mm"),  # out of range
     41: ("h_mm", "", "h_mm"),  # missing required value
-    58: ("ce_deg", "-25", "force_outside_acetabulum"),  # force beyond the rim
     77: ("z_mm", "20", "negative_group_tension"),  # with x 60, C 20 below
     96: ("weight_kg", "700", "weight_kg"),  # pounds for kilograms
     115: ("necrosis_theta_deg", "4", "necrosis_phi_deg"),  # necrosis incomplete
@@ -49,11 +48,13 @@ BAD = {
     171: ("ce_deg", "n/a", "ce_deg"),
     188: ("c_mm", "", "c_mm"),
     205: ("r_mm", "225", "r_mm"),
-    222: ("ce_deg", "-29", "force_outside_acetabulum"),
     239: ("z_mm", "40", "negative_group_tension"),
     256: ("l_mm", "600", "l_mm"),
 }
 NECROSIS = (12, 64, 180, 290)  # good rows with a necrotic cap (hip A's, Tab. 5.5)
+#: Rows the contact-stress model cannot describe (the force beyond the rim): not errors
+#: (issue 19), computed with an incomplete reading, no stress value, the reason noted.
+BEYOND_RIM = {58: "-25", 222: "-29"}
 
 
 def _hips() -> list[dict[str, Any]]:
@@ -77,6 +78,8 @@ def _hips() -> list[dict[str, Any]]:
     for i in NECROSIS:
         rows[i].update(ce_deg="32", necrosis_theta_deg="4", necrosis_phi_deg="180",
                        necrosis_size_deg="28")
+    for i, value in BEYOND_RIM.items():
+        rows[i]["ce_deg"] = value
     for i, (col, value, _field) in BAD.items():
         rows[i][col] = value
         if _field == "negative_group_tension":
@@ -158,7 +161,12 @@ def test_bad_rows_and_only_they_are_errors(run: batch.BatchRun) -> None:
     assert "must be a number in mm" in errors[7].error and "'abc'" in errors[7].error
     assert "is required" in errors[41].error
     assert "finite" in errors[133].error
-    assert "outside the contact-stress model's validity" in errors[58].error
+    for i in BEYOND_RIM:
+        r = run.rows[i]
+        assert r.ok and r.reading == "incomplete" and r.criteria["centre_edge_angle"] == \
+            "dysplastic"
+        assert r.criteria["peak_stress"] == "not_evaluated" and r.values["pmax_bw"] is None
+        assert r.values["R_bw"] is not None and "cannot describe this hip" in r.note
     assert "reduction model's validity" in errors[77].error
     assert {m.split(" ")[0] for m in errors[115].error.split("; ")} == {
         "necrosis_phi_deg", "necrosis_size_deg"}
@@ -256,7 +264,10 @@ def test_cli_csv_stats_plots(study_csv: Path, tmp_path: Path, run: batch.BatchRu
             assert _num(r[k]) == mine.values.get(k)
     # statistics recomputed with scipy from the output columns alone
     st = json.loads(st_path.read_text())
-    ok = [r for r in rows if r["status"] == "ok"]
+    every_ok = [r for r in rows if r["status"] == "ok"]
+    # The stress statistics are of the hips that have a stress (not those beyond the rim).
+    ok = [r for r in every_ok if r["functional_angle_deg"]]
+    assert len(every_ok) - len(ok) == len(BEYOND_RIM)
     grp = {x["name"]: x for x in st["groupings"]}
     by_group = {lab: np.array([float(r["functional_angle_deg"]) for r in ok
                                if r["group"] == lab]) for lab in ("normal", "dysplastic")}
@@ -267,10 +278,11 @@ def test_cli_csv_stats_plots(study_csv: Path, tmp_path: Path, run: batch.BatchRu
     assert tt["p"] == pytest.approx(t.pvalue, rel=1e-8)
     assert tt["df"] == by_group["normal"].size + by_group["dysplastic"].size - 2
     assert t.pvalue < 1e-6  # the two groups differ, as in the dissertation
-    ce = np.array([float(r["ce_deg"]) for r in ok])
-    harris = np.array([float(r["harris"]) for r in ok])
-    dys = ce < 20.0
+    ce_all = np.array([float(r["ce_deg"]) for r in every_ok])
+    harris = np.array([float(r["harris"]) for r in every_ok])
+    dys = ce_all < 20.0
     ks = stats.ks_2samp(harris[~dys], harris[dys])
+    ce = np.array([float(r["ce_deg"]) for r in ok])
     (kt,) = grp["centre_edge_angle"]["ks_tests"]
     assert set(kt["groups"]) == {"ϑCE < 20°", "ϑCE ≥ 20°"} and kt["column"] == "harris"
     assert kt["statistic"] == pytest.approx(ks.statistic, rel=1e-12)

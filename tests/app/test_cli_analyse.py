@@ -74,25 +74,38 @@ def test_bad_input_exit_2_with_message(args, needle):
 
 
 def test_outside_validity_exit_2():
-    # ϑCE + ϑR < 0: the force points beyond the rim.
-    p = run("stress", "--force-bw", "2.5", "--theta-r-deg", "5", "--r-mm", "25", "--ce-deg",
-            "-20", "--json")
-    assert p.returncode == 2
-    err = json.loads(p.stdout)["error"]
-    assert err["kind"] == "outside_model_validity" and "rim" in err["message"]
-
-
-@pytest.mark.parametrize("ce_deg", ["-6.9999", "-3.7"])
-def test_tiny_weight_bearing_area_is_refused_with_the_value_and_the_limit(ce_deg):
-    # ϑCE + ϑR = 1e-4° used to give p_max ≈ 1e-5 MPa (true: ~8e5 MPa) as a valid result;
-    # ϑ_F below 10° is now outside the model's validity, with the reason.
-    p = run("stress", "--force-bw", "2.5", "--theta-r-deg", "7", "--ce-deg", ce_deg,
-            "--r-mm", "25", "--weight-kg", "70", "--json")
+    # A pelvis the reduction model cannot balance: no force, refused.
+    p = run("analyse", "--l-mm", "250", "--c-mm", "56", "--h-mm", "186", "--z-mm", "25",
+            "--x-mm", "55", "--r-mm", "22.5", "--ce-deg", "32", "--json")
     assert p.returncode == 2
     err = json.loads(p.stdout)["error"]
     assert err["kind"] == "outside_model_validity"
-    assert err["field"] == "weight_bearing_area_too_small"
-    assert "ϑ_F = " in err["message"] and "limit of 10°" in err["message"]
+    assert err["field"] == "negative_group_tension"
+
+
+def test_force_beyond_the_rim_is_an_incomplete_reading_exit_0():
+    # ϑCE + ϑR < 0: the force points beyond the rim; no stress, still a reading (issue 19).
+    p = run("stress", "--force-bw", "2.5", "--theta-r-deg", "5", "--r-mm", "25", "--ce-deg",
+            "-20", "--json")
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout)
+    assert res["stress"]["valid"] is False and res["stress"]["pmax_bw"] is None
+    assert res["stress"]["reason"] == "force_outside_acetabulum"
+    assert "rim" in res["stress"]["message"]
+    assert res["classification"]["complete"] is False
+
+
+@pytest.mark.parametrize("ce_deg", ["-6.9999", "-3.7"])
+def test_tiny_weight_bearing_area_gives_no_stress_with_the_value_and_the_limit(ce_deg):
+    # ϑCE + ϑR = 1e-4° used to give p_max ≈ 1e-5 MPa (true: ~8e5 MPa) as a valid result;
+    # ϑ_F below 10° is outside the stress model: no stress number, the reason instead.
+    p = run("stress", "--force-bw", "2.5", "--theta-r-deg", "7", "--ce-deg", ce_deg,
+            "--r-mm", "25", "--weight-kg", "70", "--json")
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)["stress"]
+    assert s["valid"] is False and s["reason"] == "weight_bearing_area_too_small"
+    assert s["pmax_mpa"] is None and s["pmax_bw"] is None
+    assert "ϑ_F = " in s["message"] and "at least 10°" in s["message"]
 
 
 def test_small_area_just_above_the_limit_is_computed():

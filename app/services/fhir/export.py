@@ -188,8 +188,9 @@ def _conclusion(a: dict[str, Any]) -> str:
     for crit in c["criteria"]:
         cat = crit["category"] if crit.get("evaluated") else "incomplete"
         parts.append(f"{crit['name'].replace('_', ' ')}: {cat.replace('_', ' ')}")
-    text = (f"Reading of {head}: {s.get('headline') or READINGS[s['reading']]}"
-            f"{'' if s['complete'] else ' (incomplete)'} ({'; '.join(parts)}).")
+    graded = s.get("headline")
+    text = (f"Reading of {head}: {READINGS[s['reading']]}"
+            f"{f' — {graded}' if graded else ''} ({'; '.join(parts)}).")
     if s.get("stress_message"):
         text += f" No contact stress: {s['stress_message']}."
     if s["basis"] == "necrosis" and s.get("intact"):
