@@ -144,6 +144,28 @@ def test_pages_report_exports_and_form(live_server: LiveServer) -> None:
             assert c.get(f"/viewer/analyses/{aid}{path}").status_code == 404, path
 
 
+def test_saved_files_of_an_incomplete_analysis_import_back(live_server: LiveServer) -> None:
+    # JSON and CSV of an analysis without stress import as what they are: nothing made up.
+    with live_server.api() as c:
+        pid = c.post("/api/v1/patients",
+                     json={"identifier": f"MRN-{secrets.token_hex(4)}"}).json()["id"]
+        aid = c.post(f"/api/v1/patients/{pid}/analyses", json=NARROW).json()["id"]
+        saved = c.get(f"/api/v1/analyses/{aid}").json()
+        with live_server.browser_client() as b:
+            files = {fmt: b.get(f"/analyses/{aid}/export.{fmt}").text
+                     for fmt in ("json", "csv")}
+        for fmt, body in files.items():
+            ctype = "text/csv" if fmt == "csv" else "application/json"
+            r = c.post("/api/v1/analyses/import", content=body.encode(),
+                       headers={"Content-Type": ctype})
+            assert r.status_code in (200, 201), (fmt, r.status_code, r.text[:500])
+            back = r.json()
+            back = back.get("analysis", back)
+            assert back["results"]["stress"]["pmax_bw"] is None, fmt
+            assert back["results"]["classification"]["complete"] is False, fmt
+            assert back["results"]["force"]["R_bw"] == saved["results"]["force"]["R_bw"]
+
+
 def test_graded_reading_of_hip_a(live_server: LiveServer) -> None:
     # ϑCE 15°: dysplastic by ϑCE and G_p, and at risk by p_max: all three flags shown.
     with live_server.api() as c:
