@@ -138,7 +138,8 @@ def create_analysis(session: Session, inputs: HipInputs, *, user: User,
     Raises
     ------
     hipmodel.ModelDomainError
-        When the hip is outside the model's validity (nothing is stored).
+        When the pelvis is outside the reduction model (no force; nothing is stored). A
+        hip beyond the contact-stress model is stored with an incomplete reading.
     NotFound, Forbidden, InvalidInput, Conflict
         For an invisible patient / previous analysis, a role without patient access,
         a previous analysis of another patient, a deleted patient (administrators), or a

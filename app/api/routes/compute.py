@@ -29,7 +29,10 @@ async def compute_endpoint(inputs: HipInputs, user: CurrentUser) -> dict[str, An
     Returns the validated inputs and the results (``force.R_bw``, ``stress.pmax_bw`` ...,
     the same keys as ``hipstress analyse --json``). 422 with ``detail: [{loc, msg}]`` names
     a field out of its range (unit and allowed range in ``msg``); 422 with
-    ``detail: {reason, message}`` says that the hip lies outside the model's validity.
+    ``detail: {reason, message}`` says that the reduction model cannot balance the pelvis
+    (no force). A hip the contact-stress model cannot describe is answered 200: its force,
+    ``stress.valid`` false with the reason (every stress value null) and an incomplete
+    reading (``classification.complete`` false).
     """
     # Pure CPU work of about a millisecond: a worker thread would only add hand-overs.
     return {"inputs": inputs.model_dump(mode="json"), "results": compute_only(inputs)}
