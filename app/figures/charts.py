@@ -20,6 +20,7 @@ from app.figures.common import (
     FloatArray,
     figure_bytes,
 )
+from hipmodel.indices import RULES
 from hipmodel.stress import contact_stress_frontal
 
 
@@ -83,13 +84,14 @@ def ce_sweep_figure(
              fontsize=8)
     ax1.set_yscale("log")
     ax1.set_ylim(1e3, 1e5)
-    ax1.axhline(2912.5, color="#b2182b", linestyle=":", linewidth=1)
-    ax1.text(ce[-1], 2912.5, "2 MPa at 70 kg", color="#b2182b", ha="right", va="bottom",
-             fontsize=8)
+    peak, ce_dys = RULES["peak_stress_normalised"].threshold, RULES["centre_edge_angle"]
+    ax1.axhline(peak, color="#b2182b", linestyle=":", linewidth=1)
+    ax1.text(ce[-1], peak, f"{RULES['peak_stress'].threshold:g} MPa at 70 kg",
+             color="#b2182b", ha="right", va="bottom", fontsize=8)
     for a in (ax1, ax2):
-        a.axvspan(ce[0], 20.0, color="#f4d6d6", alpha=0.5, zorder=0, lw=0)
-    ax1.text(0.01, 0.04, "dysplastic (ϑCE < 20°)", transform=ax1.transAxes, fontsize=8,
-             color="#8c1020")
+        a.axvspan(ce[0], ce_dys.threshold, color="#f4d6d6", alpha=0.5, zorder=0, lw=0)
+    ax1.text(0.01, 0.04, f"dysplastic (ϑCE < {ce_dys.threshold:g}°)", transform=ax1.transAxes,
+             fontsize=8, color="#8c1020")
     ax1.set_ylabel("$p_\\max/W_\\mathrm{B}$ [m$^{-2}$]")
     ax2.set_ylabel("pole angle Θ [deg]")
     ax2.set_xlabel("centre-edge angle ϑCE [deg]")

@@ -29,6 +29,7 @@ import numpy as np
 from scipy import stats
 
 from app.services.batch import BatchRun, parse_number
+from hipmodel.indices import RULES
 
 __all__ = ["QUANTITIES", "MAX_GROUPS", "Grouping", "groupings", "numeric_extra_columns",
            "study_statistics", "study_figures", "fit_curve", "FIT_MODELS", "evaluate_fit"]
@@ -53,12 +54,16 @@ FIT_MODELS: dict[str, dict[str, str]] = {
              "equation": "y = a0 + a1·ϑCE + a2·ϑCE² (least squares; ϑCE in deg)"},
 }
 
+# The thresholds of the reading's one registry (hipmodel.indices.RULES).
+_CE = f"{RULES['centre_edge_angle'].threshold:g}°"
+_GP = f"{RULES['stress_gradient'].threshold:g}"
 _RULES = (
-    ("centre_edge_angle", "centre-edge angle (ϑCE < 20° dysplastic)",
-     {"dysplastic": "ϑCE < 20°", "borderline": "ϑCE ≥ 20°", "normal": "ϑCE ≥ 20°"}),
-    ("stress_gradient", "stress gradient (G_p/W_B > 0 dysplastic)",
-     {"dysplastic": "G_p/W_B > 0", "normal": "G_p/W_B ≤ 0"}),
-    ("peak_stress", "peak stress (2 MPa with a body mass, else p_max/W_B 2912.5 m⁻²)",
+    ("centre_edge_angle", f"centre-edge angle (ϑCE < {_CE} dysplastic)",
+     {"dysplastic": f"ϑCE < {_CE}", "borderline": f"ϑCE ≥ {_CE}", "normal": f"ϑCE ≥ {_CE}"}),
+    ("stress_gradient", f"stress gradient (G_p/W_B > {_GP} dysplastic)",
+     {"dysplastic": f"G_p/W_B > {_GP}", "normal": f"G_p/W_B ≤ {_GP}"}),
+    ("peak_stress", f"peak stress ({RULES['peak_stress'].threshold:g} MPa with a body mass, "
+                    f"else p_max/W_B {RULES['peak_stress_normalised'].threshold:g} m⁻²)",
      {"at_risk": "p_max above threshold", "normal": "p_max at or below threshold"}),
 )
 
