@@ -13,7 +13,7 @@ import time
 import httpx
 import pytest
 
-from tests.conftest import ADMIN_PASSWORD, HIP_A, LiveServer, csrf_from
+from tests.conftest import ADMIN_PASSWORD, HIP_A, NO_FORCE, LiveServer, csrf_from
 
 
 def _form(values: dict[str, object], token: str, **extra: str) -> dict[str, str]:
@@ -100,9 +100,12 @@ def test_invalid_form_rerenders_with_messages(live_server: LiveServer) -> None:
 
 def test_model_domain_error_explained(live_server: LiveServer) -> None:
     with live_server.browser_client() as c:
-        r = _new_analysis(c, {**HIP_A, "ce_deg": -30, "identifier": f"NEW-{secrets.token_hex(3)}"})
+        # A pelvis without a force (beyond the stress model alone is an incomplete
+        # reading, tests/app/test_incomplete_reading.py).
+        r = _new_analysis(c, {**NO_FORCE, "identifier": f"NEW-{secrets.token_hex(3)}"})
         assert r.status_code == 422
-        assert "Outside the model" in r.text and "acetabular rim" in r.text
+        assert "No result for this hip" in r.text and "muscle groups cannot balance" in r.text
+        assert "validity. outside" not in r.text.lower()
         ident = re.search(r'name="identifier" type="text" value="([^"]+)"', r.text)
         assert ident is not None
         # no patient was stored for a failed analysis
