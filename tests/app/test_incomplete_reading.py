@@ -247,3 +247,24 @@ def test_batch_of_the_library_and_http_agree_on_validity() -> None:
                                                              "z_mm", "x_mm", "r_mm")),
                       np.radians([SEVERE["ce_deg"]]))
     assert not b.stress.valid[0] and b.stress.reason[0] == "force_outside_acetabulum"
+
+
+def test_records_stored_before_the_graded_reading_get_it_from_their_own_reading() -> None:
+    # A 1.1 record without flags/headline/against/normal_range: added from its stored
+    # criteria, its categories and numbers unchanged.
+    from app.schemas.inputs import HipInputs
+    from app.services.compute import compute
+    from app.services.readings import current_results, summary
+
+    inputs = {**HIP_A, "ce_deg": 15.0}
+    new = compute(HipInputs(**inputs))
+    old = json.loads(json.dumps(new))
+    for key in ("flags", "headline"):
+        del old["classification"][key]
+    for k in old["classification"]["criteria"]:
+        for key in ("flags", "ratio", "against", "normal_range"):
+            del k[key]
+    again = current_results(inputs, old)
+    assert again["classification"] == new["classification"]
+    assert again["stress"] == new["stress"]
+    assert summary(again)["headline"] == "at risk · dysplastic"
