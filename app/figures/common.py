@@ -132,6 +132,9 @@ def _case(
         raise ValueError(f"side must be 'left', 'right' or None, {side!r} was given")
     force = results["force"]
     stress = results["stress"]
+    if stress.get("valid", True) is False:  # nothing to draw: say so, never a made-up map
+        raise ValueError("no contact stress to draw: "
+                         + str(stress.get("message") or stress.get("reason")))
     cap_centre, cap_radius = _cap(inputs)
     nec = _valid_necrosis(results)
     note = detail = None

@@ -425,10 +425,16 @@ _records = st.fixed_dictionaries({
 def _force_record(raw: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
     inputs = ForceInputs(**raw).model_dump()
     try:
-        return inputs, compute_force(ForceInputs(**inputs))
+        results = compute_force(ForceInputs(**inputs))
     except ModelDomainError:
         assume(False)
         raise
+    if results["stress"].get("valid", True) is False:
+        # Beyond the stress model: no figure (the page says why), a clear refusal here.
+        with pytest.raises(ValueError, match="no contact stress to draw"):
+            figures.frontal_section_svg(inputs, results, with_necrosis=False)
+        assume(False)
+    return inputs, results
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
