@@ -147,14 +147,13 @@ def test_pages_report_exports_and_form(live_server: LiveServer) -> None:
 def test_saved_files_of_an_incomplete_analysis_import_back(live_server: LiveServer) -> None:
     # JSON and CSV of an analysis without stress import as what they are: nothing made up.
     with live_server.api() as c:
-        pid = c.post("/api/v1/patients",
-                     json={"identifier": f"MRN-{secrets.token_hex(4)}"}).json()["id"]
-        aid = c.post(f"/api/v1/patients/{pid}/analyses", json=NARROW).json()["id"]
-        saved = c.get(f"/api/v1/analyses/{aid}").json()
-        with live_server.browser_client() as b:
-            files = {fmt: b.get(f"/analyses/{aid}/export.{fmt}").text
-                     for fmt in ("json", "csv")}
-        for fmt, body in files.items():
+        for fmt in ("json", "csv"):  # one analysis each (a file imports once)
+            pid = c.post("/api/v1/patients",
+                         json={"identifier": f"MRN-{secrets.token_hex(4)}"}).json()["id"]
+            aid = c.post(f"/api/v1/patients/{pid}/analyses", json=NARROW).json()["id"]
+            saved = c.get(f"/api/v1/analyses/{aid}").json()
+            with live_server.browser_client() as b:
+                body = b.get(f"/analyses/{aid}/export.{fmt}").text
             ctype = "text/csv" if fmt == "csv" else "application/json"
             r = c.post("/api/v1/analyses/import", content=body.encode(),
                        headers={"Content-Type": ctype})
