@@ -187,11 +187,55 @@ class Summary(BaseModel):
     intact: IntactSummary | None = None
 
 
+class UncertaintySigma(BaseModel):
+    """Standard uncertainties (one SD) of the inputs, overriding the defaults of
+    docs/uncertainty.md; 0 removes an input's uncertainty."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    l_mm: float | None = Field(None, ge=0, le=50, description="interhip distance l [mm]")
+    c_mm: float | None = Field(None, ge=0, le=50, description="pelvic width C [mm]")
+    h_mm: float | None = Field(None, ge=0, le=50, description="pelvic height H [mm]")
+    z_mm: float | None = Field(None, ge=0, le=50, description="trochanter z [mm]")
+    x_mm: float | None = Field(None, ge=0, le=50, description="trochanter x [mm]")
+    r_mm: float | None = Field(None, ge=0, le=10, description="femoral head radius r [mm]")
+    ce_deg: float | None = Field(None, ge=0, le=30, description="centre-edge angle [deg]")
+    magnification_pct: float | None = Field(
+        None, ge=0, le=30, description="the film's magnification, common to every length [%]")
+    weight_kg: float | None = Field(None, ge=0, le=50, description="body mass [kg]")
+
+
+class UncertaintyOptions(BaseModel):
+    """How the uncertainty of the results is computed."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    sigma: UncertaintySigma = Field(default_factory=lambda: UncertaintySigma.model_validate({}))
+
+
+class ComputeRequest(HipInputs):
+    """``POST /api/v1/compute``: the hip's inputs and, optionally, the standard
+    uncertainties of its measurements."""
+
+    uncertainty: UncertaintyOptions | None = Field(
+        None, description="standard uncertainties overriding the literature defaults")
+
+
+class ComputeResults(Results):
+    """The results of ``POST /api/v1/compute``, with how certain they are."""
+
+    uncertainty: dict[str, Any] | None = Field(
+        None, description="95 % intervals, the probability of each category of each "
+        "criterion and each input's share of the variance of p_max over plausible "
+        "measurements (Monte Carlo, fixed seed; docs/uncertainty.md); null when it "
+        "cannot be computed, with `uncertainty_error` saying why")
+
+
 class ComputeResponse(BaseModel):
     """``POST /api/v1/compute``: the validated inputs and their results."""
 
     inputs: HipInputs
-    results: Results
+    results: ComputeResults
 
 
 class AnalysisCreate(HipInputs):
