@@ -10,6 +10,7 @@ from ``/research/nomograms/{chart}.svg`` with the same query. ``nomograms.pdf`` 
 from __future__ import annotations
 
 from typing import Annotated, Any
+from urllib.parse import urlencode
 
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import JSONResponse, Response
@@ -67,20 +68,25 @@ def _values(l_mm: Num = None, c_mm: Num = None, h_mm: Num = None, z_mm: Num = No
 @router.get("/research/nomograms")
 def nomograms_page(request: Request, user: PageUser, session: SessionDep,
                    analysis: AnalysisId = None) -> Response:
-    """The nine charts, and the reading of an analysis when one is open."""
+    """The nine charts with the reading of an analysis when one is open, else the
+    reading of the sliders' starting point (the worked example of §7), so that the
+    table and the charts show a reading on first visit, before a slider moves."""
     try:
-        reading = _both(session, user, analysis, {})
+        reading = (_both(session, user, analysis, {})
+                   or _both(session, user, None, dict(nomo.DEFAULTS)))
     except NotFound:
         return error_page(request, 404, "analysis not found")
     except ValueError as exc:
         return error_page(request, 422, str(exc))
-    start = dict(nomo.DEFAULTS)
-    if reading is not None:
-        start.update({k: reading["inputs"][k] for k in start})
+    assert reading is not None  # the starting values always give a reading
+    start = {k: reading["inputs"][k] for k in nomo.DEFAULTS}
+    # the charts draw the same path: of the analysis, else of the starting values
+    chart_query = (urlencode({"analysis": analysis}) if analysis is not None
+                   else urlencode({k: f"{v:g}" for k, v in start.items()}))
     errors = nomo.error_table_if_ready(1.0)
     return render(request, "nomograms.html", {"reading": reading, "analysis": analysis,
                                               "sliders": nomo.SLIDERS, "start": start,
-                                              "errors": errors})
+                                              "errors": errors, "chart_query": chart_query})
 
 
 @router.get("/research/nomograms/reading.json")
