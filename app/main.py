@@ -23,6 +23,7 @@ from starlette.middleware.sessions import SessionMiddleware
 from app.api.errors import install_exception_handlers
 from app.api.routes import analyses, archive, compute, cup, docs, fhir, health, patients
 from app.core import limits
+from app.core.clock import zone_of
 from app.core.config import Settings, get_settings
 from app.core.db import Database
 from app.core.headers import SecurityHeadersMiddleware
@@ -143,7 +144,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.db = db
     app.state.api_keys = key_cache.ApiKeyCache(settings.api_key_cache_s)
     key_cache.install(app.state.api_keys, db.session_factory)
-    app.state.templates = make_templates(str(settings.templates_dir))
+    app.state.templates = make_templates(
+        str(settings.templates_dir), zone=zone_of(settings.timezone),
+        institution=settings.institution, department=settings.department)
     app.state.warmed_up = threading.Event()  # set when the report warm-up has finished
 
     # Innermost: it reads the session cookie; replays still get the headers and the log.

@@ -86,6 +86,7 @@ def _fail(exc: Exception) -> int:
 
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
+    from pydantic import ValidationError
     from sqlalchemy.exc import IntegrityError
 
     from app.core.config import get_settings
@@ -93,7 +94,11 @@ def _serve(args: argparse.Namespace) -> int:
     from app.services.errors import InvalidInput
     from app.services.users import ensure_admin, list_users
 
-    settings = get_settings()
+    try:
+        settings = get_settings()
+    except ValidationError as exc:  # e.g. HIPSTRESS_TIMEZONE=Mars/Olympus
+        return _fail(ValueError("; ".join(str(e["msg"]).removeprefix("Value error, ")
+                                          for e in exc.errors())))
     reason = _unwritable(settings.data_dir)
     if reason:
         return _fail(ValueError(reason))
@@ -302,11 +307,12 @@ def _keys_revoke(args: argparse.Namespace) -> int:
 
 
 def _keys_list(args: argparse.Namespace) -> int:
+    from app.core.clock import fmt_time
     from app.services.users import list_api_keys
 
     with _database().session() as session:
         for k in list_api_keys(session):
             state = f"revoked {k.revoked_at:%Y-%m-%d}" if k.revoked_at else "active"
-            used = f"{k.last_used_at:%Y-%m-%d %H:%M}" if k.last_used_at else "never used"
+            used = fmt_time(k.last_used_at) if k.last_used_at else "never used"
             print(f"{k.name}\t{k.prefix}…\t{k.user.role}\t{state}\t{used}")
     return 0

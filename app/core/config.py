@@ -76,6 +76,15 @@ class Settings(BaseSettings):
         default="urn:hipstress:patient-identifier", min_length=1,
         description="FHIR Identifier.system of the patient identifier (the hospital's MRN "
                     "namespace, e.g. urn:oid:... or https://hospital.example/mrn)")
+    timezone: str | None = Field(
+        default=None, description="IANA time zone in which pages, reports and PDFs show "
+        "times, e.g. Europe/Ljubljana (stored times stay UTC); unset: the server's zone")
+    institution: str | None = Field(
+        default=None, max_length=200, description="institution named in the head of "
+        "every report and PDF, e.g. University Medical Centre Ljubljana")
+    department: str | None = Field(
+        default=None, max_length=200, description="department under the institution, "
+        "e.g. Department of Orthopaedic Surgery")
     public_url: str | None = Field(
         default=None, min_length=1, max_length=500,
         description="the address clients reach this installation at "
@@ -114,6 +123,23 @@ class Settings(BaseSettings):
         """Base of FHIR identifiers and references (ends with ``/``): ``public_url``, or a
         fixed URN when it is unset — never the Host of a request."""
         return self.public_url or "urn:hipstress:local/"
+
+    @field_validator("timezone")
+    @classmethod
+    def _known_zone(cls, v: str | None) -> str | None:
+        # refused at start-up, not at the first page that shows a time
+        if v is None or not v.strip():
+            return None
+        from app.core.clock import zone_named
+
+        zone_named(v)
+        return v.strip()
+
+    @field_validator("institution", "department")
+    @classmethod
+    def _one_line(cls, v: str | None) -> str | None:
+        v = " ".join(v.split()) if v else None  # a name on one line, no stray blanks
+        return v or None
 
     def login_policy(self) -> Any:
         """The lock-out limits (:class:`app.services.throttle.Policy`)."""

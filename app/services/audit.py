@@ -6,12 +6,13 @@ import csv
 import io
 from collections.abc import Iterable
 from dataclasses import dataclass
-from datetime import UTC, date, datetime, time, timedelta
+from datetime import date, datetime, timedelta
 from typing import Any, cast
 
 from sqlalchemy import Select, Table, func, insert, or_, select
 from sqlalchemy.orm import Session
 
+from app.core.clock import day_start
 from app.core.csvsafe import csv_cell
 from app.models import AuditEvent, User, utcnow
 
@@ -102,7 +103,8 @@ class AuditFilter:
     entity_id : int or None
         Id of the record.
     since, until : date or None
-        First and last day (UTC), both included.
+        First and last day in the clinic's time zone (:mod:`app.core.clock`), both
+        included.
     """
 
     actor: str | None = None
@@ -125,9 +127,9 @@ class AuditFilter:
         if self.entity_id is not None:
             stmt = stmt.where(AuditEvent.entity_id == self.entity_id)
         if self.since is not None:
-            stmt = stmt.where(AuditEvent.at >= datetime.combine(self.since, time(), UTC))
+            stmt = stmt.where(AuditEvent.at >= day_start(self.since))
         if self.until is not None:
-            end = datetime.combine(self.until + timedelta(days=1), time(), UTC)
+            end = day_start(self.until + timedelta(days=1))
             stmt = stmt.where(AuditEvent.at < end)
         return stmt
 

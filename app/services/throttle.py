@@ -36,6 +36,7 @@ from sqlalchemy import case, delete, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from app.core.clock import fmt_time
 from app.models import LoginThrottle, utcnow
 from app.services.errors import DomainError
 
@@ -73,7 +74,8 @@ class Locked(DomainError):
         who = "this account is" if account else "logins from your address are"
         super().__init__(
             f"Too many failed logins: {who} locked for {minutes} more minute"
-            f"{'s' if minutes != 1 else ''} (until {until:%H:%M} UTC). Try again later, "
+            f"{'s' if minutes != 1 else ''} (until {fmt_time(until, time_only=True)}). "
+            "Try again later, "
             "or ask an administrator to unlock the account.")
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from datetime import datetime, tzinfo
 from typing import Any
 
 from fastapi import Request
@@ -10,6 +11,7 @@ from fastapi.responses import HTMLResponse, Response
 from fastapi.templating import Jinja2Templates
 from markupsafe import Markup, escape
 
+from app.core.clock import clinic_zone, fmt_time, zone_label
 from app.core.downloads import attachment
 from app.core.formatting import fmt_criterion, fmt_quantity
 from app.core.security import csrf_matches, new_csrf_token
@@ -49,9 +51,23 @@ def _summary_of(a: Any) -> dict[str, Any]:
     return summary(current_results(a.inputs, a.results))
 
 
-def make_templates(directory: str) -> Jinja2Templates:
-    """The Jinja2 environment of the pages (autoescaping on for ``.html``)."""
+def make_templates(directory: str, *, zone: tzinfo | None = None,
+                   institution: str | None = None,
+                   department: str | None = None) -> Jinja2Templates:
+    """The Jinja2 environment of the pages (autoescaping on for ``.html``): times shown
+    in ``zone`` (default the process's clinic zone, :mod:`app.core.clock`) and reports
+    headed by ``institution`` and ``department``."""
+    shown = zone or clinic_zone()
     t = Jinja2Templates(directory=directory)
+
+    def localtime(value: datetime | None, seconds: bool = False,
+                  time_only: bool = False) -> str:
+        return fmt_time(value, seconds=seconds, time_only=time_only, zone=shown)
+
+    t.env.filters["localtime"] = localtime
+    t.env.globals["zone_name"] = zone_label(shown)
+    t.env.globals["institution"] = institution
+    t.env.globals["department"] = department
     t.env.globals["csrf_token"] = csrf_token
     t.env.globals["summary_of"] = _summary_of
     t.env.globals["password_policy"] = POLICY_HINT

@@ -43,6 +43,7 @@ from sqlalchemy.orm import Session
 from starlette.websockets import WebSocketDisconnect
 
 from app.api.deps import PageUser, SessionDep, user_from_connection
+from app.core.clock import fmt_time
 from app.core.db import get_database
 from app.core.resources import asset_dir
 from app.models import Analysis, Patient, User
@@ -138,7 +139,7 @@ def _scene_request(session: Session, analysis: Analysis, kind: str, user: User,
         patient = session.get(Patient, analysis.patient_id)
         if patient is not None:
             record += f" · patient {patient.identifier}"
-    caption = [record, f"{analysis.created_at.strftime('%Y-%m-%d %H:%M')} UTC · "
+    caption = [record, f"{fmt_time(analysis.created_at)} · "
                        + (f"{side} hip" if side else "side not recorded (right-hip convention)")]
     if analysis.superseded_by is not None:
         # A corrected analysis says so wherever it is shown, the 3D view included.
