@@ -47,6 +47,24 @@ _STATE_LABELS = {"intact": "intact", "necrosis": "with necrosis"}
 #: it sends the controls and the rest of the scene anyway [s].
 _EARLY_WAIT_S = 20.0
 
+#: Preset views of the stress sphere (camera position, up direction) in the world frame
+#: (X lateral of a right hip, Y anterior, Z superior), looking at the sphere's centre.
+PRESET_VIEWS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
+    "Front": ((0.0, 6.0, 0.3), (0.0, 0.0, 1.0)),
+    "Top": ((0.0, 0.05, 6.3), (0.0, 0.0, 1.0)),
+    "Lateral": ((6.0, 0.0, 0.3), (0.0, 0.0, 1.0)),
+}
+_PRESET_LOOK_AT = (0.0, 0.0, 0.3)
+
+
+def preset_camera(name: str, side: str | None) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Camera position and up direction of the preset view ``name`` (a left hip is drawn
+    mirrored, so its lateral side is −X)."""
+    position, up = PRESET_VIEWS[name]
+    if side == "left":
+        position = (-position[0], position[1], position[2])
+    return position, up
+
 
 class StressView:
     """Scene nodes and controls of one browser connection."""
@@ -108,6 +126,10 @@ class StressView:
         title = self.request.title or f"Analysis {self.request.analysis_id}"
         gui.add_markdown(f"**{title}** — contact stress on the articular sphere")
         g = self.gui
+        g["view"] = gui.add_button_group(
+            "View", tuple(PRESET_VIEWS), hint="from the front, from above, from the "
+            "lateral side (drag or one finger rotates, two fingers zoom and pan)")
+        g["view"].on_click(lambda event: self.show_view(str(event.target.value)))
         if self.necrosis:
             # The necrotic head is the patient's state: it is what the viewer opens on.
             g["state"] = gui.add_dropdown(
@@ -141,6 +163,17 @@ class StressView:
             g[key].on_update(lambda _event: self._apply_visibility())
         g["save"].on_click(lambda _e: self.save_image())
         self.rebuild()
+
+    def show_view(self, name: str) -> None:
+        """Turn the camera to the preset view ``name`` (:data:`PRESET_VIEWS`)."""
+        if name not in PRESET_VIEWS:
+            return
+        position, up = preset_camera(name, self.request.side)
+        cam = self.client.camera
+        with self.client.atomic():
+            cam.up_direction = up
+            cam.look_at = _PRESET_LOOK_AT
+            cam.position = position
 
     def _options_from_gui(self) -> SceneOptions:
         g = self.gui

@@ -11,5 +11,10 @@
     if (event.data && event.data.type === 'hipstress:viewer-drawn') {
       embed.classList.add('viewer-ready');
     }
+    // viser's software-WebGL notice, taken off the sphere (static/js/viewer-notice.js)
+    const software = document.getElementById('viewer-software');
+    if (software && event.data && event.data.type === 'hipstress:viewer-software') {
+      software.hidden = false;
+    }
   });
 })();

@@ -75,7 +75,8 @@ _RECHECK_S = 30.0  # interval of the access re-check of an open viewer connectio
 @lru_cache(maxsize=1)
 def client_html() -> bytes:
     """viser's bundled single-file client (``viser/client/build/index.html``), titled,
-    with ``static/js/viewer-ready.js`` inlined before viser's code."""
+    with ``static/js/viewer-ready.js`` and ``viewer-layout.js`` inlined before viser's
+    code."""
     import viser
 
     page = (Path(viser.__file__).parent / "client" / "build" / "index.html").read_bytes()
@@ -85,7 +86,11 @@ def client_html() -> bytes:
     # DOMContentLoaded, hence viser's start, until fetched (the page's own policy is
     # frame-ancestors only, as viser's loader is an inline script too).
     ready = (asset_dir("static") / "js" / "viewer-ready.js").read_bytes()
-    return page.replace(b"<head>", b"<head>\n<script>" + ready + b"</script>", 1)
+    # Keeps the panel and viser's software-WebGL notice off the sphere on small screens
+    # (static/js/viewer-layout.js).
+    notice = (asset_dir("static") / "js" / "viewer-layout.js").read_bytes()
+    return page.replace(b"<head>", b"<head>\n<script>" + ready + b"</script>\n<script>"
+                        + notice + b"</script>", 1)
 
 
 @lru_cache(maxsize=1)
