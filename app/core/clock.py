@@ -77,7 +77,7 @@ def zone_label(zone: tzinfo) -> str:
 
 
 def fmt_time(value: datetime | None, *, seconds: bool = False, time_only: bool = False,
-             zone: tzinfo | None = None) -> str:
+             date_only: bool = False, zone: tzinfo | None = None) -> str:
     """``value`` in the clinic's zone with the zone's abbreviation, e.g.
     ``2026-12-22 14:05 CET``; ``–`` for None. A naive ``value`` is taken as UTC (how
     the database stores times).
@@ -94,6 +94,8 @@ def fmt_time(value: datetime | None, *, seconds: bool = False, time_only: bool =
     if value.tzinfo is None:
         value = value.replace(tzinfo=UTC)
     local = value.astimezone(zone or clinic_zone())
+    if date_only:  # the clinic's calendar day
+        return local.strftime("%Y-%m-%d")
     fmt = ("%H:%M" if time_only else "%Y-%m-%d %H:%M") + (":%S" if seconds else "")
     return f"{local.strftime(fmt)} {local.strftime('%Z') or local.strftime('%z')}"
 

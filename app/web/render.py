@@ -60,9 +60,10 @@ def make_templates(directory: str, *, zone: tzinfo | None = None,
     shown = zone or clinic_zone()
     t = Jinja2Templates(directory=directory)
 
-    def localtime(value: datetime | None, seconds: bool = False,
-                  time_only: bool = False) -> str:
-        return fmt_time(value, seconds=seconds, time_only=time_only, zone=shown)
+    def localtime(value: datetime | None, seconds: bool = False, time_only: bool = False,
+                  date_only: bool = False) -> str:
+        return fmt_time(value, seconds=seconds, time_only=time_only, date_only=date_only,
+                        zone=shown)
 
     t.env.filters["localtime"] = localtime
     t.env.globals["zone_name"] = zone_label(shown)

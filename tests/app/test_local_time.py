@@ -31,6 +31,8 @@ def test_fmt_time_shows_the_zone_and_its_daylight_saving() -> None:
     assert fmt_time(winter, zone=BERLIN, time_only=True) == "14:05 CET"
     assert fmt_time(winter, zone=UTC) == "2026-12-22 13:05 UTC"
     assert fmt_time(None) == "–"
+    assert fmt_time(datetime(2026, 12, 31, 23, 30, tzinfo=UTC), zone=BERLIN,
+                    date_only=True) == "2027-01-01"  # the clinic's calendar day
     # a date filter means the clinic's calendar day
     assert day_start(date(2026, 12, 22), BERLIN) == datetime(2026, 12, 21, 23, 0, tzinfo=UTC)
 

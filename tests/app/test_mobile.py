@@ -220,7 +220,7 @@ def test_nomograms_read_the_starting_point(live_server: LiveServer,
         page.goto(live_server.url + "/research/nomograms")
         cells = page.locator("#nomogram-reading td.num")
         values = [cells.nth(i).inner_text().strip() for i in range(cells.count())]
-        assert len(values) == 6 and all(re.fullmatch(r"\d+\.\d+", v) for v in values), values
+        assert len(values) == 9 and all(re.fullmatch(r"\d+\.\d+", v) for v in values), values
         assert "Relative difference" in page.locator("#nomogram-difference").inner_text()
         src = page.locator("#chart-J1 img").get_attribute("src") or ""
         assert "l_mm=170" in src  # the chart draws the same path
