@@ -122,13 +122,16 @@ def stored(live_server: LiveServer) -> dict[str, int]:
         assert a.status_code == 201, a.text
         b = c.post("/api/v1/analyses", json=HIP_A)
         assert b.status_code == 201, b.text
+        later = c.post(f"/api/v1/patients/{p.json()['id']}/analyses", json=HIP_A)
+        assert later.status_code == 201, later.text
     return {"patient": p.json()["id"], "analysis": a.json()["id"],
-            "anonymous": b.json()["id"]}
+            "anonymous": b.json()["id"], "later": later.json()["id"]}
 
 
 def _pages(ids: dict[str, int]) -> list[str]:
     p, a, b = ids["patient"], ids["analysis"], ids["anonymous"]
-    return ["/", "/patients", "/patients/new", f"/patients/{p}", "/analyses",
+    return ["/", "/patients", "/patients/new", f"/patients/{p}", f"/patients/{p}/edit",
+            f"/analyses/compare?a={a}&b={ids['later']}", "/analyses",
             "/analyses/new", f"/analyses/new?patient_id={p}",
             f"/analyses/new?previous_id={a}", f"/analyses/{a}", f"/analyses/{a}/report",
             f"/analyses/{b}", f"/analyses/{b}/report", "/account/password", "/research",
