@@ -43,6 +43,7 @@ from sqlalchemy.orm import Session
 from starlette.websockets import WebSocketDisconnect
 
 from app.api.deps import PageUser, SessionDep, user_from_connection
+from app.core.clock import fmt_time
 from app.core.db import get_database
 from app.core.resources import asset_dir
 from app.models import Analysis, Patient, User
@@ -74,7 +75,8 @@ _RECHECK_S = 30.0  # interval of the access re-check of an open viewer connectio
 @lru_cache(maxsize=1)
 def client_html() -> bytes:
     """viser's bundled single-file client (``viser/client/build/index.html``), titled,
-    with ``static/js/viewer-ready.js`` inlined before viser's code."""
+    with ``static/js/viewer-ready.js`` and ``viewer-layout.js`` inlined before viser's
+    code."""
     import viser
 
     page = (Path(viser.__file__).parent / "client" / "build" / "index.html").read_bytes()
@@ -84,7 +86,11 @@ def client_html() -> bytes:
     # DOMContentLoaded, hence viser's start, until fetched (the page's own policy is
     # frame-ancestors only, as viser's loader is an inline script too).
     ready = (asset_dir("static") / "js" / "viewer-ready.js").read_bytes()
-    return page.replace(b"<head>", b"<head>\n<script>" + ready + b"</script>", 1)
+    # Keeps the panel and viser's software-WebGL notice off the sphere on small screens
+    # (static/js/viewer-layout.js).
+    notice = (asset_dir("static") / "js" / "viewer-layout.js").read_bytes()
+    return page.replace(b"<head>", b"<head>\n<script>" + ready + b"</script>\n<script>"
+                        + notice + b"</script>", 1)
 
 
 @lru_cache(maxsize=1)
@@ -140,7 +146,7 @@ def _scene_request(session: Session, analysis: Analysis, kind: str, user: User,
         patient = session.get(Patient, analysis.patient_id)
         if patient is not None:
             record += f" · patient {patient.identifier}"
-    caption = [record, f"{analysis.created_at.strftime('%Y-%m-%d %H:%M')} UTC · "
+    caption = [record, f"{fmt_time(analysis.created_at)} · "
                        + (f"{side} hip" if side else "side not recorded (right-hip convention)")]
     if analysis.superseded_by is not None:
         # A corrected analysis says so wherever it is shown, the 3D view included.
