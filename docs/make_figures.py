@@ -12,7 +12,7 @@ Figures
 -------
 ``ce_sweep.{png,svg}``
     p_max/W_B and the pole angle Θ against ϑCE (−10…60°) for the reference pelvis
-    (R/W_B 2.348, ϑR 9.13°, r 25 mm, hip-models.md §2) and for hip A (§9).
+    (R/W_B 2.348, ϑR 9.13°, r 25 mm, docs/models.md §2) and for hip A (§9).
 ``gradient_sweep.{png,svg}``
     G_p/W_B against ϑCE, changing sign where the stress pole crosses the lateral rim.
 ``hip_a_section.svg``, ``hip_a_section_necrosis.svg``
@@ -43,7 +43,7 @@ from app import figures  # noqa: E402
 from app.schemas.inputs import HipInputs  # noqa: E402
 from app.services.compute import compute  # noqa: E402
 
-#: Hip A of Daniel 2004, Tab. 5.5 (hip-models.md §9), with a body mass of 70 kg.
+#: Hip A of Daniel 2004, Tab. 5.5 (docs/models.md §9), with a body mass of 70 kg.
 HIP_A: dict[str, Any] = {
     "l_mm": 199.1, "c_mm": 60.9, "h_mm": 143.1, "z_mm": 60.6, "x_mm": 17.4,
     "r_mm": 22.5, "ce_deg": 32.0, "weight_kg": 70.0,

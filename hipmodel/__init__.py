@@ -2,7 +2,7 @@
 indices from an antero-posterior radiograph (pure numpy/scipy; SI units inside).
 
 See ``docs/models.md`` for the equations and their validity, and
-``hip-models.md`` of the project specification for the reference values.
+``docs/models.md`` §9 for the published reference values the tests reproduce.
 """
 
 from hipmodel.analysis import (

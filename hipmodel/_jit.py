@@ -1,5 +1,5 @@
 """Compiled kernel of :func:`hipmodel.analysis.analyse_batch` (numba): the reduction
-model (hip-models.md §2) and the frontal-plane contact stress (§3.1-3.2) hip by hip,
+model (docs/models.md §2) and the frontal-plane contact stress (§3.1-3.2) hip by hip,
 written straight into preallocated outputs, without the GIL.
 
 It repeats the floating-point operations of :mod:`hipmodel._scalar` (which are those

@@ -1,5 +1,5 @@
 """Single-pass kernel of :func:`hipmodel.analysis.analyse_batch`: the reduction model
-(hip-models.md §2) and the frontal-plane contact stress (§3.1-3.2) for a block of hips,
+(docs/models.md §2) and the frontal-plane contact stress (§3.1-3.2) for a block of hips,
 written in place into preallocated outputs.
 
 The vectorised public functions (:func:`hipmodel.force.resultant_force`,

@@ -1,4 +1,4 @@
-"""Contact stress over an activity from a measured hip force (hip-models.md §8, §3.4).
+"""Contact stress over an activity from a measured hip force (docs/activity.md).
 
 A time series of the hip joint force measured by an instrumented prosthesis, in the
 pelvic frame of Bergmann 2001 (x medial, y anterior, z superior) in % body weight, is

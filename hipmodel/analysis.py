@@ -1,5 +1,5 @@
 """One hip, from radiograph to reading: the reduction model, the contact stress, the
-necrosis model and the clinical classification chained together (hip-models.md §2-5).
+necrosis model and the clinical classification chained together (docs/models.md §2–5).
 """
 
 from __future__ import annotations

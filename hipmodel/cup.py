@@ -1,7 +1,7 @@
 """Physiognomic acetabular cup: a cup with a fixed non-weight-bearing hole (§8, §4).
 
 A cup whose medial part does not bear load — here a circular hole of angular radius
-ϑ0 — is evaluated with the cap model of the necrosis (hip-models.md §4), the cap fixed to
+ϑ0 — is evaluated with the cap model of the necrosis (docs/models.md §4), the cap fixed to
 the acetabulum instead of the femoral head. For one static load both are an unloaded
 spherical cap on the contact sphere; what differs is the frame in which it is placed:
 the hole is given in the acetabular frame of the measured-force model (§3.4), relative

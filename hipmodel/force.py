@@ -2,7 +2,7 @@
 
 Nine effective muscles in three groups (anterior α, middle β, posterior γ) share one
 tension per group; the 6×6 static equilibrium of the pelvis and upper body gives the
-resultant force R and the three tensions (hip-models.md §2). The moment equations do
+resultant force R and the three tensions (docs/models.md §2). The moment equations do
 not contain R, so they are solved first as a batched 3×3 system and R follows from the
 force balance.
 
@@ -180,7 +180,7 @@ def resultant_force(
     Notes
     -----
     Solves ``Σ F_i − R + W = 0`` and ``Σ r_i × F_i + a × W = 0`` with
-    ``F_i = σ_g(i) A_i e_i`` (Iglič et al. 1993, Eqs. 1-2; hip-models.md §2).
+    ``F_i = σ_g(i) A_i e_i`` (Iglič et al. 1993, Eqs. 1-2; docs/models.md §2).
     The reference pelvis gives R/W_B = 2.348 and ϑR = 9.13°.
 
     Examples

@@ -1,6 +1,6 @@
 """Frames, rotations and sphere grids shared by the models.
 
-Model frame (hip-models.md §1): origin at the centre of the femoral head, x vertical
+Model frame (docs/models.md §1): origin at the centre of the femoral head, x vertical
 pointing down, y posterior, z horizontal in the frontal plane pointing medially.
 
 Anatomical ("global") frame of the necrosis model (§4): Z up, X medial, Y anterior, so
@@ -31,7 +31,7 @@ _MODEL_TO_ANAT = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [-1.0, 0.0, 0.0]])
 
 
 def rot_y(v: ArrayLike, phi: ArrayLike) -> FloatArray:
-    """Rotate row vectors about the y axis, ``v · M(φ)`` (hip-models.md §1).
+    """Rotate row vectors about the y axis, ``v · M(φ)`` (docs/models.md §1).
 
     Parameters
     ----------

@@ -1,6 +1,6 @@
 """Clinical reading of a hip: centre-edge angle, stress gradient and peak stress.
 
-Every reading holds all three criteria of hip-models.md §5, each with the threshold it
+Every reading holds all three criteria of docs/models.md §5, each with the threshold it
 applied, the reason for that threshold and its source, so a reader can see why a hip was
 called dysplastic or at risk. A criterion that cannot be evaluated (a necrotic head
 outside the necrosis model's validity) is listed as ``not_evaluated`` with the reason,

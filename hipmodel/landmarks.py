@@ -1,6 +1,6 @@
 """Radiograph parameters of the reduction model from 3-D landmarks (CT or motion capture).
 
-The AP radiograph parameters (l, C, H, z, x of hip-models.md §2) are distances measured in
+The AP radiograph parameters (l, C, H, z, x of docs/models.md §2) are distances measured in
 the frontal plane whose horizontal is the line through both femoral head centres. Given
 the landmarks in any right-angled frame (e.g. the RAS frame of a CT), the same distances
 are projections on the medio-lateral axis through the head centres and on the vertical

@@ -1,7 +1,7 @@
 """Contact stress with avascular necrosis: a collapsed, non-weight-bearing cap.
 
 Within the necrotic cap of the femoral head the stress is zero, so the load is carried
-by the intact weight-bearing area less the cap (hip-models.md §4):
+by the intact weight-bearing area less the cap (docs/models.md §4):
 ``R = p0 r² [∫_A max(0, n·P) n dΩ − ∫_cap (n·P) n dΩ]``. Both integrals are closed
 form; the pole direction P solves two direction equations and p0 follows from the
 magnitude. :func:`necrosis_stress_numerical` solves the same problem by direct

@@ -1,4 +1,4 @@
-"""Nomograms of the hip joint force and the peak contact stress (hip-models.md §7).
+"""Nomograms of the hip joint force and the peak contact stress (docs/nomograms.md).
 
 Charts that let a clinician estimate p_max without a computer, all drawn from the
 reduction model (§2) and the cosine contact-stress model (§3.2):

@@ -1,4 +1,4 @@
-"""Where on the articular sphere the peak contact stress p_max lies (hip-models.md §3.1, §4).
+"""Where on the articular sphere the peak contact stress p_max lies (docs/models.md §3, §4).
 
 The cosine field ``p = p0 cos ν`` falls with the angle ν from the stress pole P, so the
 peak is the loaded point nearest to the pole:

@@ -1,4 +1,4 @@
-"""``hipstress activity IN.csv [--json]``: contact stress over an activity (hip-models.md §8).
+"""``hipstress activity IN.csv [--json]``: contact stress over an activity (docs/activity.md).
 
 IN.csv holds a measured hip force over a cycle (format in docs/activity.md; the OrthoLoad
 column layout is read as it is). Per sample: R/W_B, ϑ_Ra, the pole Θ_a and p_max/W_B for

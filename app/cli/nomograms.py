@@ -1,6 +1,6 @@
 """``hipstress nomograms -o DIR``: the nomograms J.1–J.9 as SVG files and a printable PDF.
 
-Writes ``J1.svg`` … ``J9.svg`` and ``nomograms.pdf`` (hip-models.md §7). With every one of
+Writes ``J1.svg`` … ``J9.svg`` and ``nomograms.pdf`` (docs/nomograms.md). With every one of
 ``--l-mm --c-mm --h-mm --z-mm --ce-deg --r-mm --weight-n`` the reading path of that hip
 is drawn on the charts and the reading (nomogram estimate beside the direct computation,
 the JSON of :func:`app.services.nomograms.reading_json`) is printed; ``--x-mm`` is the
@@ -26,7 +26,7 @@ _INPUTS = ("l_mm", "c_mm", "h_mm", "z_mm", "ce_deg", "r_mm", "weight_n")
 def register(sub: Any) -> None:
     """Add the ``nomograms`` sub-command."""
     p = sub.add_parser("nomograms", help="nomograms J.1-J.9 (SVG and PDF)",
-                       description="Write the nomograms J.1-J.9 of hip-models.md §7 as SVG "
+                       description="Write the nomograms J.1-J.9 of docs/nomograms.md as SVG "
                                    "files and one printable PDF.")
     p.add_argument("-o", "--output", required=True, type=Path, metavar="DIR",
                    help="folder to write J1.svg ... J9.svg and nomograms.pdf into")

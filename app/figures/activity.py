@@ -1,4 +1,4 @@
-"""Figures of an activity (hip-models.md §8): the results over the cycle and the stress
+"""Figures of an activity (docs/activity.md): the results over the cycle and the stress
 map of one instant, normal and dysplastic orientation side by side."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Figures of the physiognomic cup (hip-models.md §8): stress maps of the intact cup and of
+"""Figures of the physiognomic cup (docs/cup.md): stress maps of the intact cup and of
 the cup with its hole side by side, and p_max over an activity for both."""
 
 from __future__ import annotations

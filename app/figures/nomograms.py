@@ -1,4 +1,4 @@
-"""The nomograms J.1–J.9 as figures (hip-models.md §7), optionally with a reading path.
+"""The nomograms J.1–J.9 as figures (docs/nomograms.md), optionally with a reading path.
 
 Each chart is a matplotlib figure built without pyplot; curves carry SVG ids
 (``curve-z40`` = z 40 mm, ``curve-R3.0`` = R/W_B 3.0) and the reading path the id
@@ -142,7 +142,7 @@ def chart_figure(chart: str, reading: Reading | None = None, *, x: float = CHART
         _j2(fig, n - 2, reading, x)
     else:
         _j7(fig, n - 7, reading)
-    fig.text(0.995, 0.005, f"curves at x = {x * 1000:g} mm (hip-models.md §7)",
+    fig.text(0.995, 0.005, f"curves at x = {x * 1000:g} mm (docs/nomograms.md)",
              ha="right", va="bottom", fontsize=7, color="#555555")
     return fig
 

@@ -12,7 +12,7 @@ the body weight; ``<S>_PelvisLandmarks.fcsv`` / ``<S>_FemurLandmarks.fcsv`` CT l
 (3D Slicer markups, RAS frame, mm).
 
 Radiograph parameters from CT landmarks (docs/validation.md, with a figure). The method
-(Iglič et al. 1993; hip-models.md §2) defines them on an AP radiograph whose horizontal is
+(Iglič et al. 1993; docs/models.md §2) defines them on an AP radiograph whose horizontal is
 the line through both femoral head centres:
 
 * ``l``: distance between the head centres (``HJC_L``, ``HJC_R``);
@@ -195,7 +195,7 @@ def radiograph_geometry(pelvis: dict[str, np.ndarray], femur: dict[str, np.ndarr
 
     Notes
     -----
-    hip-models.md §2: the radiograph's horizontal is the line through both head centres;
+    docs/models.md §2: the radiograph's horizontal is the line through both head centres;
     the reduction model scales the trochanteric points ``r'_x *= x/x_ref``,
     ``r'_z *= z/z_ref`` (Iglič et al. 1993), so the factor measured at the trochanter tip
     applies to the effective attachment point as well.

@@ -1,4 +1,4 @@
-"""Inputs of the physiognomic cup (hip-models.md §8), in the clinician's units.
+"""Inputs of the physiognomic cup (docs/cup.md), in the clinician's units.
 
 The hole and the orientation use the ranges of :data:`hipmodel.validation.PARAMETERS`
 (``hole_size_deg``, ``hole_theta_deg``, ``hole_phi_deg``, ``beta_deg``, ``gamma_deg``,

@@ -1,4 +1,4 @@
-"""The physiognomic cup (hip-models.md §8): a cup with a fixed hole against the intact cup,
+"""The physiognomic cup (docs/cup.md): a cup with a fixed hole against the intact cup,
 for one measured force or an activity, as the JSON shared by the API, the page and the CLI.
 
 Inputs in the clinician's units: the hole (angular radius ϑ0, angle of its centre from the

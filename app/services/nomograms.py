@@ -1,4 +1,4 @@
-"""Nomogram readings in the clinician's units (hip-models.md §7).
+"""Nomogram readings in the clinician's units (docs/nomograms.md).
 
 :func:`reading_from_values` takes the inputs in mm, degrees and N (as the sliders and the
 CLI give them), :func:`reading_from_analysis` those of a stored analysis, and

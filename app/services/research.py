@@ -1,4 +1,4 @@
-"""Research views of the static-optimisation muscle models (hip-models.md §6).
+"""Research views of the static-optimisation muscle models (docs/optimisation.md).
 
 :func:`muscle_study` solves every criterion of the registry on one muscle model for one
 pelvis (the reference geometry of Daniel 2004 or a patient's radiograph parameters) —

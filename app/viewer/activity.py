@@ -1,7 +1,7 @@
 """The activity scene: R and the stress map over a measured force series, animated.
 
 Description (pure): :class:`ActivitySeries` holds, for the normal and the dysplastic
-orientation of hip-models.md §3.4, the articular sphere meshed about that acetabular
+orientation of docs/activity.md, the articular sphere meshed about that acetabular
 axis and, per sample, the cosine-model stress map (§3.1, §3.3), the force arrow and the
 labels. Session: :class:`ActivityView` is one browser connection's viser scene with an
 orientation dropdown, a sample slider and a Play/Pause button whose background thread

@@ -1,4 +1,4 @@
-"""The activity page (hip-models.md §8): upload a measured hip force series (CSV, docs/
+"""The activity page (docs/activity.md): upload a measured hip force series (CSV, docs/
 activity.md) or use the shipped synthetic example; results per sample for a normal and a
 dysplastic orientation side by side, maxima, the chart over the cycle and the stress map
 at a chosen sample, and the 3D animation (``/viewer/activities/{token}``: the computed

@@ -1,4 +1,4 @@
-"""The physiognomic cup page (hip-models.md §8): a cup with a fixed non-weight-bearing
+"""The physiognomic cup page (docs/cup.md): a cup with a fixed non-weight-bearing
 hole (size and position in the acetabular frame) against the intact cup, for one force
 typed in or for an activity uploaded as CSV (the activity format, docs/activity.md) or the
 shipped synthetic example. Results: intact vs with the hole in a table, and the two stress

@@ -1,4 +1,4 @@
-"""Nomogram pages (hip-models.md §7) and the Research entry page.
+"""Nomogram pages (docs/nomograms.md) and the Research entry page.
 
 ``/research`` links the research tools. ``/research/nomograms`` shows J.1–J.9; with
 ``?analysis=ID`` (an analysis the user may see) the reading path of that hip is drawn and

@@ -1,4 +1,4 @@
-"""Research pages: the static-optimisation muscle models (hip-models.md §6).
+"""Research pages: the static-optimisation muscle models (docs/optimisation.md).
 
 ``/research/muscles`` solves every criterion of the 9- or 27-muscle model for the
 reference pelvis of Daniel (2004) or for a pelvis given by its radiograph parameters

@@ -3,7 +3,7 @@
 Every muscle force F_i is its own unknown, ``0 ≤ F_i ≤ σ_max A_i`` (σ_max = 1 MPa,
 A_i the PCSA). The three moment equations of the pelvis and upper body constrain the
 forces; a criterion from :data:`CRITERIA` picks one force pattern and the hip joint
-resultant force follows from the force balance ``R = Σ F_i e_i + W`` (hip-models.md §6).
+resultant force follows from the force balance ``R = Σ F_i e_i + W`` (docs/optimisation.md).
 
 Solvers, chosen by the shape of the criterion:
 

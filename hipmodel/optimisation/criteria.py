@@ -1,5 +1,5 @@
 """The optimisation criteria of Daniel 2004, Tab. 5.1: registry and their values as
-functions of the muscle forces (hip-models.md §6)."""
+functions of the muscle forces (docs/optimisation.md)."""
 
 from __future__ import annotations
 
@@ -68,7 +68,7 @@ def _registry() -> dict[str, Criterion]:
     return {c.id: c for c in out}
 
 
-#: The criteria of Daniel 2004, Tab. 5.1, by id (hip-models.md §6).
+#: The criteria of Daniel 2004, Tab. 5.1, by id (docs/optimisation.md).
 CRITERIA: dict[str, Criterion] = _registry()
 
 
@@ -127,7 +127,7 @@ def _power_terms(problem: EquilibriumProblem, criterion: str) -> _Power | None:
             # s_i = +1 for a muscle whose M_y acts with the moment the equilibrium needs
             # (abductors in one-legged stance), −1 against it (adductors): the reading
             # under which the 9-muscle My criteria equal F/Mmax, as Daniel 2004 states
-            # (§4.3), and which rewards adductor activation (hip-models.md §6).
+            # (§4.3), and which rewards adductor activation (docs/optimisation.md).
             signs = (np.sign(problem.moment_arms[:, 1] * problem.required_moment[1])
                      if prefix == "My_F_Mmax" else ones)
             return _Power(weights, signs, int(tail))

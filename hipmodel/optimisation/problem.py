@@ -1,6 +1,6 @@
 """Equilibrium of the pelvis in one-legged stance for the muscle models: constants of
 the published scripts, the patient geometry, the problem and the result types
-(hip-models.md §6)."""
+(docs/optimisation.md)."""
 
 from __future__ import annotations
 
@@ -69,7 +69,7 @@ class OptimisationError(ModelDomainError):
 
 @dataclass(frozen=True)
 class PatientGeometry:
-    """Radiograph parameters that scale the muscle attachment points (hip-models.md §2).
+    """Radiograph parameters that scale the muscle attachment points (docs/models.md §2).
 
     Attributes
     ----------
@@ -168,7 +168,7 @@ def equilibrium_problem(
     pelvic_rotation: float = PELVIC_ROTATION_RAD,
     cog_fraction: float = COG_FRACTION,
 ) -> EquilibriumProblem:
-    """Set up the equilibrium of hip-models.md §6 for one muscle model.
+    """Set up the equilibrium of docs/optimisation.md for one muscle model.
 
     Parameters
     ----------

@@ -89,7 +89,7 @@ _MMAX_READING = (
     "we get {alt} (docs/optimisation.md)")
 _LOCAL = ("concave criterion: its minimum lies on a vertex of the feasible polytope; our "
           "{how}; the published spread pattern (S = {s_pub}) is a local optimum of the "
-          "original solver (hip-models.md §6)")
+          "original solver (docs/optimisation.md)")
 
 #: Why a published row is not reproduced (R outside 0.02 W_B, or S outside
 #: :data:`S_TOLERANCE`), by (model, criterion id). Checked by tests/hipmodel.
@@ -102,7 +102,7 @@ REASONS: dict[tuple[str, str], str] = {
     ("9", "My_F_Mmax2"): "R agrees; S: " + _MMAX_READING.format(
         alt="R = (2.33, 0.09, −0.34), |R| = 2.35, S = 3.64, the published 3.68"),
     ("27", "F_Mmax2"): _MMAX_READING.format(alt="R = (2.74, 0.25, −0.35), |R| = 2.77"),
-    ("27", "My_F_Mmax1"): "with the sign read as in hip-models.md §6 (adductor force "
+    ("27", "My_F_Mmax1"): "with the sign read as in docs/optimisation.md (adductor force "
         "rewarded) the optimum co-contracts abductors and adductors up to ~20 W_B, as "
         "published; the remaining gap: " + _MMAX_READING.format(alt="|R| = 21.5, S = 10.2"),
     ("27", "My_F_Mmax2"): "indefinite criterion (convex abductor terms, concave adductor "

@@ -64,7 +64,7 @@ def optimise(
     Notes
     -----
     Minimises the criterion over ``0 ≤ F_i ≤ σ_max A_i`` subject to
-    ``Σ F_i (r_i × e_i) + a × W = 0``; then ``R = Σ F_i e_i + W`` (hip-models.md §6).
+    ``Σ F_i (r_i × e_i) + a × W = 0``; then ``R = Σ F_i e_i + W`` (docs/optimisation.md).
 
     Examples
     --------

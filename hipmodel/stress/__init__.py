@@ -3,7 +3,7 @@
 The femoral head and the acetabulum are congruent spheres of radius r, the acetabulum a
 hemisphere, the cartilage linear-elastic, so that ``p = p0 cos ν`` (ν the angle from
 the stress pole P) wherever ``cos ν > 0`` on the acetabular hemisphere, and the stress
-transmits the resultant force R (hip-models.md §3).
+transmits the resultant force R (docs/models.md §3).
 
 All functions take scalars or arrays. R may be given normalised to body weight, in
 which case stresses come out as p/W_B [m⁻²]; in newtons it gives pascals.

@@ -1,4 +1,4 @@
-"""Cosine contact stress in the acetabular frame (hip-models.md §3.1, §3.3).
+"""Cosine contact stress in the acetabular frame (docs/models.md §3).
 
 :func:`acetabular_stress` gives the pole, p0, the peak, the functional angle and the
 gradient index for a load of any direction given by its angle ϑ_Ra from the acetabular

@@ -1,4 +1,4 @@
-"""Contact stress of a resultant force in the model frame (hip-models.md §3.1-3.3).
+"""Contact stress of a resultant force in the model frame (docs/models.md §3).
 
 :func:`contact_stress` takes a force of any direction through the acetabular frame of
 :func:`hipmodel.geometry.acetabular_frame`; :func:`contact_stress_frontal` is the same

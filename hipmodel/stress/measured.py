@@ -1,4 +1,4 @@
-"""Contact stress of a force measured in the pelvic frame (hip-models.md §3.4).
+"""Contact stress of a force measured in the pelvic frame (docs/activity.md).
 
 The forces measured in vivo (Bergmann 2001) are given in a pelvic frame;
 :func:`pelvic_to_acetabular` takes them to the acetabular frame of §3.1 and

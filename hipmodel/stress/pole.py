@@ -1,4 +1,4 @@
-"""The pole equation of the cosine model and its solvers (hip-models.md §3.1).
+"""The pole equation of the cosine model and its solvers (docs/models.md §3).
 
 The stress pole lies at the polar angle Θ_a from the acetabular axis that solves
 ``tan(Θ_a − ϑ_Ra) = sin²Θ_a / (π − Θ_a + sin Θ_a cos Θ_a)``. It is solved here,

@@ -1,5 +1,5 @@
 """``POST /api/v1/cup``: the physiognomic cup (a cup with a fixed hole) against the intact
-cup, for one force or an activity; nothing stored (hip-models.md §8)."""
+cup, for one force or an activity; nothing stored (docs/cup.md)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The animated activity in the 3D viewer (hip-models.md §8; :mod:`app.viewer.activity`).
+"""The animated activity in the 3D viewer (docs/activity.md; :mod:`app.viewer.activity`).
 
 - ``GET /viewer/activities/{token}`` serves viser's client page to the user who computed
   that activity on the activity page (404 for anyone else, an unknown or expired token).
