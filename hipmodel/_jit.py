@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from hipmodel import stress as _st
+import hipmodel.stress as _st
 from hipmodel.force import _GROUP_INDEX, _GROUP_OF, _NINE, _TROCHANTERIC, LEG_WEIGHT_FRACTION
 from hipmodel.muscles import FEMUR_LENGTH_M, REFERENCE_PELVIS_M
 from hipmodel.validation import PARAMETERS

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, DTypeLike
 
-from hipmodel import _jit
+import hipmodel._jit as _jit
 from hipmodel._jit import INPUT_NAMES
 from hipmodel._kernel import BATCH_REASONS, Scratch, allocate, solve_block
 from hipmodel._scalar import contact_stress_frontal_scalar, resultant_force_scalar

@@ -12,28 +12,14 @@ import os
 from datetime import UTC, date, datetime, time, tzinfo
 from functools import lru_cache
 from pathlib import Path
-from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
+from zoneinfo import ZoneInfo
+
+from app.core.config import get_settings, zone_named
 
 __all__ = ["zone_named", "server_zone", "zone_of", "clinic_zone", "zone_label", "fmt_time",
            "day_start"]
 
 _LOCALTIME = Path("/etc/localtime")
-
-
-def zone_named(name: str) -> ZoneInfo:
-    """The IANA zone ``name``.
-
-    Raises
-    ------
-    ValueError
-        When ``name`` is not a time zone known to this system (message names the
-        setting and gives an example).
-    """
-    try:
-        return ZoneInfo(name.strip())
-    except (ZoneInfoNotFoundError, ValueError, OSError) as exc:
-        raise ValueError(f"HIPSTRESS_TIMEZONE: {name!r} is not a known time zone; give an "
-                         "IANA name such as Europe/Ljubljana or UTC") from exc
 
 
 @lru_cache
@@ -65,8 +51,6 @@ def zone_of(name: str | None) -> tzinfo:
 
 def clinic_zone() -> tzinfo:
     """The zone times are shown in (the process's setting ``timezone``)."""
-    from app.core.config import get_settings
-
     return zone_of(get_settings().timezone)
 
 

@@ -10,20 +10,51 @@ from __future__ import annotations
 
 import os
 import secrets
+from dataclasses import dataclass
+from datetime import timedelta
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
+from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from app.core.resources import asset_dir
 
-__all__ = ["Settings", "get_settings", "BASE_DIR"]
+__all__ = ["Settings", "get_settings", "BASE_DIR", "LoginPolicy", "zone_named"]
 
 #: The folder holding ``templates/`` and ``static/`` (the installed package's
 #: ``app/_assets`` or the source checkout, :mod:`app.core.resources`).
 BASE_DIR = asset_dir("static").parent
+
+
+def zone_named(name: str) -> ZoneInfo:
+    """The IANA zone ``name``.
+
+    Raises
+    ------
+    ValueError
+        When ``name`` is not a time zone known to this system (message names the
+        setting and gives an example).
+    """
+    try:
+        return ZoneInfo(name.strip())
+    except (ZoneInfoNotFoundError, ValueError, OSError) as exc:
+        raise ValueError(f"HIPSTRESS_TIMEZONE: {name!r} is not a known time zone; give an "
+                         "IANA name such as Europe/Ljubljana or UTC") from exc
+
+
+@dataclass(frozen=True)
+class LoginPolicy:
+    """Limits of the login lock-out (:mod:`app.services.throttle`)."""
+
+    account_failures: int = 5
+    account_window: timedelta = timedelta(minutes=15)
+    account_lockout: timedelta = timedelta(minutes=15)
+    address_failures: int = 20
+    address_window: timedelta = timedelta(minutes=1)
+    address_lockout: timedelta = timedelta(minutes=5)
 
 
 class Settings(BaseSettings):
@@ -130,8 +161,6 @@ class Settings(BaseSettings):
         # refused at start-up, not at the first page that shows a time
         if v is None or not v.strip():
             return None
-        from app.core.clock import zone_named
-
         zone_named(v)
         return v.strip()
 
@@ -141,13 +170,9 @@ class Settings(BaseSettings):
         v = " ".join(v.split()) if v else None  # a name on one line, no stray blanks
         return v or None
 
-    def login_policy(self) -> Any:
-        """The lock-out limits (:class:`app.services.throttle.Policy`)."""
-        from datetime import timedelta
-
-        from app.services.throttle import Policy
-
-        return Policy(account_failures=self.login_max_failures,
+    def login_policy(self) -> LoginPolicy:
+        """The lock-out limits."""
+        return LoginPolicy(account_failures=self.login_max_failures,
                       account_window=timedelta(seconds=self.login_window_s),
                       account_lockout=timedelta(seconds=self.login_lockout_s),
                       address_failures=self.login_address_max_failures,

@@ -37,6 +37,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from app.core.clock import fmt_time
+from app.core.config import LoginPolicy as Policy
 from app.models import LoginThrottle, utcnow
 from app.services.errors import DomainError
 
@@ -48,18 +49,6 @@ __all__ = ["Policy", "Locked", "HashingBusy", "hashing_slot", "check", "reserve"
 
 #: Argon2 hashes computed at once per process (each takes 64 MiB for ~0.1 s).
 HASH_SLOTS = 2
-
-
-@dataclass(frozen=True)
-class Policy:
-    """Limits of the lock-out (see the module docstring)."""
-
-    account_failures: int = 5
-    account_window: timedelta = timedelta(minutes=15)
-    account_lockout: timedelta = timedelta(minutes=15)
-    address_failures: int = 20
-    address_window: timedelta = timedelta(minutes=1)
-    address_lockout: timedelta = timedelta(minutes=5)
 
 
 class Locked(DomainError):
