@@ -10,7 +10,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-__all__ = ["DIGITS", "fmt", "fmt_quantity", "fmt_criterion", "fmt_against", "unit_text"]
+__all__ = ["DIGITS", "INPUT_LABELS", "fmt", "fmt_quantity", "fmt_criterion", "fmt_against",
+           "unit_text"]
 
 #: Decimal places shown for each quantity (keys of the JSON contract).
 DIGITS: dict[str, int] = {
@@ -107,3 +108,16 @@ def fmt_against(name: str, symbol: str, unit: str, value: Any, threshold: float)
         return f"{symbol} {shown}: {sign} the {limit} threshold"
     side = "below" if v < threshold else "above"
     return f"{symbol} {shown} is {fmt(abs(v - threshold), 1)}{u} {side} the {limit} threshold"
+
+
+#: The hip inputs as reports and comparisons label them: key, symbol, label, unit.
+INPUT_LABELS: list[tuple[str, str, str, str]] = [
+    ("c_mm", "C", "pelvic width", "mm"),
+    ("h_mm", "H", "pelvic height", "mm"),
+    ("z_mm", "z", "greater trochanter, horizontal", "mm"),
+    ("x_mm", "x", "greater trochanter, vertical", "mm"),
+    ("l_mm", "l", "interhip distance", "mm"),
+    ("r_mm", "r", "femoral head radius", "mm"),
+    ("ce_deg", "ϑ_CE", "centre-edge angle", "°"),
+    ("weight_kg", "m", "body mass", "kg"),
+]

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from app.core.formatting import fmt_quantity
+from app.core.formatting import INPUT_LABELS, fmt_quantity
 from app.figures.trend import TrendPoint, trend_svg
 from app.models import Analysis
 from app.services.readings import current_results, summary
@@ -122,14 +122,7 @@ COMPARED = [
 ]
 _INPUTS = [
     ("side", "", "analysed hip", ""),
-    ("c_mm", "C", "pelvic width", "mm"),
-    ("h_mm", "H", "pelvic height", "mm"),
-    ("z_mm", "z", "greater trochanter, horizontal", "mm"),
-    ("x_mm", "x", "greater trochanter, vertical", "mm"),
-    ("l_mm", "l", "interhip distance", "mm"),
-    ("r_mm", "r", "femoral head radius", "mm"),
-    ("ce_deg", "ϑ_CE", "centre-edge angle", "°"),
-    ("weight_kg", "m", "body mass", "kg"),
+    *INPUT_LABELS,
     ("necrosis.theta_deg", "ϑ_N", "necrosis centre, polar angle", "°"),
     ("necrosis.phi_deg", "φ_N", "necrosis centre, azimuth", "°"),
     ("necrosis.size_deg", "ϑ_0", "necrosis angular radius", "°"),

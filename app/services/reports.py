@@ -22,7 +22,7 @@ from typing import Any
 from jinja2 import Environment
 from sqlalchemy.orm import Session, object_session
 
-from app.core.formatting import fmt_quantity
+from app.core.formatting import INPUT_LABELS, fmt_quantity
 from app.models import Analysis, Patient, User
 from app.services import pdf_pool
 from app.services.exports import export_csv, export_json, flatten
@@ -115,23 +115,13 @@ def result_rows(results: dict[str, Any], key: str = "stress") -> list[ResultRow]
             for r in rows]
 
 
-_INPUT_LABELS = [
-    ("c_mm", "C", "pelvic width", "mm"),
-    ("h_mm", "H", "pelvic height", "mm"),
-    ("z_mm", "z", "greater trochanter, horizontal", "mm"),
-    ("x_mm", "x", "greater trochanter, vertical", "mm"),
-    ("l_mm", "l", "interhip distance", "mm"),
-    ("r_mm", "r", "femoral head radius", "mm"),
-    ("ce_deg", "ϑ_CE", "centre-edge angle", "°"),
-    ("weight_kg", "m", "body mass", "kg"),
-]
 
 
 def input_rows(inputs: dict[str, Any]) -> list[ResultRow]:
     """The inputs as table rows (necrosis included when given; the analysed hip first
     when ``inputs`` has a ``side`` key, as :func:`inputs_of` gives)."""
     rows = [ResultRow(k, sym, lab, fmt_quantity(k, inputs.get(k)), unit)
-            for k, sym, lab, unit in _INPUT_LABELS if inputs.get(k) is not None]
+            for k, sym, lab, unit in INPUT_LABELS if inputs.get(k) is not None]
     if "side" in inputs:
         rows.insert(0, ResultRow("side", "", "analysed hip",
                                  inputs["side"] or "not recorded", ""))
